@@ -1,0 +1,14 @@
+#!/usr/bin/env bash
+# Set up (idempotent) and run every test: lint, the pure-core unit tests and the integration
+# tests that start the node graph as processes over DDS.
+#   bash scripts/test.sh [pytest args...]
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+bash "$root/scripts/setup.sh"
+# shellcheck source=env.sh
+source "$root/scripts/env.sh"
+cd "$root"
+echo '[test] ruff check' >&2
+ruff check --quiet .
+echo '[test] pytest' >&2
+exec python -m pytest "$@"

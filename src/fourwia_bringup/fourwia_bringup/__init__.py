@@ -1,0 +1,1 @@
+"""fourwia_bringup: the graph as processes, recording, replay and reports."""

@@ -1,0 +1,52 @@
+"""Readiness of a ROS graph: wait until expected publishers and subscribers have matched."""
+
+from __future__ import annotations
+
+import time
+from typing import Callable, Mapping
+
+import rclpy
+from rclpy.node import Node
+
+
+def spin_once(node: Node, timeout_s: float) -> None:
+    """Spin `node` once on its own executor when it has one, else on the global executor."""
+    executor = node.executor
+    if executor is None:
+        rclpy.spin_once(node, timeout_sec=timeout_s)
+    else:
+        executor.spin_once(timeout_sec=timeout_s)
+
+
+def endpoint_counts(node: Node, topic: str) -> tuple[int, int]:
+    """Return (publishers, subscribers) the graph shows on a topic."""
+    return node.count_publishers(topic), node.count_subscribers(topic)
+
+
+def wait_for_endpoints(node: Node, expected: Mapping[str, tuple[int, int]], timeout_s: float,
+                       check: Callable[[], None] | None = None,
+                       poll_s: float = 0.05) -> dict[str, tuple[int, int]]:
+    """Spin `node` until every topic shows at least the expected (publishers, subscribers).
+
+    :param node: a node whose graph cache is used (spun while waiting).
+    :param expected: topic -> (minimum publishers, minimum subscribers).
+    :param timeout_s: give up after this many seconds.
+    :param check: called each poll; raise from it to abort (e.g. a node process died).
+    :return: the counts seen last.
+    :raises TimeoutError: naming each topic still short of its endpoints.
+    """
+    deadline = time.monotonic() + timeout_s
+    counts: dict[str, tuple[int, int]] = {}
+    while True:
+        counts = {t: endpoint_counts(node, t) for t in expected}
+        missing = {t: (counts[t], want) for t, want in expected.items()
+                   if counts[t][0] < want[0] or counts[t][1] < want[1]}
+        if not missing:
+            return counts
+        if check is not None:
+            check()
+        if time.monotonic() > deadline:
+            text = ', '.join(f'{t}: have {have[0]} pub/{have[1]} sub, want {want[0]}/{want[1]}'
+                             for t, (have, want) in missing.items())
+            raise TimeoutError(f'graph not ready after {timeout_s:.0f} s: {text}')
+        spin_once(node, poll_s)

@@ -1,0 +1,18 @@
+"""diagnosis_node: placeholder until the node-graph issue."""
+
+from rclpy.node import Node
+
+from fourwia_plant.base_node import run_node
+
+
+class DiagnosisNode(Node):
+    """Declares its parameters and spins."""
+
+    def __init__(self) -> None:
+        super().__init__('diagnosis_node')
+        self.declare_parameter('rate_hz', 200.0)
+        self.get_logger().info('diagnosis_node up')
+
+
+def main(args=None) -> int:
+    return run_node(DiagnosisNode, args)
