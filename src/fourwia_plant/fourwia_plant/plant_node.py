@@ -1,18 +1,370 @@
-"""plant_node: the simulated vehicle on the ROS graph (placeholder until the node-graph issue)."""
+"""plant_node: the simulated 4WIA vehicle on the ROS graph.
 
-from rclpy.node import Node
+Publishes the sensor sample of every control period (``wheel_states``, ``odom``, ``imu``), the
+driver's reference (``driver/reference``) and, for recording and scoring only, the truth
+(``truth/plant``); applies the commands it receives on ``wheel_torque_cmd``; offers
+``~/inject_fault`` (fourwia_msgs/InjectFault) and ``~/start`` (std_srvs/Trigger).
 
-from fourwia_plant.base_node import run_node
+Clock modes (parameter ``clock_mode``):
+
+* ``lockstep``: the plant owns time. It publishes ``/clock`` and the sample stamped t_k, then steps
+  only when the command stamped t_k has arrived; same inputs, same outputs, at whatever speed the
+  graph can go. A sample whose command does not come within ``resend_timeout_s`` (wall) is
+  published again (same stamp); a refused command holds the last good one for that step.
+* ``realtime``: a wall-clock timer steps the plant at ``rate_hz`` with the newest command. When no
+  good command has arrived for ``command_timeout_s``, the safe command applies: torques ramp to
+  zero at ``safe_ramp_nm_per_s``; this is logged once and shown on ``/diagnostics`` (WARN) until
+  commands return.
+
+When the scenario's duration is reached the plant stops stepping and latches ``plant/done``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from nav_msgs.msg import Odometry
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Bool
+from std_srvs.srv import Trigger
+
+from fourwia_msgs.msg import DriverReference, PlantTruth
+from fourwia_msgs.srv import InjectFault
+from fourwia_plant import WHEELS
+from fourwia_plant.base_node import (
+    CLOCK_QOS,
+    DIAGNOSTICS_QOS,
+    LATCHED_QOS,
+    SENSOR_QOS,
+    FourwiaNode,
+    ParameterError,
+    diagnostic_array,
+    diagnostic_status,
+    run_node,
+)
+from fourwia_plant.build import build_plant_sim
+from fourwia_plant.messages import (
+    InvalidInputError,
+    decode_command,
+    encode_sensors,
+    ns_to_stamp,
+    s_to_ns,
+    stamp_to_ns,
+)
+from fourwia_plant.motors import Fault, parse_faults
+from fourwia_plant.scenarios import list_scenarios, load_scenario
 
 
-class PlantNode(Node):
-    """Declares the plant's parameters and spins."""
+def _scenario_check(name: str) -> str | None:
+    try:
+        load_scenario(name)
+    except ValueError as err:
+        return str(err)
+    return None
+
+
+def _faults_check(spec: str) -> str | None:
+    if spec == 'scenario':
+        return None
+    try:
+        parse_faults(spec)
+    except ValueError as err:
+        return str(err)
+    return None
+
+
+class PlantNode(FourwiaNode):
+    """The simulated plant, stepping in lockstep with the controller or on the wall clock."""
 
     def __init__(self) -> None:
         super().__init__('plant_node')
-        self.declare_parameter('scenario', 'j-turn')
-        self.declare_parameter('rate_hz', 200.0)
-        self.get_logger().info('plant_node up')
+        p = self.param
+        scenario = p('scenario', 'j-turn', 'scenario name (' + ', '.join(list_scenarios())
+                     + ') or path of a scenario YAML', check=_scenario_check, read_only=True)
+        mu = p('mu', -1.0, 'true tire-road friction; < 0 keeps the scenario value', lo=-1.0,
+               hi=1.5, read_only=True)
+        faults = p('faults', 'scenario', "fault schedule, e.g. 'rr:0.3@2.3' or 'none'; "
+                   "'scenario' keeps the scenario's", check=_faults_check, read_only=True)
+        driver_lag = p('driver_lag_s', -1.0, 'driver response lag tau3 (eq. 47), s; < 0: the '
+                       'driver does not correct', lo=-1.0, hi=30.0, read_only=True)
+        duration = p('duration_s', 0.0, 'run length, s; 0 keeps the scenario duration',
+                     lo=0.0, hi=3600.0, read_only=True)
+        self.clock_mode = p('clock_mode', 'lockstep', 'lockstep (sim time, /clock) or realtime '
+                            '(wall clock)', choices=('lockstep', 'realtime'), read_only=True)
+        rate = p('rate_hz', 200.0, 'sensor and control rate, Hz', lo=10.0, hi=2000.0,
+                 read_only=True)
+        integ_dt = p('integration_dt_s', 0.001, 'plant integration step, s (the control period '
+                     'must be a whole multiple)', lo=1e-5, hi=0.01, read_only=True)
+        seed = p('seed', 0, 'sensor-noise seed', lo=0, hi=2**31 - 1, read_only=True)
+        sensors = p('sensor_preset', 'default', 'sensor model preset',
+                    choices=('default', 'perfect'), read_only=True)
+        self.command_timeout_s = p('command_timeout_s', 0.05, 'realtime: command age after '
+                                   'which the safe command applies, s', lo=0.001, hi=10.0)
+        self.safe_ramp = p('safe_ramp_nm_per_s', 2000.0, 'realtime safe command: torque ramp '
+                           'to zero, N m/s', lo=1.0, hi=1e6)
+        self.resend_timeout_s = p('resend_timeout_s', 1.0, 'lockstep: wall time without the '
+                                  'answering command before the sample is published again, s',
+                                  lo=0.01, hi=60.0)
+        self.autostart = p('autostart', True, 'start once a command publisher and sensor '
+                           'subscribers are matched (else wait for ~/start)')
+
+        dt = 1.0 / rate
+        n_sub = dt / integ_dt
+        if abs(n_sub - round(n_sub)) > 1e-6:
+            raise ParameterError(f'1/rate_hz = {dt} s is not a whole multiple of '
+                                 f'integration_dt_s = {integ_dt} s')
+        try:
+            self.sim = build_plant_sim(scenario, mu=None if mu < 0 else mu,
+                                       faults=None if faults == 'scenario' else faults,
+                                       driver_lag_s=None if driver_lag < 0 else driver_lag,
+                                       control_dt=dt, integration_dt=integ_dt, seed=seed,
+                                       sensor_preset=sensors)
+        except ValueError as err:
+            raise ParameterError(str(err)) from None
+        self.dt_ns = s_to_ns(dt)
+        self.duration_s = duration if duration > 0 else self.sim.scenario.duration_s
+        self.k0 = self.sim.params.k0
+
+        self.pub_clock = self.create_publisher(ClockMsg, '/clock', CLOCK_QOS)
+        self.pub_wheels = self.create_publisher(JointState, 'wheel_states', SENSOR_QOS)
+        self.pub_odom = self.create_publisher(Odometry, 'odom', SENSOR_QOS)
+        self.pub_imu = self.create_publisher(Imu, 'imu', SENSOR_QOS)
+        self.pub_ref = self.create_publisher(DriverReference, 'driver/reference', SENSOR_QOS)
+        self.pub_truth = self.create_publisher(PlantTruth, 'truth/plant', SENSOR_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
+        self.pub_done = self.create_publisher(Bool, 'plant/done', LATCHED_QOS)
+        self.create_subscription(JointState, 'wheel_torque_cmd', self.on_command, SENSOR_QOS)
+        self.create_service(InjectFault, '~/inject_fault', self.on_inject_fault)
+        self.create_service(Trigger, '~/start', self.on_start)
+
+        self.wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.started = False
+        self.done = False
+        self.wheel_angle = np.zeros(4)
+        self.last_u = np.zeros(4)            # control signal applied in the last period
+        self.last_good_cmd_wall = None       # monotonic s of the newest good command
+        self.pending_u = np.zeros(4)         # realtime: newest good command (control signal)
+        self.safe_mode = False
+        self.commands_applied = 0
+        self.commands_refused = 0
+        self.late_commands = 0
+        self.resends = 0
+        self.t0_wall_ns = 0
+        self.current_ns = 0                  # stamp of the sample waiting for its command
+        self.sample = self.sim.reset()
+        self.sent_wall = 0.0
+        if self.clock_mode == 'lockstep':
+            self.create_timer(0.05, self.lockstep_watchdog, clock=self.wall)
+        else:
+            self.create_timer(dt, self.realtime_tick, clock=self.wall)
+        self.create_timer(1.0, self.publish_status, clock=self.wall)
+        self.pub_done.publish(Bool(data=False))
+        self.get_logger().info(
+            f'plant_node: scenario {self.sim.scenario.name}, mu {self.sim.mu}, faults '
+            f'{self.sim.faults.to_string()}, {self.clock_mode} at {rate:g} Hz, '
+            f'{self.duration_s:g} s' + ('' if self.autostart else ', waiting for ~/start'))
+
+    # ------------------------------------------------------------ start
+    def ready_to_start(self) -> bool:
+        return (self.pub_wheels.get_subscription_count() > 0
+                and self.pub_odom.get_subscription_count() > 0
+                and self.count_publishers('wheel_torque_cmd') > 0)
+
+    def on_start(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        if self.started:
+            response.success, response.message = False, 'already started'
+            return response
+        self.start()
+        response.success, response.message = True, f'started at t = {self.sim.t_s:g} s'
+        return response
+
+    def start(self) -> None:
+        self.started = True
+        self.t0_wall_ns = time.time_ns()
+        if self.clock_mode == 'lockstep':
+            self.publish_sample()
+
+    # ------------------------------------------------------------ publishing a sample
+    def stamp_ns(self) -> int:
+        if self.clock_mode == 'lockstep':
+            return s_to_ns(self.sim.t_s)
+        return self.get_clock().now().nanoseconds
+
+    def publish_sample(self) -> None:
+        t_ns = self.stamp_ns()
+        self.current_ns = t_ns
+        stamp = ns_to_stamp(t_ns)
+        if self.clock_mode == 'lockstep':
+            self.publish(self.pub_clock, ClockMsg(clock=stamp))
+        wheels, odom, imu = encode_sensors(self.sample, t_ns, self.wheel_angle)
+        truth = self.sim.truth()
+        v_des, delta = self.sim.driver_reference()
+        ref = DriverReference(desired_speed=float(v_des), road_wheel_angle=float(delta),
+                              corrective_angle=float(truth['delta_correction_rad']))
+        ref.header.stamp = stamp
+        ref.header.frame_id = 'base_link'
+        self.publish(self.pub_ref, ref)
+        self.publish(self.pub_imu, imu)
+        self.publish(self.pub_odom, odom)
+        self.publish(self.pub_wheels, wheels)
+        msg = PlantTruth(sim_time=float(truth['t_s']), mu=float(truth['mu']))
+        msg.header.stamp = stamp
+        msg.header.frame_id = 'base_link'
+        msg.k = [float(v) for v in truth['k']]
+        state = truth['state']
+        msg.torque = [float(v) for v in state.torque_nm]
+        msg.fx = [float(v) for v in truth['fx_n']]
+        msg.fy = [float(v) for v in truth['fy_n']]
+        msg.fz = [float(v) for v in truth['fz_n']]
+        msg.x, msg.y, msg.yaw = float(state.x_m), float(state.y_m), float(state.psi_rad)
+        msg.vx, msg.vy = float(state.vx_mps), float(state.vy_mps)
+        msg.yaw_rate = float(state.yaw_rate_radps)
+        msg.omega = [float(v) for v in state.omega_radps]
+        msg.road_wheel_angle = float(truth['delta_rad'])
+        self.publish(self.pub_truth, msg)
+        self.sent_wall = time.monotonic()
+
+    def advance(self, u: np.ndarray) -> None:
+        """Step the plant one control period with control signals u, then publish."""
+        self.last_u = u
+        self.sample = self.sim.step(u)
+        self.wheel_angle = np.mod(self.wheel_angle + self.sample.omega_radps * self.sim.control_dt,
+                                  2.0 * math.pi)
+        if self.sim.t_s >= self.duration_s - 1e-9:
+            self.finish()
+            return
+        self.publish_sample()
+
+    def finish(self) -> None:
+        if self.done:
+            return
+        self.done = True
+        # Publish the final sample too (so the last state is on record), then latch done.
+        self.publish_sample()
+        self.publish(self.pub_done, Bool(data=True))
+        self.get_logger().info(f'scenario done at t = {self.sim.t_s:.3f} s: '
+                               f'{self.commands_applied} commands applied, '
+                               f'{self.commands_refused} refused, {self.resends} resends')
+
+    # ------------------------------------------------------------ commands
+    def on_command(self, msg: JointState) -> None:
+        t_ns = stamp_to_ns(msg.header.stamp)
+        try:
+            torque = decode_command(msg)
+            self.input_ok()
+        except InvalidInputError as err:
+            self.commands_refused += 1
+            self.input_error(err.kind, f'wheel_torque_cmd: {err.detail}')
+            if self.clock_mode == 'lockstep' and self.started and not self.done \
+                    and t_ns == self.current_ns:
+                self.advance(self.last_u)   # hold the last good command for this step
+            return
+        u = np.clip(torque / self.k0, self.sim.params.u_min, self.sim.params.u_max)
+        if self.clock_mode == 'lockstep':
+            if not self.started or self.done or t_ns != self.current_ns:
+                self.late_commands += 1     # duplicate, stale or early: not for this step
+                return
+            self.commands_applied += 1
+            self.advance(u)
+        else:
+            self.commands_applied += 1
+            self.pending_u = u
+            self.last_good_cmd_wall = time.monotonic()
+
+    # ------------------------------------------------------------ lockstep watchdog
+    def lockstep_watchdog(self) -> None:
+        if not self.started:
+            if self.autostart and self.ready_to_start():
+                self.get_logger().info('graph matched: starting')
+                self.start()
+            return
+        if self.done:
+            return
+        if time.monotonic() - self.sent_wall > self.resend_timeout_s:
+            self.resends += 1
+            if self.resends == 1 or self.resends % 50 == 0:
+                self.get_logger().warning(
+                    f'no command for t = {self.current_ns * 1e-9:.3f} s after '
+                    f'{self.resend_timeout_s:g} s: publishing the sample again '
+                    f'({self.resends} resends)')
+            self.publish_sample()
+
+    # ------------------------------------------------------------ realtime
+    def realtime_tick(self) -> None:
+        if not self.started:
+            if self.autostart and self.ready_to_start():
+                self.start()
+            else:
+                return
+        if self.done:
+            return
+        now = time.monotonic()
+        fresh = (self.last_good_cmd_wall is not None
+                 and now - self.last_good_cmd_wall <= self.command_timeout_s)
+        if fresh:
+            if self.safe_mode:
+                self.get_logger().info('commands are back: leaving the safe command')
+            self.safe_mode = False
+            u = self.pending_u
+        else:
+            if not self.safe_mode and self.last_good_cmd_wall is not None:
+                self.get_logger().warning(
+                    f'no command for {self.command_timeout_s:g} s: safe command (torques ramp '
+                    f'to zero at {self.safe_ramp:g} N m/s)')
+            self.safe_mode = self.last_good_cmd_wall is not None or self.sim.t_s > 0.5
+            step = self.safe_ramp * self.sim.control_dt / self.k0
+            u = np.sign(self.last_u) * np.maximum(np.abs(self.last_u) - step, 0.0)
+        self.advance(u)
+
+    # ------------------------------------------------------------ services, status
+    def on_inject_fault(self, request: InjectFault.Request,
+                        response: InjectFault.Response) -> InjectFault.Response:
+        try:
+            wheel = WHEELS.index(request.wheel.strip().lower())
+        except ValueError:
+            response.accepted = False
+            response.message = f'unknown wheel {request.wheel!r}; use one of {list(WHEELS)}'
+            return response
+        shape = request.shape.strip().lower() or 'step'
+        try:
+            onset = max(float(request.onset_time), self.sim.t_s)
+            kwargs = {}
+            if shape == 'ramp':
+                kwargs['ramp_s'] = float(request.ramp_duration)
+            elif shape == 'intermittent':
+                kwargs['period_s'] = float(request.period)
+                kwargs['duty'] = float(request.duty) if request.duty > 0 else 0.5
+            if not 0.0 <= request.gain_factor <= 1.5:
+                raise ValueError(f'gain_factor {request.gain_factor} outside [0, 1.5]')
+            fault = Fault(wheel, float(request.gain_factor), onset, shape, **kwargs)
+        except (ValueError, TypeError) as err:
+            response.accepted = False
+            response.message = str(err)
+            return response
+        self.sim.inject_fault(fault)
+        response.accepted = True
+        response.message = f'scheduled {fault.to_string()}'
+        self.get_logger().info(f'fault injected: {fault.to_string()}')
+        return response
+
+    def publish_status(self) -> None:
+        level = DiagnosticStatus.WARN if self.safe_mode or self.input_errors else \
+            DiagnosticStatus.OK
+        message = 'safe command applied' if self.safe_mode else (
+            'refused commands' if self.input_errors else 'ok')
+        status = diagnostic_status(
+            'fourwia/plant', level, message, 'plant_node',
+            {'sim_time_s': self.sim.t_s, 'clock_mode': self.clock_mode,
+             'commands_applied': self.commands_applied, 'commands_refused': self.commands_refused,
+             'late_commands': self.late_commands, 'resends': self.resends,
+             'faults': self.sim.faults.to_string(), **{f'refused_{k}': v for k, v in
+                                                       self.input_errors.items()}})
+        self.publish(self.pub_diag, diagnostic_array(self.get_clock().now().to_msg(), [status]))
 
 
 def main(args=None) -> int:

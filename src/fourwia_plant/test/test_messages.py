@@ -1,0 +1,99 @@
+"""Message mapping and input checks shared by the nodes."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from fourwia_plant import messages as m
+from fourwia_plant.sensors import SensorSample
+from fourwia_plant.sync import StampSync
+
+
+def sample() -> SensorSample:
+    return SensorSample(t_s=1.235, omega_radps=np.array([33.0, 33.1, 33.2, 33.3]), vx_mps=11.0,
+                        vy_mps=-0.1, yaw_rate_radps=0.2, ax_mps2=0.5, ay_mps2=2.0,
+                        delta_rad=0.05, x_m=10.0, y_m=-1.0, psi_rad=0.3)
+
+
+def test_sensor_round_trip_is_exact():
+    s = sample()
+    t_ns = m.s_to_ns(s.t_s)
+    js, odom, imu = m.encode_sensors(s, t_ns, [0.1, 0.2, 0.3, 0.4])
+    back = m.decode_sensors(js, odom, imu)
+    assert back.t_s == pytest.approx(1.235, abs=1e-12)
+    assert list(back.omega_radps) == list(s.omega_radps)
+    for key in ('vx_mps', 'vy_mps', 'yaw_rate_radps', 'ax_mps2', 'ay_mps2', 'delta_rad', 'x_m',
+                'y_m'):
+        assert getattr(back, key) == getattr(s, key), key
+    assert back.psi_rad == pytest.approx(0.3, abs=1e-12)
+
+
+def test_joint_order_is_by_name_not_position():
+    js, _, _ = m.encode_sensors(sample(), 0, [0.0] * 4)
+    js.name = list(reversed(js.name))
+    js.velocity = list(reversed(js.velocity))
+    js.position = list(reversed(js.position))
+    omega, delta = m.decode_wheel_states(js)
+    assert list(omega) == [33.0, 33.1, 33.2, 33.3]
+    assert delta == 0.05
+
+
+@pytest.mark.parametrize('mutate,kind', [
+    (lambda js: setattr(js, 'velocity', list(js.velocity)[:3]), 'bad_length'),
+    (lambda js: setattr(js, 'name', ['wheel_fl', 'wheel_fr', 'wheel_rl', 'wheel_xx',
+                                      'front_steer']), 'bad_names'),
+    (lambda js: setattr(js, 'name', ['wheel_fl'] * 5), 'bad_names'),
+    (lambda js: js.velocity.__setitem__(1, math.nan), 'non_finite'),
+    (lambda js: js.velocity.__setitem__(2, 1e4), 'implausible'),
+    (lambda js: js.position.__setitem__(4, math.inf), 'non_finite'),
+])
+def test_bad_wheel_states_are_refused(mutate, kind):
+    js, _, _ = m.encode_sensors(sample(), 0, [0.0] * 4)
+    js.velocity = list(js.velocity)
+    js.position = list(js.position)
+    mutate(js)
+    with pytest.raises(m.InvalidInputError) as err:
+        m.decode_wheel_states(js)
+    assert err.value.kind == kind
+
+
+def test_bad_odometry_imu_and_stamp_mismatch_are_refused():
+    js, odom, imu = m.encode_sensors(sample(), 5, [0.0] * 4)
+    odom.twist.twist.angular.z = 50.0
+    with pytest.raises(m.InvalidInputError, match='implausible'):
+        m.decode_odometry(odom)
+    imu.linear_acceleration.x = math.nan
+    with pytest.raises(m.InvalidInputError, match='non_finite'):
+        m.decode_imu(imu)
+    js2, odom2, imu2 = m.encode_sensors(sample(), 5, [0.0] * 4)
+    imu2.header.stamp = m.ns_to_stamp(6)
+    with pytest.raises(m.InvalidInputError, match='stamp_mismatch'):
+        m.decode_sensors(js2, odom2, imu2)
+
+
+def test_command_round_trip_and_checks():
+    msg = m.encode_command([90.0, 91.0, 92.0, 93.0], 123_456_789)
+    assert m.stamp_to_ns(msg.header.stamp) == 123_456_789
+    assert list(m.decode_command(msg)) == [90.0, 91.0, 92.0, 93.0]
+    msg.effort = [90.0, math.nan, 0.0, 0.0]
+    with pytest.raises(m.InvalidInputError, match='non_finite'):
+        m.decode_command(msg)
+    msg.effort = [90.0, 0.0, 0.0]
+    with pytest.raises(m.InvalidInputError, match='bad_length'):
+        m.decode_command(msg)
+
+
+def test_stamp_sync_pairs_by_stamp_and_drops_the_stale():
+    sync = StampSync(('a', 'b'))
+    assert sync.add('a', 10, 'a10') is None
+    assert sync.add('a', 20, 'a20') is None
+    assert sync.add('b', 20, 'b20') == {'a': 'a20', 'b': 'b20'}
+    # 10 can no longer complete in order: dropped, and a late part for it is refused.
+    assert sync.dropped == 1
+    assert sync.add('b', 10, 'b10') is None
+    assert sync.dropped == 2
+    with pytest.raises(KeyError):
+        sync.add('c', 30, None)
