@@ -201,7 +201,7 @@ class Monitor:
         col('v_des_mps', [self.ref[s].desired_speed if s in self.ref else math.nan
                           for s in stamps])
         for key, field in (('mu_hat', 'mu_hat'), ('k_hat', 'k_hat'), ('phi_nm', 'phi'),
-                           ('e_k', 'e_k')):
+                           ('e_k', 'e_k'), ('e_k_threshold', 'threshold')):
             log[key] = np.array([list(getattr(self.diag[s], field)) if s in self.diag else nan4
                                  for s in stamps], dtype=float).reshape(n, 4)
         log['faulty'] = np.array([list(self.diag[s].faulty) if s in self.diag else [False] * 4

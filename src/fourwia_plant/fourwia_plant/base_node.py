@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 from typing import Any, Callable, Sequence
 
@@ -35,7 +36,7 @@ from rcl_interfaces.msg import (
 )
 import rclpy
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -66,6 +67,24 @@ class ParameterError(ValueError):
     """A parameter value that the node refuses, with the reason."""
 
 
+EXECUTORS = ('single', 'events')
+
+
+def make_executor(kind: str | None = None) -> Any:
+    """The executor the nodes spin on: `FOURWIA_EXECUTOR` = 'single' (default) or 'events'.
+
+    'single' is rclpy's SingleThreadedExecutor. 'events' is rclpy's EventsExecutor
+    (rclpy.experimental), which dispatches in C++ and costs less per callback.
+    """
+    kind = kind or os.environ.get('FOURWIA_EXECUTOR', 'single')
+    if kind not in EXECUTORS:
+        raise ParameterError(f'FOURWIA_EXECUTOR={kind!r}: use one of {EXECUTORS}')
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    return SingleThreadedExecutor()
+
+
 def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     """Create a node, spin it until SIGINT/SIGTERM, and shut down cleanly.
 
@@ -76,9 +95,14 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -
     rclpy.init(args=args)
     node = None
     code = 0
+    executor = make_executor()
     try:
         node = make_node()
-        rclpy.spin(node)
+        executor.add_node(node)
+        # spin_once in a loop, not spin(): the EventsExecutor's spin() was seen here to never
+        # fire timers; spin_once serves both executors the same way.
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ParameterError as err:
@@ -88,7 +112,9 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -
         if node is not None:
             if isinstance(node, FourwiaNode):
                 node.report_counts()
+            executor.remove_node(node)
             node.destroy_node()
+        executor.shutdown()
         rclpy.try_shutdown()
     return code
 
@@ -139,6 +165,9 @@ class FourwiaNode(Node):
             desc.additional_constraints = 'one of: ' + ', '.join(choices)
 
         def rule(value: Any) -> str | None:
+            if isinstance(default, float) and (isinstance(value, bool)
+                                               or not isinstance(value, (int, float))):
+                return f'{name} must be a number, got {value!r}'
             if isinstance(value, float) and not math.isfinite(value):
                 return f'{name} must be finite, got {value}'
             if lo is not None and value < lo:
@@ -152,10 +181,18 @@ class FourwiaNode(Node):
         self._checks[name] = rule
         if read_only:
             self._read_only.add(name)
+        if isinstance(default, float):
+            # Accept `-p rate_hz:=200` as well as 200.0: integers are taken as floats.
+            desc.dynamic_typing = True
+            desc.floating_point_range = []
         try:
             value = self.declare_parameter(name, default, desc).value
         except (InvalidParameterValueException, InvalidParameterTypeException) as err:
             raise ParameterError(f'{name}: {err}') from None
+        if isinstance(default, float):
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ParameterError(f'{name} must be a number, got {value!r}')
+            value = float(value)
         reason = rule(value)
         if reason:
             raise ParameterError(reason)

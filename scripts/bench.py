@@ -1,0 +1,1073 @@
+#!/usr/bin/env python3
+"""Benchmarks of the fourwia project: speed of the loop and the graph, command latency, allocation.
+
+    source scripts/env.sh
+    scripts/bench.py [--quick] [--json FILE]
+
+Parts (each timing beside its baseline from the same run: this 2-core machine is shared):
+
+1. in-process closed loop (fourwia_ftc.closed_loop.run_scenario, the loop of scripts/simulate.py,
+   j-turn at 200 Hz): simulated s per wall s, and the same loop replicated here with
+   perf_counter around each call: plant (PlantSim.step + driver reference), diagnosis
+   (FaultDiagnoser.update), controller (FaultTolerantController.update without allocation) and
+   allocation (ControlAllocator.allocate, its own solve_time_s);
+2. graph in lockstep at 100/200/500/1000 Hz (fourwia_bringup.bringup.run), beside (1);
+3. graph in realtime at 200/500/1000 Hz (the three node processes started here with
+   fourwia_bringup.graph.ProcessGraph): for every sample, header stamp of the command that
+   answers it (= wall-clock stamp of the sample) to the time this process receives that command;
+   p50/p99/max, and missed deadlines (no command received before the next sample's stamp);
+4. bare rclpy ping-pong between this process and a child process (std_msgs/Float64MultiArray,
+   16 doubles, 2,000 rounds, spin_once loop): the round trip that (3) is divided by;
+5. allocation: us per solve for ControlAllocator.allocate as used, OSQP alone as configured, OSQP
+   tuned, and fourwia_ftc.active_set (warm and cold), on the problems of a closed-loop j-turn and
+   on 10,000 random feasible problems (largest solution differences against the exact solver);
+6. diagnosis update (four wheels) and controller update: us p50 / p99 (from the loop of 1);
+7. resident memory (VmRSS) of each node process during the realtime runs, beside a bare rclpy
+   process (the ping-pong child), and start-up time of the graph to ready.
+
+--quick: shorter runs (about 1.5 minutes); the full run takes about 4 minutes.
+Progress goes to stderr; the table to stdout; --json FILE writes every figure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import math
+import os
+from pathlib import Path
+import platform
+import shutil
+import statistics
+import struct
+import subprocess
+import sys
+import tempfile
+import time
+from typing import Any, Callable
+
+HERE = Path(__file__).resolve().parent
+SCENARIO = 'j-turn'
+PINGPONG_ROUNDS = 2000
+RANDOM_CASES = 10_000
+LOCKSTEP_RATES = (100, 200, 500, 1000)
+REALTIME_RATES = (200, 500, 1000)
+
+
+def _add_source_paths() -> None:
+    for pkg in ('fourwia_plant', 'fourwia_diagnosis', 'fourwia_ftc', 'fourwia_bringup'):
+        path = HERE.parent / 'src' / pkg
+        if path.is_dir() and str(path) not in sys.path:
+            sys.path.insert(0, str(path))
+
+
+def say(text: str) -> None:
+    print(f'[bench] {text}', file=sys.stderr, flush=True)
+
+
+def pct(values, q: float) -> float:
+    """q-th percentile (0..100) by linear interpolation; nan for no values."""
+    vals = sorted(values)
+    if not vals:
+        return math.nan
+    pos = (len(vals) - 1) * q / 100.0
+    lo = int(math.floor(pos))
+    hi = min(lo + 1, len(vals) - 1)
+    return vals[lo] + (vals[hi] - vals[lo]) * (pos - lo)
+
+
+def stats_us(seconds) -> dict[str, float]:
+    us = [s * 1e6 for s in seconds]
+    return {'p50': pct(us, 50), 'p99': pct(us, 99), 'max': max(us) if us else math.nan,
+            'mean': statistics.fmean(us) if us else math.nan, 'n': len(us)}
+
+
+@contextlib.contextmanager
+def quiet_stdout():
+    """Silence file descriptor 1 (OSQP's polish prints from C even with verbose off)."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 1)
+    try:
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
+
+
+# ---------------------------------------------------------------------------------- machine
+def machine() -> dict[str, Any]:
+    import numpy
+    import osqp
+
+    cpu = 'unknown'
+    try:
+        for line in Path('/proc/cpuinfo').read_text().splitlines():
+            if line.startswith('model name'):
+                cpu = line.split(':', 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {'cpu': cpu, 'cores': os.cpu_count(), 'python': platform.python_version(),
+            'numpy': numpy.__version__, 'osqp': osqp.__version__,
+            'rmw': os.environ.get('RMW_IMPLEMENTATION', 'default (rmw_fastrtps_cpp)'),
+            'kernel': platform.release(), 'load_avg_start': list(os.getloadavg())}
+
+
+# ---------------------------------------------------------------------------------- part 1, 6
+def _closed_loop_parts(scn_name: str, duration_s: float, control_dt: float = 0.005):
+    """Objects of fourwia_ftc.closed_loop.run_scenario's loop, set up the same way."""
+    import dataclasses
+
+    from fourwia_diagnosis.estimator import FaultDiagnoser
+    from fourwia_ftc.config import load_controller_config
+    from fourwia_ftc.controller import FaultTolerantController
+    from fourwia_plant.params import load_vehicle_params, with_overrides
+    from fourwia_plant.scenarios import load_scenario
+    from fourwia_plant.sim import PlantSim
+    from fourwia_plant.tire import load_tire_model
+
+    scn = load_scenario(scn_name)
+    scn_run = dataclasses.replace(scn, driver=None)
+    nom = load_vehicle_params()
+    if scn.k0_override is not None:
+        nom = with_overrides(nom, k0=scn.k0_override)
+    tire = load_tire_model()
+    try:
+        from fourwia_diagnosis.config import load_diagnosis_config
+        dcfg = load_diagnosis_config()
+    except OSError:
+        from fourwia_diagnosis.config import DiagnosisConfig
+        dcfg = DiagnosisConfig()
+    sim = PlantSim(scn_run, None, None, None, 0, control_dt)
+    diagnoser = FaultDiagnoser(nom, tire, dcfg, control_dt)
+    ctrl = FaultTolerantController(nom, tire, load_controller_config(), control_dt, mode='ftc')
+    n = int(round(duration_s / control_dt))
+    return sim, diagnoser, ctrl, n
+
+
+def run_loop(duration_s: float, record: list | None = None, parts=None) -> dict[str, Any]:
+    """The in-process loop with perf_counter around each call; optionally records allocations.
+
+    :param parts: (sim, diagnoser, controller, cycles) already set up (default: set up here)
+    """
+    sim, diagnoser, ctrl, n = parts or _closed_loop_parts(SCENARIO, duration_s)
+    if record is not None:
+        orig = ctrl.allocator.allocate
+
+        def recording(v, b_mat, u_lo, u_hi, b_nominal=None, weights=None):
+            record.append((v.copy(), b_mat.copy(), u_lo.copy(), u_hi.copy(),
+                           None if weights is None else weights.copy()))
+            return orig(v, b_mat, u_lo, u_hi, b_nominal=b_nominal, weights=weights)
+        ctrl.allocator.allocate = recording
+    pc = time.perf_counter
+    t_plant, t_diag, t_ctrl, t_alloc = [], [], [], []
+    sample = sim.reset()
+    diag = None
+    t_start = pc()
+    for _ in range(n):
+        t0 = pc()
+        v_des, delta = sim.driver_reference()
+        t1 = pc()
+        out = ctrl.update(sample, v_des, delta, diag)
+        t2 = pc()
+        sample = sim.step(out.u)
+        t3 = pc()
+        diag = diagnoser.update(sample, out.u)
+        t4 = pc()
+        t_plant.append((t1 - t0) + (t3 - t2))
+        t_ctrl.append(t2 - t1)
+        t_alloc.append(out.solve_time_s)
+        t_diag.append(t4 - t3)
+    wall = pc() - t_start
+    return {'wall_s': wall, 'sim_s': n * sim.control_dt, 'plant': t_plant, 'diagnosis': t_diag,
+            'controller': t_ctrl, 'allocation': t_alloc}
+
+
+def part_inprocess(quick: bool) -> dict[str, Any]:
+    from fourwia_ftc.closed_loop import run_scenario
+
+    duration = 5.0 if quick else 10.0
+    say(f'1: in-process closed loop, {SCENARIO} {duration:g} s at 200 Hz')
+    out: dict[str, Any] = {'scenario': SCENARIO, 'duration_s': duration, 'control_dt_s': 0.005}
+    try:
+        t0 = time.perf_counter()
+        _, summary = run_scenario(SCENARIO, 'ftc', None, None, duration, reference_path=None)
+        wall = time.perf_counter() - t0
+        out['run_scenario_realtime_factor'] = summary['performance']['realtime_factor']
+        out['run_scenario_wall_incl_scoring_s'] = wall
+    except Exception as err:  # noqa: BLE001  (report, go on with the replica)
+        out['run_scenario_error'] = repr(err)
+    loop = run_loop(duration)
+    rf = loop['sim_s'] / loop['wall_s']
+    out['loop_realtime_factor'] = rf
+    out['loop_wall_s'] = loop['wall_s']
+    tot = loop['wall_s']
+    ctrl_only = [c - a for c, a in zip(loop['controller'], loop['allocation'])]
+    parts = {'plant': loop['plant'], 'diagnosis': loop['diagnosis'],
+             'controller_excl_allocation': ctrl_only, 'allocation': loop['allocation']}
+    out['breakdown'] = {k: {'share': sum(v) / tot, 'us_per_cycle': stats_us(v)}
+                        for k, v in parts.items()}
+    accounted = sum(sum(v) for v in parts.values())
+    out['breakdown']['loop_overhead'] = {'share': (tot - accounted) / tot}
+    out['diagnosis_update_us'] = stats_us(loop['diagnosis'])
+    out['controller_update_us'] = stats_us(loop['controller'])
+    out['plant_step_us'] = stats_us(loop['plant'])
+    out['inprocess_realtime_factor'] = out.get('run_scenario_realtime_factor', rf)
+    return out
+
+
+# ---------------------------------------------------------------------------------- ROS helpers
+_domain_counter = [0]
+
+
+def bench_domain_id() -> int:
+    """A ROS_DOMAIN_ID in 201..232: outside the 1..200 that fourwia_bringup.graph.pick_domain_id
+    hands to other runs and tests on this machine, so their graphs never mix with ours."""
+    _domain_counter[0] += 1
+    return 201 + (os.getpid() + 7 * _domain_counter[0]) % 32
+
+
+def _stamp_ns_from_cdr(data: bytes) -> int:
+    # CDR: 4-byte encapsulation header, then std_msgs/Header.stamp (int32 sec, uint32 nanosec)
+    little = data[1] == 1
+    sec, nsec = struct.unpack('<iI' if little else '>iI', data[4:12])
+    return sec * 1_000_000_000 + nsec
+
+
+def _vmrss_kb(pid: int) -> int:
+    """VmRSS of pid plus its child processes (kB); 0 if gone."""
+    total = 0
+    try:
+        for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+            if line.startswith('VmRSS:'):
+                total += int(line.split()[1])
+                break
+    except OSError:
+        return 0
+    try:
+        for task in Path(f'/proc/{pid}/task').iterdir():
+            kids = (task / 'children').read_text().split()
+            total += sum(_vmrss_kb(int(k)) for k in kids)
+    except OSError:
+        pass
+    return total
+
+
+class Probe:
+    """This process's ROS node: sample and command stamps with receive times, raw (no decode)."""
+
+    def __init__(self, domain_id: int, listen: bool) -> None:
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Bool
+
+        self.ctx = Context()
+        rclpy.init(context=self.ctx, domain_id=domain_id)
+        self.node = Node('bench_probe', context=self.ctx)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self.samples: list[tuple[int, int]] = []
+        self.commands: list[tuple[int, int]] = []
+        self.done = False
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+        latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        if listen:
+            now = time.time_ns
+            stamp = _stamp_ns_from_cdr
+            samples, commands = self.samples, self.commands
+            self.node.create_subscription(
+                JointState, '/wheel_states', lambda d: samples.append((stamp(d), now())), qos,
+                raw=True)
+            self.node.create_subscription(
+                JointState, '/wheel_torque_cmd', lambda d: commands.append((stamp(d), now())),
+                qos, raw=True)
+
+        def on_done(msg):
+            self.done = self.done or bool(msg.data)
+        self.node.create_subscription(Bool, '/plant/done', on_done, latched)
+
+    def spin_once(self, timeout_s: float) -> None:
+        self.executor.spin_once(timeout_sec=timeout_s)
+
+    def close(self) -> None:
+        import rclpy
+
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.ctx)
+
+
+def run_graph(rate_hz: int, clock: str, duration_s: float, listen: bool) -> dict[str, Any]:
+    """Start the three nodes (bringup's command lines), run to plant/done, stop; measure."""
+    from std_srvs.srv import Trigger
+
+    from fourwia_bringup.bringup import GRAPH_ENDPOINTS, build_parser, node_commands
+    from fourwia_bringup.graph import ProcessGraph
+    from fourwia_bringup.ready import wait_for_endpoints
+    from fourwia_plant.scenarios import load_scenario
+
+    opts = build_parser().parse_args(['--scenario', SCENARIO, '--duration', f'{duration_s:g}',
+                                      '--rate', str(rate_hz), '--clock', clock, '--quiet'])
+    scenario = load_scenario(opts.scenario)
+    domain = bench_domain_id()
+    log_dir = Path(tempfile.mkdtemp(prefix='fourwia-bench-'))
+    graph = ProcessGraph(log_dir, domain_id=domain)
+    probe = Probe(domain, listen)
+    res: dict[str, Any] = {'rate_hz': rate_hz, 'clock': clock, 'duration_s': duration_s}
+    rss: dict[str, int] = {}
+    ok = False
+    try:
+        t0 = time.monotonic()
+        for name, pkg, exe, args in node_commands(opts, scenario):
+            graph.start_node(name, pkg, exe, args)
+        expected = dict(GRAPH_ENDPOINTS)
+        if listen:
+            for topic in ('/wheel_states', '/wheel_torque_cmd'):
+                pubs, subs = expected[topic]
+                expected[topic] = (pubs, subs + 1)
+        wait_for_endpoints(probe.node, expected, timeout_s=60.0, check=graph.check_alive)
+        res['ready_s'] = time.monotonic() - t0
+        client = probe.node.create_client(Trigger, '/plant_node/start')
+        if not client.wait_for_service(timeout_sec=30.0):
+            raise RuntimeError('plant_node/start service not available')
+        future = client.call_async(Trigger.Request())
+        while not future.done():
+            probe.spin_once(0.01)
+            graph.check_alive()
+        if not future.result().success:
+            raise RuntimeError(f'plant refused to start: {future.result().message}')
+        t_run = time.monotonic()
+        next_rss = t_run + 0.5
+        limit = t_run + 30.0 + 20.0 * duration_s
+        # realtime: a plant that cannot keep its rate would stretch the run; stop it here
+        wall_cap = t_run + duration_s + 6.0 if clock == 'realtime' else math.inf
+        res['stopped_at_wall_cap'] = False
+        while not probe.done:
+            probe.spin_once(0.05)
+            now = time.monotonic()
+            if now > wall_cap:
+                res['stopped_at_wall_cap'] = True
+                break
+            if now >= next_rss:
+                next_rss = now + 1.0
+                graph.check_alive()
+                for name, proc in graph.processes.items():
+                    rss[name] = max(rss.get(name, 0), _vmrss_kb(proc.popen.pid))
+            if now > limit:
+                raise RuntimeError(f'{clock} {rate_hz} Hz run did not finish in time')
+        res['wall_s'] = time.monotonic() - t_run
+        settle = time.monotonic() + 0.3
+        while time.monotonic() < settle:
+            probe.spin_once(0.02)
+        res['vmrss_max_kb'] = rss
+        codes = graph.stop()
+        res['exit_codes'] = codes
+        ok = True
+    finally:
+        graph.stop()
+        probe.close()
+        if ok and not os.environ.get('FOURWIA_BENCH_KEEP_LOGS'):
+            shutil.rmtree(log_dir, ignore_errors=True)
+        else:
+            say(f'node logs kept in {log_dir}')
+    res['log_dir'] = str(log_dir)
+    res['realtime_factor'] = duration_s / res['wall_s']
+    if listen:
+        # simulated time reached = samples stepped (one per tick) x period
+        res['sim_s_reached'] = len({st for st, _ in probe.samples}) / rate_hz
+        res['realtime_factor'] = res['sim_s_reached'] / res['wall_s']
+        res.update(latency_figures(probe.samples, probe.commands, 1.0 / rate_hz))
+    return res
+
+
+def latency_figures(samples: list, commands: list, period_s: float) -> dict[str, Any]:
+    """Latency stamp -> command received, and missed deadlines, from (stamp, receive) pairs."""
+    stamps = sorted({s for s, _ in samples})
+    cmd: dict[int, int] = {}
+    for s, r in commands:
+        if s not in cmd or r < cmd[s]:
+            cmd[s] = r
+    lat = [(r - s) * 1e-9 for s, r in cmd.items()]
+    first_sample: dict[int, int] = {}
+    for s, r in samples:
+        if s not in first_sample or r < first_sample[s]:
+            first_sample[s] = r
+    # stamp -> this process receiving the sample itself: one hop, plus this process's own lag
+    hop = sorted((r - s) * 1e-6 for s, r in first_sample.items())
+    missed = no_cmd = 0
+    for k in range(len(stamps) - 1):
+        r = cmd.get(stamps[k])
+        if r is None:
+            no_cmd += 1
+            missed += 1
+        elif r > stamps[k + 1]:
+            missed += 1
+    periods = max(len(stamps) - 1, 1)
+    gaps = [(b - a) * 1e-9 for a, b in zip(stamps, stamps[1:])]
+    ms = [x * 1e3 for x in lat]
+    return {
+        'samples': len(stamps), 'commands': len(cmd),
+        'latency_ms': {'p50': pct(ms, 50), 'p99': pct(ms, 99), 'max': max(ms) if ms else math.nan,
+                       'mean': statistics.fmean(ms) if ms else math.nan},
+        'sample_to_probe_ms': {'p50': pct(hop, 50), 'p99': pct(hop, 99),
+                               'max': hop[-1] if hop else math.nan},
+        'missed': missed, 'missed_no_command': no_cmd, 'missed_fraction': missed / periods,
+        'sample_period_ms': {'p50': pct(gaps, 50) * 1e3, 'p99': pct(gaps, 99) * 1e3,
+                             'max': max(gaps) * 1e3 if gaps else math.nan,
+                             'nominal': period_s * 1e3},
+    }
+
+
+# ---------------------------------------------------------------------------------- part 4
+def pong_server(domain_id: int) -> int:
+    """Child process of the ping-pong: echo /bench/ping to /bench/pong."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.node import Node
+    from std_msgs.msg import Float64MultiArray
+
+    rclpy.init(domain_id=domain_id)
+    node = Node('bench_pong')
+    pub = node.create_publisher(Float64MultiArray, '/bench/pong', 10)
+    node.create_subscription(Float64MultiArray, '/bench/ping', pub.publish, 10)
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def part_pingpong(rounds: int) -> dict[str, Any]:
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from std_msgs.msg import Float64MultiArray
+
+    from fourwia_bringup.graph import ros_environment
+
+    say(f'4: bare rclpy ping-pong, {rounds} rounds of Float64MultiArray (16 doubles)')
+    domain = bench_domain_id()
+    child = subprocess.Popen([sys.executable, str(Path(__file__).resolve()), '--pong-server',
+                              str(domain)], env=ros_environment(domain),
+                             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                             start_new_session=True)
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    node = Node('bench_ping', context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    got: list[int] = []
+    pub = node.create_publisher(Float64MultiArray, '/bench/ping', 10)
+    node.create_subscription(Float64MultiArray, '/bench/pong', lambda m: got.append(1), 10)
+    rtt: list[float] = []
+    out: dict[str, Any] = {'rounds': rounds}
+    try:
+        deadline = time.monotonic() + 30.0
+        while (node.count_subscribers('/bench/ping') < 1
+               or node.count_publishers('/bench/pong') < 1):
+            ex.spin_once(timeout_sec=0.05)
+            if time.monotonic() > deadline or child.poll() is not None:
+                raise RuntimeError('ping-pong child did not match')
+        msg = Float64MultiArray(data=[float(i) for i in range(16)])
+        for k in range(rounds + 50):               # 50 warm-up rounds not counted
+            got.clear()
+            t0 = time.perf_counter()
+            pub.publish(msg)
+            lim = t0 + 1.0
+            while not got:
+                ex.spin_once(timeout_sec=0.1)
+                if time.perf_counter() > lim:
+                    pub.publish(msg)              # lost (should not happen, RELIABLE): resend
+                    lim = time.perf_counter() + 1.0
+            if k >= 50:
+                rtt.append(time.perf_counter() - t0)
+        out['rss_bare_rclpy_kb'] = _vmrss_kb(child.pid)
+    finally:
+        child.send_signal(2)
+        try:
+            child.wait(5)
+        except subprocess.TimeoutExpired:
+            child.kill()
+        ex.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    ms = [x * 1e3 for x in rtt]
+    out.update({'rtt_ms': {'p50': pct(ms, 50), 'p99': pct(ms, 99), 'max': max(ms),
+                           'mean': statistics.fmean(ms)}})
+    return out
+
+
+# ---------------------------------------------------------------------------------- part 2, 3, 7
+def part_lockstep(quick: bool) -> dict[str, Any]:
+    duration = 1.0 if quick else 3.0
+    out: dict[str, Any] = {'duration_s': duration, 'rates': {}}
+    try:
+        from fourwia_bringup.bringup import build_parser, run
+    except ImportError as err:
+        out['bringup_error'] = repr(err)
+        run = None
+    for rate in LOCKSTEP_RATES:
+        say(f'2: graph in lockstep at {rate} Hz, {duration:g} s simulated')
+        entry: dict[str, Any] = {}
+        if run is not None and 'bringup_error' not in out:
+            try:
+                opts = build_parser().parse_args(['--scenario', SCENARIO, '--duration',
+                                                  f'{duration:g}', '--rate', str(rate),
+                                                  '--domain-id', str(bench_domain_id()),
+                                                  '--quiet'])
+                summary = run(opts)
+                wall = summary['graph']['wall_time_s']
+                entry = {'source': 'fourwia_bringup.bringup.run', 'wall_s': wall,
+                         'ready_s': summary['graph']['ready_s'],
+                         'realtime_factor': summary['duration_s'] / wall}
+            except Exception as err:  # noqa: BLE001  (bringup in progress: use our own harness)
+                out['bringup_error'] = repr(err)
+                say(f'   bringup.run failed ({err!r}); timing with the bench harness instead')
+        if not entry:
+            g = run_graph(rate, 'lockstep', duration, listen=False)
+            entry = {'source': 'bench harness (ProcessGraph, no monitor node)',
+                     'wall_s': g['wall_s'], 'ready_s': g['ready_s'],
+                     'realtime_factor': g['realtime_factor']}
+        out['rates'][str(rate)] = entry
+        say(f'   {entry["realtime_factor"]:.2f}x real time, ready in {entry["ready_s"]:.1f} s')
+    return out
+
+
+def part_realtime(quick: bool) -> dict[str, Any]:
+    duration = 5.0 if quick else 30.0
+    out: dict[str, Any] = {'duration_s': duration, 'rates': {}}
+    for rate in REALTIME_RATES:
+        say(f'3: graph in realtime at {rate} Hz for {duration:g} s')
+        g = run_graph(rate, 'realtime', duration, listen=True)
+        out['rates'][str(rate)] = g
+        lat = g['latency_ms']
+        say(f'   latency p50 {lat["p50"]:.3f} ms, p99 {lat["p99"]:.3f} ms, max '
+            f'{lat["max"]:.2f} ms; missed {g["missed"]} of {g["samples"]}')
+    return out
+
+
+# ---------------------------------------------------------------------------------- part 5
+def _random_case(rng):
+    """Random feasible allocation QP (see src/fourwia_ftc/test/test_active_set.py)."""
+    import numpy as np
+
+    from fourwia_ftc.active_set import wls_problem
+
+    if rng.random() < 0.5:
+        d = rng.uniform(-0.5, 0.5)
+        c, s = math.cos(d), math.sin(d)
+        geom = np.array([[c, c, 1.0, 1.0], [s, s, 0.0, 0.0],
+                         [0.8 * s - 0.7 * c, 0.8 * s + 0.7 * c, -0.7, 0.7]])
+        b_mat = geom * rng.uniform(0.0, 1.5, 4)
+    else:
+        b_mat = rng.normal(size=(3, 4))
+    if rng.random() < 0.2:
+        b_mat[:, rng.integers(4)] = 0.0
+    q = rng.uniform(0.0, 5.0, 3) * (rng.random(3) > 0.15)
+    if not q.any():
+        q[0] = 1.0
+    v = rng.normal(size=3) * rng.choice([0.3, 1.0, 5.0])
+    lo = rng.choice([0.0, -1.0, 0.3]) + rng.uniform(-0.5, 0.5, 4) * (rng.random(4) < 0.6)
+    hi = lo + rng.uniform(0.0, 2.0, 4) * (rng.random(4) > 0.125)
+    h, f = wls_problem(b_mat, q, 10.0 ** rng.uniform(-4.0, 0.0), v)
+    # the halves, as fourwia_ftc.allocation hands them to OSQP (same minimiser)
+    return 0.5 * h, 0.5 * f, lo, hi
+
+
+def _allocator_qp(alloc, v, b_mat, u_lo, u_hi, weights):
+    """The QP ControlAllocator.allocate builds (normalised units, attainable clip, weights)."""
+    import numpy as np
+
+    u_lo = np.asarray(u_lo, dtype=float)
+    u_hi = np.maximum(np.asarray(u_hi, dtype=float), u_lo)
+    tn = alloc._to_norm
+    bn = tn[:, None] * b_mat
+    vn = tn * v
+    w = alloc.q if weights is None else weights
+    if alloc.cfg.alloc_clip_to_attainable:
+        pos = np.maximum(bn, 0.0)
+        neg = bn - pos
+        vn = np.minimum(np.maximum(vn, pos @ u_lo + neg @ u_hi), pos @ u_hi + neg @ u_lo)
+    bw = bn * w[:, None]
+    hess = bn.T @ bw
+    hess.flat[::5] += alloc.b
+    return hess, -(vn @ bw), u_lo, u_hi, (bn, w, alloc.b, vn, u_lo, u_hi)
+
+
+class _Osqp:
+    """One OSQP problem (dense upper-triangular P pattern) updated and solved per call."""
+
+    def __init__(self, settings: dict[str, Any]) -> None:
+        import numpy as np
+        import osqp
+        from scipy import sparse
+
+        self.rows = np.array([0, 0, 1, 0, 1, 2, 0, 1, 2, 3])
+        self.cols = np.array([0, 1, 1, 2, 2, 2, 3, 3, 3, 3])
+        indptr = np.array([0, 1, 3, 6, 10])
+        p0 = np.eye(4) + 0.1
+        self.solver = osqp.OSQP()
+        with quiet_stdout():
+            self.solver.setup(sparse.csc_matrix((p0[self.rows, self.cols], self.rows, indptr),
+                                                shape=(4, 4)), np.zeros(4),
+                              sparse.identity(4, format='csc'), np.zeros(4), np.ones(4),
+                              **settings)
+        self.core = self.solver._solver
+
+    def solve(self, h, f, lo, hi):
+        import numpy as np
+
+        core = self.core
+        core.update_data_mat(P_x=h[self.rows, self.cols], P_i=None, A_x=None, A_i=None)
+        core.update_data_vec(q=f, l=lo, u=hi)
+        core.solve()
+        return (np.minimum(np.maximum(np.array(core.solution.x), lo), hi), int(core.info.iter),
+                str(core.info.status))
+
+
+def _osqp_fresh(h, f, lo, hi, settings: dict[str, Any]):
+    """OSQP set up for this one problem (its own scaling): the reference answer."""
+    import numpy as np
+    import osqp
+    from scipy import sparse
+
+    solver = osqp.OSQP()
+    solver.setup(sparse.csc_matrix(np.triu(h)), f, sparse.identity(4, format='csc'), lo, hi,
+                 **settings)
+    res = solver.solve(raise_error=False)
+    x = res.x if res.x is not None else np.full(4, np.nan)
+    return np.minimum(np.maximum(x, lo), hi), int(res.info.iter), str(res.info.status)
+
+
+def _numpy_active_set(h, f, lo, hi, active):
+    """The same primal active-set with numpy linear algebra (to compare with plain floats)."""
+    import numpy as np
+
+    state = np.array(active)
+    pinned = lo == hi
+    state[pinned] = -1
+    u = np.where(state < 0, lo, np.where(state > 0, hi, np.clip(0.5 * (lo + hi), lo, hi)))
+    for _ in range(50):
+        free = state == 0
+        if free.any():
+            fx = ~free
+            x = np.linalg.solve(h[np.ix_(free, free)], -(f[free] + h[np.ix_(free, fx)] @ u[fx]))
+            uf = u[free]
+            lof, hif = lo[free], hi[free]
+            with np.errstate(divide='ignore', invalid='ignore'):
+                a = np.where(x < lof - 1e-12, (lof - uf) / (x - uf),
+                             np.where(x > hif + 1e-12, (hif - uf) / (x - uf), np.inf))
+            k = int(np.argmin(a))
+            if a[k] < 1.0:
+                u[free] = np.clip(uf + max(a[k], 0.0) * (x - uf), lof, hif)
+                idx = np.flatnonzero(free)[k]
+                state[idx] = -1 if x[k] < lof[k] else 1
+                u[idx] = lo[idx] if state[idx] < 0 else hi[idx]
+                continue
+            u[free] = np.clip(x, lof, hif)
+        g = h @ u + f
+        lam = np.where(state < 0, g, -g)
+        lam[(state == 0) | pinned] = np.inf
+        k = int(np.argmin(lam))
+        if lam[k] >= -1e-12 * (1.0 + np.abs(f).max() + np.abs(h).max() * np.abs(u).max()):
+            return u, tuple(int(s) for s in state)
+        state[k] = 0
+    raise RuntimeError('numpy active-set did not converge')
+
+
+def part_allocation(quick: bool) -> dict[str, Any]:
+    import numpy as np
+
+    from fourwia_ftc.active_set import (
+        ActiveSetSolver,
+        kkt_violation,
+        solve_box_qp,
+        solve_box_qp_enumerate,
+    )
+    from fourwia_ftc.allocation import ControlAllocator
+    from fourwia_ftc.config import load_controller_config
+    from fourwia_plant.params import load_vehicle_params
+
+    duration = 5.0 if quick else 10.0
+    say(f'5: allocation: recording the problems of a closed-loop {SCENARIO} ({duration:g} s)')
+    problems: list = []
+    run_loop(duration, record=problems)
+    cfg = load_controller_config()
+    params = load_vehicle_params()
+    used = ControlAllocator(params, cfg)
+    as_used_settings = dict(used._settings)
+    # tuned on these closed-loop problems (grid over eps 1e-6..1e-4, rho 0.1..10, adaptive rho,
+    # check_termination 1..25): the time is ~10 us of fixed cost whatever the iterations, so
+    # tuning buys accuracy, not speed; this one is the most accurate of the fastest
+    tuned_settings = dict(verbose=False, polishing=False, warm_starting=True, eps_abs=1e-5,
+                          eps_rel=1e-5, max_iter=1000, rho=10.0, adaptive_rho=True,
+                          adaptive_rho_interval=25, check_termination=25)
+    polished_settings = dict(tuned_settings, polishing=True)
+    tight_settings = dict(verbose=False, polishing=True, warm_starting=False, eps_abs=1e-9,
+                          eps_rel=1e-9, max_iter=200_000)
+    built = [_allocator_qp(used, *p) for p in problems]
+    qps = [b[:4] for b in built]
+    wls_inputs = [b[4] for b in built]
+    pc = time.perf_counter
+    out: dict[str, Any] = {'closed_loop_problems': len(qps),
+                           'osqp_as_used_settings': as_used_settings,
+                           'osqp_tuned_settings': tuned_settings,
+                           'osqp_polished_settings': polished_settings,
+                           'osqp_reference_settings': tight_settings}
+
+    def timed(fn: Callable, items, reps: int = 3):
+        """Best of reps passes (per item minimum over passes), answers of the last pass."""
+        best = [math.inf] * len(items)
+        answers = []
+        for _ in range(reps):
+            answers = []
+            for i, it in enumerate(items):
+                t0 = pc()
+                a = fn(*it)
+                dt = pc() - t0
+                if dt < best[i]:
+                    best[i] = dt
+                answers.append(a)
+        return best, answers
+
+    # -- closed-loop sequence (warm starts meaningful), all variants interleaved per pass
+    say(f'   timing {len(qps)} closed-loop problems x 3 passes per solver')
+    alloc_fresh = ControlAllocator(params, cfg)
+    t_used, r_used = timed(lambda v, b, lo, hi, w: alloc_fresh.allocate(v, b, lo, hi, weights=w),
+                           problems)
+    osq_used = _Osqp(as_used_settings)
+    t_osqp, r_osqp = timed(osq_used.solve, qps)
+    osq_tuned = _Osqp(tuned_settings)
+    t_tuned, r_tuned = timed(osq_tuned.solve, qps)
+    osq_pol = _Osqp(polished_settings)
+    with quiet_stdout():
+        t_pol, r_pol = timed(osq_pol.solve, qps)
+    warm = ActiveSetSolver()
+    t_as, r_as = timed(warm.solve, qps)
+    t_cold, r_cold = timed(lambda h, f, lo, hi: solve_box_qp(h, f, lo, hi), qps)
+    warm_wls = ActiveSetSolver()
+    t_wls, r_wls = timed(warm_wls.solve_wls, wls_inputs)
+    act = [r.active for r in r_as]
+    t_np, r_np = timed(lambda h, f, lo, hi, a: _numpy_active_set(h, f, lo, hi, a),
+                       [(*q, a) for q, a in zip(qps, [act[0]] + act[:-1])])
+    exact = [r.u for r in r_cold]
+    with quiet_stdout():
+        ref_full = [_osqp_fresh(*q, tight_settings) for q in qps]
+    ref = [r[0] for r in ref_full]
+
+    def maxdiff(a, b):
+        return float(max(np.max(np.abs(x - y)) for x, y in zip(a, b)))
+
+    iters_as = [r.iterations for r in r_as]
+    out['closed_loop'] = {
+        'allocate_as_used_us': stats_us(t_used),
+        'osqp_as_configured_us': stats_us(t_osqp),
+        'osqp_tuned_us': stats_us(t_tuned),
+        'osqp_tuned_polished_us': stats_us(t_pol),
+        'active_set_warm_us': stats_us(t_as),
+        'active_set_cold_us': stats_us(t_cold),
+        'active_set_wls_from_b_warm_us': stats_us(t_wls),
+        'active_set_numpy_warm_us': stats_us(t_np),
+        'osqp_as_configured_iterations_mean': statistics.fmean(r[1] for r in r_osqp),
+        'osqp_tuned_iterations_mean': statistics.fmean(r[1] for r in r_tuned),
+        'osqp_as_configured_not_solved': sum(r[2] != 'solved' for r in r_osqp),
+        'osqp_tuned_not_solved': sum(r[2] != 'solved' for r in r_tuned),
+        'osqp_reference_not_solved': sum(r[2] != 'solved' for r in ref_full),
+        'active_set_warm_solves_mean': statistics.fmean(iters_as),
+        'active_set_warm_solves_max': max(iters_as),
+        'max_diff_active_set_vs_osqp_reference': maxdiff(exact, ref),
+        'max_diff_allocate_vs_active_set': maxdiff([r.u for r in r_used], exact),
+        'max_diff_osqp_as_configured_vs_active_set': maxdiff([r[0] for r in r_osqp], exact),
+        'max_diff_osqp_tuned_vs_active_set': maxdiff([r[0] for r in r_tuned], exact),
+        'max_diff_osqp_polished_vs_active_set': maxdiff([r[0] for r in r_pol], exact),
+        'active_set_max_kkt_residual': max(kkt_violation(*q, u) for q, u in zip(qps, exact)),
+        'max_diff_numpy_vs_plain_active_set': maxdiff([u for u, _ in r_np], exact),
+        'max_diff_warm_vs_cold_active_set': maxdiff([r.u for r in r_as], exact),
+        'max_diff_wls_from_b_vs_active_set': maxdiff([r.u for r in r_wls], exact),
+    }
+    # -- random feasible problems
+    n_rand = RANDOM_CASES
+    say(f'   {n_rand} random feasible problems: active-set vs OSQP (reference, as configured, '
+        'tuned)')
+    rng = np.random.default_rng(8)
+    cases = [_random_case(rng) for _ in range(n_rand)]
+    t_r_as, r_r_as = timed(lambda h, f, lo, hi: solve_box_qp(h, f, lo, hi), cases, reps=1)
+    o1, o2 = _Osqp(as_used_settings), _Osqp(tuned_settings)
+    t_r_used, r_r_used = timed(o1.solve, cases, reps=1)
+    t_r_tuned, r_r_tuned = timed(o2.solve, cases, reps=1)
+    with quiet_stdout():
+        r_r_ref = [_osqp_fresh(*c, tight_settings) for c in cases]
+    ex = [r.u for r in r_r_as]
+    ok = [k for k, r in enumerate(r_r_ref) if r[2] == 'solved']
+    n_enum = 300 if quick else 1000
+    t_r_enum, r_r_enum = timed(lambda h, f, lo, hi: solve_box_qp_enumerate(h, f, lo, hi),
+                               cases[:n_enum], reps=1)
+    out['random'] = {
+        'cases': n_rand,
+        'active_set_cold_us': stats_us(t_r_as),
+        'osqp_as_configured_us': stats_us(t_r_used),
+        'osqp_tuned_us': stats_us(t_r_tuned),
+        'enumeration_us': stats_us(t_r_enum),
+        'enumeration_cases': n_enum,
+        'max_diff_active_set_vs_osqp_reference': maxdiff([ex[k] for k in ok],
+                                                         [r_r_ref[k][0] for k in ok]),
+        'max_diff_active_set_vs_osqp_reference_all': maxdiff(ex, [r[0] for r in r_r_ref]),
+        'osqp_reference_not_solved': len(cases) - len(ok),
+        'osqp_as_configured_not_solved': sum(r[2] != 'solved' for r in r_r_used),
+        'osqp_tuned_not_solved': sum(r[2] != 'solved' for r in r_r_tuned),
+        'max_diff_osqp_as_configured_vs_active_set': maxdiff([r[0] for r in r_r_used], ex),
+        'max_diff_osqp_tuned_vs_active_set': maxdiff([r[0] for r in r_r_tuned], ex),
+        'max_diff_enumeration_vs_active_set': maxdiff([r.u for r in r_r_enum], ex[:n_enum]),
+        'active_set_max_kkt_residual': max(kkt_violation(*c, u) for c, u in zip(cases, ex)),
+    }
+    return out
+
+
+# ---------------------------------------------------------------------------------- table
+def table(res: dict[str, Any]) -> str:
+    lines: list[str] = []
+    m = res['machine']
+
+    def row(name: str, value: str, base: str = '', ratio: str = '') -> None:
+        lines.append(f'| {name} | {value} | {base} | {ratio} |')
+
+    lines.append(f'Machine: {m["cpu"]}, {m["cores"]} cores, Python {m["python"]}, numpy '
+                 f'{m["numpy"]}, osqp {m["osqp"]}, {m["rmw"]}; load average at start '
+                 f'{m["load_avg_start"][0]:.1f}, at end {m.get("load_avg_end", [math.nan])[0]:.1f}'
+                 f'{"; --quick" if res["quick"] else ""}')
+    lines.append('')
+    lines.append('| figure | value | baseline (same run) | ratio |')
+    lines.append('|---|---|---|---|')
+    ip = res.get('inprocess', {})
+    rf_in = ip.get('inprocess_realtime_factor', math.nan)
+    if ip:
+        row('in-process closed loop (run_scenario), x real time', f'{rf_in:.1f}x', '', '')
+        row('in-process loop, bare (replica, no logging), x real time',
+            f'{ip["loop_realtime_factor"]:.1f}x', '', '')
+        for k, v in ip['breakdown'].items():
+            us = v.get('us_per_cycle', {}).get('mean', math.nan)
+            row(f'  share of loop: {k}', f'{100 * v["share"]:.0f} %',
+                f'{us:.0f} us/cycle' if math.isfinite(us) else '', '')
+        d, c = ip['diagnosis_update_us'], ip['controller_update_us']
+        row('diagnosis update (4 wheels), us p50 / p99', f'{d["p50"]:.0f} / {d["p99"]:.0f}',
+            '5000 us period', f'{d["p50"] / 5000:.3f}')
+        row('controller update (SMC + allocation), us p50 / p99',
+            f'{c["p50"]:.0f} / {c["p99"]:.0f}', '5000 us period', f'{c["p50"] / 5000:.3f}')
+    ls = res.get('lockstep', {})
+    for rate, e in ls.get('rates', {}).items():
+        row(f'graph lockstep {rate} Hz, x real time', f'{e["realtime_factor"]:.2f}x',
+            f'in-process {rf_in:.1f}x', f'{e["realtime_factor"] / rf_in:.3f}')
+    pp = res.get('pingpong', {})
+    rtt = pp.get('rtt_ms', {})
+    rt = res.get('realtime', {})
+    for rate, g in rt.get('rates', {}).items():
+        lat = g['latency_ms']
+        row(f'realtime {rate} Hz latency p50 / p99 / max, ms',
+            f'{lat["p50"]:.3f} / {lat["p99"]:.3f} / {lat["max"]:.2f}',
+            f'ping-pong RTT {rtt.get("p50", math.nan):.3f} / {rtt.get("p99", math.nan):.3f} / '
+            f'{rtt.get("max", math.nan):.2f}',
+            f'{lat["p50"] / rtt.get("p50", math.nan):.2f} / '
+            f'{lat["p99"] / rtt.get("p99", math.nan):.2f} / '
+            f'{lat["max"] / rtt.get("max", math.nan):.2f}')
+        row(f'realtime {rate} Hz: plant rate kept (sim s per wall s)',
+            f'{g["realtime_factor"]:.2f}', f'sample to this process p50 / p99 '
+            f'{g["sample_to_probe_ms"]["p50"]:.2f} / {g["sample_to_probe_ms"]["p99"]:.2f} ms', '')
+        row(f'realtime {rate} Hz missed deadlines', f'{g["missed"]} of {g["samples"]} '
+            f'({100 * g["missed_fraction"]:.2f} %)', '0.1 % target', '')
+    if rtt:
+        row('bare rclpy ping-pong RTT p50 / p99 / max, ms',
+            f'{rtt["p50"]:.3f} / {rtt["p99"]:.3f} / {rtt["max"]:.2f}', f'{pp["rounds"]} rounds',
+            '')
+    al = res.get('allocation', {})
+    if al:
+        cl = al['closed_loop']
+        base = cl['allocate_as_used_us']['p50']
+        for key, name in (('allocate_as_used_us', 'ControlAllocator.allocate (as used)'),
+                          ('osqp_as_configured_us', 'OSQP alone, as configured'),
+                          ('osqp_tuned_us', 'OSQP tuned'),
+                          ('osqp_tuned_polished_us', 'OSQP tuned + polish'),
+                          ('active_set_warm_us', 'active-set, warm start'),
+                          ('active_set_cold_us', 'active-set, cold start'),
+                          ('active_set_wls_from_b_warm_us',
+                           'active-set solve_wls (H, f built from B in floats), warm'),
+                          ('active_set_numpy_warm_us', 'active-set with numpy, warm')):
+            s = cl[key]
+            row(f'allocation {name}, us p50 / p99', f'{s["p50"]:.1f} / {s["p99"]:.1f}',
+                f'allocate {base:.1f}', f'{s["p50"] / base:.2f}')
+        rd = al['random']
+        row(f'allocation, {rd["cases"]} random cases, us p50: active-set cold / OSQP as '
+            'configured / OSQP tuned', f'{rd["active_set_cold_us"]["p50"]:.1f} / '
+            f'{rd["osqp_as_configured_us"]["p50"]:.1f} / {rd["osqp_tuned_us"]["p50"]:.1f}',
+            f'enumeration {rd["enumeration_us"]["p50"]:.0f}', '')
+        row(f'max |u| difference, random: active-set vs OSQP eps 1e-9 + polish (cases OSQP '
+            f'solved; {rd["osqp_reference_not_solved"]} hit its iteration limit)',
+            f'{rd["max_diff_active_set_vs_osqp_reference"]:.2e}', '', '')
+        row('max |u| difference, random: OSQP as configured / tuned vs active-set',
+            f'{rd["max_diff_osqp_as_configured_vs_active_set"]:.2e} / '
+            f'{rd["max_diff_osqp_tuned_vs_active_set"]:.2e}', '', '')
+        row('max |u| difference, closed loop: allocate / OSQP tuned / tuned + polish / OSQP '
+            'eps 1e-9 vs active-set', f'{cl["max_diff_allocate_vs_active_set"]:.2e} / '
+            f'{cl["max_diff_osqp_tuned_vs_active_set"]:.2e} / '
+            f'{cl["max_diff_osqp_polished_vs_active_set"]:.2e} / '
+            f'{cl["max_diff_active_set_vs_osqp_reference"]:.2e}', '', '')
+        row('active-set KKT residual, max (closed loop / random)',
+            f'{cl["active_set_max_kkt_residual"]:.1e} / {rd["active_set_max_kkt_residual"]:.1e}',
+            '', '')
+    mem = res.get('memory', {})
+    for name, kb in mem.get('vmrss_max_kb', {}).items():
+        row(f'VmRSS {name}, MB (max over realtime runs)', f'{kb / 1024:.1f}',
+            f'bare rclpy {mem.get("bare_rclpy_kb", math.nan) / 1024:.1f}',
+            f'{kb / mem.get("bare_rclpy_kb", math.nan):.2f}')
+    if mem.get('ready_s'):
+        r = mem['ready_s']
+        row('graph start-up to ready, s (median / max)', f'{statistics.median(r):.2f} / '
+            f'{max(r):.2f}', f'{len(r)} starts', '')
+    for err in res.get('errors', []):
+        lines.append(f'ERROR: {err}')
+    return '\n'.join(lines)
+
+
+def _finite_json(obj: Any) -> Any:
+    """NaN / inf -> None, numpy scalars -> float, tuples -> lists (strict JSON)."""
+    if isinstance(obj, dict):
+        return {str(k): _finite_json(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite_json(v) for v in obj]
+    if isinstance(obj, bool) or obj is None or isinstance(obj, (int, str)):
+        return obj
+    try:
+        val = float(obj)
+    except (TypeError, ValueError):
+        return str(obj)
+    return val if math.isfinite(val) else None
+
+
+def profile_loop(duration_s: float, top: int) -> None:
+    """cProfile of the in-process loop (part 1's replica): top functions by own time."""
+    import cProfile
+    import pstats
+
+    parts = _closed_loop_parts(SCENARIO, duration_s)   # set-up (imports, YAML) not profiled
+    prof = cProfile.Profile()
+    prof.enable()
+    run_loop(duration_s, parts=parts)
+    prof.disable()
+    st = pstats.Stats(prof, stream=sys.stdout)
+    st.sort_stats('tottime').print_stats(top)
+    st.sort_stats('cumulative').print_stats(top)
+    st.print_callees(r'estimator.py:\d+\((update|_core)\)')
+    st.print_callees(r'controller.py:\d+\(update\)')
+    st.print_callees(r'allocation.py:\d+\(allocate\)')
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog='bench.py', description=__doc__.split('\n')[0])
+    ap.add_argument('--quick', action='store_true', help='short runs (about 1.5 minutes)')
+    ap.add_argument('--json', metavar='FILE', help='write every figure as JSON here')
+    ap.add_argument('--only', default='', help=argparse.SUPPRESS)
+    ap.add_argument('--profile', action='store_true',
+                    help='only print a cProfile of the in-process loop (10 s of j-turn)')
+    ap.add_argument('--pong-server', type=int, default=None, help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.pong_server is not None:
+        return pong_server(args.pong_server)
+    _add_source_paths()
+    if args.profile:
+        profile_loop(10.0, 40)
+        return 0
+    t_start = time.monotonic()
+    res: dict[str, Any] = {'quick': args.quick, 'machine': machine(), 'errors': []}
+    only = set(args.only.split(',')) if args.only else None
+
+    def part(key: str, fn: Callable) -> None:
+        if only is not None and key not in only:
+            return
+        t0 = time.monotonic()
+        try:
+            res[key] = fn(args.quick)
+        except Exception as err:  # noqa: BLE001  (one part failing must not hide the others)
+            import traceback
+
+            traceback.print_exc()
+            res['errors'].append(f'{key}: {err!r}')
+        say(f'   ({key}: {time.monotonic() - t0:.1f} s)')
+
+    part('inprocess', part_inprocess)
+    part('allocation', part_allocation)
+    part('lockstep', part_lockstep)
+    part('pingpong', lambda quick: part_pingpong(PINGPONG_ROUNDS))
+    part('realtime', part_realtime)
+    # memory and start-up from the graph runs
+    mem: dict[str, Any] = {'vmrss_max_kb': {}, 'ready_s': []}
+    for g in res.get('realtime', {}).get('rates', {}).values():
+        for name, kb in g.get('vmrss_max_kb', {}).items():
+            mem['vmrss_max_kb'][name] = max(mem['vmrss_max_kb'].get(name, 0), kb)
+        mem['ready_s'].append(g['ready_s'])
+    for e in res.get('lockstep', {}).get('rates', {}).values():
+        mem['ready_s'].append(e['ready_s'])
+    mem['bare_rclpy_kb'] = res.get('pingpong', {}).get('rss_bare_rclpy_kb', math.nan)
+    res['memory'] = mem
+    res['machine']['load_avg_end'] = list(os.getloadavg())
+    res['bench_wall_s'] = time.monotonic() - t_start
+
+    # headline keys of issue 8
+    def get(path: list, default=math.nan):
+        cur: Any = res
+        for p in path:
+            if not isinstance(cur, dict) or p not in cur:
+                return default
+            cur = cur[p]
+        return cur
+
+    res['inprocess_realtime_factor'] = get(['inprocess', 'inprocess_realtime_factor'])
+    for rate in LOCKSTEP_RATES:
+        res[f'lockstep_realtime_factor_{rate}hz'] = get(['lockstep', 'rates', str(rate),
+                                                         'realtime_factor'])
+    for rate in REALTIME_RATES:
+        base = ['realtime', 'rates', str(rate)]
+        res[f'realtime_{rate}hz_latency_p50_ms'] = get(base + ['latency_ms', 'p50'])
+        res[f'realtime_{rate}hz_latency_p99_ms'] = get(base + ['latency_ms', 'p99'])
+        res[f'realtime_{rate}hz_latency_max_ms'] = get(base + ['latency_ms', 'max'])
+        res[f'realtime_{rate}hz_missed_fraction'] = get(base + ['missed_fraction'])
+    res['pingpong_rtt_p50_ms'] = get(['pingpong', 'rtt_ms', 'p50'])
+    res['pingpong_rtt_p99_ms'] = get(['pingpong', 'rtt_ms', 'p99'])
+    res['realtime_1000hz_latency_p99_over_pingpong_p99'] = (
+        res['realtime_1000hz_latency_p99_ms'] / res['pingpong_rtt_p99_ms'])
+    res['allocation_us_p50'] = get(['allocation', 'closed_loop', 'allocate_as_used_us', 'p50'])
+    res['allocation_osqp_us_p50'] = get(['allocation', 'closed_loop', 'osqp_as_configured_us',
+                                         'p50'])
+    res['allocation_osqp_tuned_us_p50'] = get(['allocation', 'closed_loop', 'osqp_tuned_us',
+                                               'p50'])
+    res['allocation_active_set_us_p50'] = get(['allocation', 'closed_loop', 'active_set_warm_us',
+                                               'p50'])
+    res['allocation_max_diff_random'] = get(['allocation', 'random',
+                                             'max_diff_active_set_vs_osqp_reference'])
+    res['diagnosis_update_us_p50'] = get(['inprocess', 'diagnosis_update_us', 'p50'])
+    res['controller_update_us_p50'] = get(['inprocess', 'controller_update_us', 'p50'])
+    print(table(res))
+    if args.json:
+        Path(args.json).write_text(json.dumps(_finite_json(res), indent=2) + '\n')
+        say(f'JSON written to {args.json}')
+    say(f'done in {res["bench_wall_s"]:.0f} s')
+    return 1 if res['errors'] else 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

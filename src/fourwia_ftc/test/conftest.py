@@ -1,0 +1,22 @@
+"""Shared fixtures: nominal vehicle parameters and tire model of fourwia_plant."""
+
+import pytest
+
+from fourwia_ftc import load_controller_config
+from fourwia_plant.params import load_vehicle_params
+from fourwia_plant.tire import load_tire_model
+
+
+@pytest.fixture(scope='session')
+def params():
+    return load_vehicle_params()
+
+
+@pytest.fixture(scope='session')
+def tire():
+    return load_tire_model()
+
+
+@pytest.fixture(scope='session')
+def config():
+    return load_controller_config()

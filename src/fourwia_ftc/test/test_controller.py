@@ -1,0 +1,163 @@
+"""FaultTolerantController: modes, use of the diagnosis, input validation, configuration."""
+
+import dataclasses
+import os
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from fourwia_ftc import FaultTolerantController, load_controller_config
+from fourwia_ftc.config import ControllerConfig, config_from_dict
+
+
+def make_sample(t_s=0.0, vx=20.0, vy=0.0, r=0.0, delta=0.0, slip=0.01, ax=0.0, ay=0.0):
+    """A SensorSample-like object (attributes of fourwia_plant.sensors.SensorSample)."""
+    omega = np.full(4, vx * (1.0 + slip) / 0.33)
+    return SimpleNamespace(t_s=t_s, omega_radps=omega, vx_mps=vx, vy_mps=vy, yaw_rate_radps=r,
+                           ax_mps2=ax, ay_mps2=ay, delta_rad=delta, x_m=0.0, y_m=0.0, psi_rad=0.0)
+
+
+def make_diag(faulty=(False,) * 4, k_hat=(30.0,) * 4, mu_hat=(0.8,) * 4, excited=(True,) * 4,
+              mu_bar=None):
+    """A DiagnosisOutput-like object."""
+    d = SimpleNamespace(t_s=0.0, mu_hat=np.array(mu_hat), k_hat=np.array(k_hat),
+                        phi_nm=np.zeros(4), e_k=np.zeros(4), threshold=np.full(4, 0.1),
+                        faulty=np.array(faulty), excited=np.array(excited),
+                        omega_hat_radps=np.zeros(4), isolated_wheel=-1,
+                        detection_time_s=float('nan'))
+    if mu_bar is not None:
+        d.mu_bar = mu_bar
+    return d
+
+
+def _run(ctrl, diag, n=20, delta=0.0, vd=20.5):
+    out = None
+    for i in range(n):
+        out = ctrl.update(make_sample(t_s=i * 0.005, delta=delta), vd, delta, diag)
+    return out
+
+
+def test_healthy_straight_gives_equal_split_and_reports_solver(params, tire, config):
+    ctrl = FaultTolerantController(params, tire, config, 0.005)
+    out = _run(ctrl, make_diag())
+    assert out.fallback is None and out.status == 'solved'
+    np.testing.assert_allclose(out.u, np.full(4, out.u.mean()), rtol=5e-3)
+    assert out.v[0] > 0.0  # below the desired speed: accelerate
+    np.testing.assert_allclose(out.torque_cmd_nm, params.k0 * out.u)
+    assert out.iterations > 0 and out.solve_time_s > 0.0
+
+
+def test_ftc_uses_flagged_gain_estimate_no_reconfig_does_not(params, tire, config):
+    diag = make_diag(faulty=(False, False, False, True), k_hat=(30.0, 30.0, 30.0, 9.0))
+    ftc = FaultTolerantController(params, tire, config, 0.005, mode='ftc')
+    nor = FaultTolerantController(params, tire, config, 0.005, mode='no-reconfig')
+    o_ftc = _run(ftc, diag)
+    o_nor = _run(nor, diag)
+    assert o_ftc.gains_used[3] == pytest.approx(9.0)
+    np.testing.assert_allclose(o_ftc.gains_used[:3], 30.0)
+    np.testing.assert_allclose(o_nor.gains_used, 30.0)
+    # the healthy same-side wheel takes up the loss only when B knows about it
+    assert o_ftc.u[1] > o_ftc.u[0] * 1.2
+    assert o_nor.u[1] == pytest.approx(o_nor.u[0], rel=2e-2)
+
+
+def test_unflagged_gain_estimates_are_ignored(params, tire, config):
+    ctrl = FaultTolerantController(params, tire, config, 0.005)
+    out = _run(ctrl, make_diag(k_hat=(30.0, 30.0, 30.0, 5.0)))
+    np.testing.assert_allclose(out.gains_used, 30.0)
+
+
+def test_friction_from_diagnosis_only_when_enabled_and_excited(params, tire, config):
+    ctrl = FaultTolerantController(params, tire, config, 0.005)
+    out = _run(ctrl, make_diag(mu_hat=(0.5,) * 4, mu_bar=0.5))
+    assert out.mu_used == config.friction_mu_nominal  # default: diagnosis friction not used
+    config = dataclasses.replace(config, friction_use_diagnosis=True)
+    ctrl = FaultTolerantController(params, tire, config, 0.005)
+    out = _run(ctrl, make_diag(mu_hat=(0.3, 0.5, 0.5, 0.5), mu_bar=0.5))
+    assert out.mu_used == config.friction_mu_nominal  # healthy estimates disagree
+    out = _run(ctrl, make_diag(mu_hat=(0.5,) * 4, excited=(False,) * 4))
+    assert out.mu_used == config.friction_mu_nominal
+    out = _run(ctrl, make_diag(mu_hat=(0.5,) * 4, mu_bar=0.5))
+    assert out.mu_used == pytest.approx(0.5)
+    out = _run(ctrl, make_diag(mu_hat=(0.7,) * 4, excited=(False,) * 4))
+    assert out.mu_used == pytest.approx(0.5)  # 'cannot tell' holds what was known
+
+
+def test_friction_bounds_limit_the_wheel_torque(params, tire, config):
+    config = dataclasses.replace(config, friction_use_diagnosis=True)
+    ctrl = FaultTolerantController(params, tire, config, 0.005)
+    out = _run(ctrl, make_diag(mu_hat=(0.2,) * 4, mu_bar=0.2), vd=40.0)
+    fz = params.mass_kg * params.g_mps2 / 4.0
+    cap_u = params.r_eff_m * config.alloc_friction_margin * 0.2 * fz / params.k0
+    assert np.all(out.u_hi <= cap_u * 1.01)
+    assert np.all(out.u <= out.u_hi + 1e-9)
+
+
+def test_open_loop_is_equal_split_without_yaw_control(params, tire, config):
+    ctrl = FaultTolerantController(params, tire, config, 0.005, mode='open-loop')
+    out = _run(ctrl, make_diag(faulty=(False, False, False, True)), delta=0.03)
+    assert out.status == 'open-loop' and out.iterations == 0
+    np.testing.assert_allclose(out.u, out.u[0])
+    assert out.u[0] > 0.0
+
+
+def test_bad_inputs_raise_value_error(params, tire, config):
+    ctrl = FaultTolerantController(params, tire, config, 0.005)
+    s = make_sample()
+    s.vx_mps = float('nan')
+    with pytest.raises(ValueError, match='not finite'):
+        ctrl.update(s, 20.0, 0.0, None)
+    s = make_sample()
+    s.omega_radps = np.ones(3)
+    with pytest.raises(ValueError, match='4 entries'):
+        ctrl.update(s, 20.0, 0.0, None)
+    with pytest.raises(ValueError):
+        ctrl.update(make_sample(), float('inf'), 0.0, None)
+    with pytest.raises(ValueError):
+        FaultTolerantController(params, tire, config, 0.005, mode='bogus')
+    safe = ctrl.safe_output(1.0, 'stale sensor')
+    assert safe.safe_mode and safe.fallback == 'stale sensor' and np.all(safe.u == 0.0)
+
+
+def test_config_file_and_validation(tmp_path):
+    cfg = load_controller_config()
+    assert cfg.mode == 'ftc' and cfg.alloc_u_min == 0.0 and len(cfg.smc_k) == 3
+    with pytest.raises(ValueError, match='unknown'):
+        config_from_dict({'smc.k': [1, 1, 1], 'bogus.key': 1})
+    with pytest.raises(ValueError, match='smc_phi'):
+        dataclasses.replace(ControllerConfig(), smc_phi=(0.1, 0.0, 0.1))
+    with pytest.raises(ValueError, match='mode'):
+        ControllerConfig(mode='x')
+    path = os.path.join(tmp_path, 'c.yaml')
+    with open(path, 'w') as fh:
+        fh.write('/controller_node:\n  ros__parameters:\n    smc.k: [2.0, 0.5, 1.0]\n'
+                 '/**:\n  ros__parameters:\n    vehicle.k0: 30.0\n')
+    assert load_controller_config(path).smc_k == (2.0, 0.5, 1.0)
+    with open(path, 'w') as fh:
+        fh.write('other: 1\n')
+    with pytest.raises(ValueError, match='ros__parameters'):
+        load_controller_config(path)
+
+
+def test_config_types_are_checked():
+    with pytest.raises(ValueError, match='alloc_b'):
+        config_from_dict({'alloc.b': '1e-2'})
+    with pytest.raises(ValueError, match='true or false'):
+        config_from_dict({'smc.equivalent_control': 1})
+    with pytest.raises(ValueError, match='integer'):
+        config_from_dict({'alloc.osqp.max_iter': 2.5})
+
+
+def test_regenerative_braking_is_an_option(params, tire, config):
+    from fourwia_plant.params import with_overrides
+    # above the desired speed: paper bounds (u >= 0) can only cut the drive torque ...
+    ctrl = FaultTolerantController(params, tire, config, 0.005)
+    out = _run(ctrl, make_diag(), vd=15.0)
+    assert np.all(out.u >= 0.0) and np.all(out.u < 1e-3)
+    # ... with regeneration allowed by both the vehicle and the controller it brakes
+    regen = with_overrides(params, u_min=-10.0)
+    cfg = dataclasses.replace(config, alloc_u_min=-10.0)
+    ctrl = FaultTolerantController(regen, tire, cfg, 0.005)
+    out = _run(ctrl, make_diag(), vd=15.0)
+    assert np.all(out.u < 0.0) and out.achieved[0] < -0.5
