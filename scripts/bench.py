@@ -153,6 +153,10 @@ def _closed_loop_parts(scn_name: str, duration_s: float, control_dt: float = 0.0
 def run_loop(duration_s: float, record: list | None = None, parts=None) -> dict[str, Any]:
     """The in-process loop with perf_counter around each call; optionally records allocations.
 
+    Inside the controller update, the sliding-mode law (SlidingModeController.control, eqs.
+    41-45) and the reference model + equivalent-control terms are timed by wrapping the methods
+    (a wrapper costs ~0.2 us, counted in them).
+
     :param parts: (sim, diagnoser, controller, cycles) already set up (default: set up here)
     """
     sim, diagnoser, ctrl, n = parts or _closed_loop_parts(SCENARIO, duration_s)
@@ -165,6 +169,19 @@ def run_loop(duration_s: float, record: list | None = None, parts=None) -> dict[
             return orig(v, b_mat, u_lo, u_hi, b_nominal=b_nominal, weights=weights)
         ctrl.allocator.allocate = recording
     pc = time.perf_counter
+    t_smc: list[float] = []
+    t_model: list[float] = []
+
+    def timed_into(store: list, fn: Callable) -> Callable:
+        def wrapper(*args, **kwargs):
+            t0 = pc()
+            out = fn(*args, **kwargs)
+            store.append(pc() - t0)
+            return out
+        return wrapper
+    ctrl.smc.control = timed_into(t_smc, ctrl.smc.control)
+    ctrl.reference.update = timed_into(t_model, ctrl.reference.update)
+    ctrl.terms.evaluate = timed_into(t_model, ctrl.terms.evaluate)
     t_plant, t_diag, t_ctrl, t_alloc = [], [], [], []
     sample = sim.reset()
     diag = None
@@ -184,8 +201,10 @@ def run_loop(duration_s: float, record: list | None = None, parts=None) -> dict[
         t_alloc.append(out.solve_time_s)
         t_diag.append(t4 - t3)
     wall = pc() - t_start
+    # reference.update and terms.evaluate both run once per cycle: pair them
+    model = [a + b for a, b in zip(t_model[0::2], t_model[1::2])]
     return {'wall_s': wall, 'sim_s': n * sim.control_dt, 'plant': t_plant, 'diagnosis': t_diag,
-            'controller': t_ctrl, 'allocation': t_alloc}
+            'controller': t_ctrl, 'allocation': t_alloc, 'smc': t_smc, 'model': model}
 
 
 def part_inprocess(quick: bool) -> dict[str, Any]:
@@ -194,14 +213,11 @@ def part_inprocess(quick: bool) -> dict[str, Any]:
     duration = 5.0 if quick else 10.0
     say(f'1: in-process closed loop, {SCENARIO} {duration:g} s at 200 Hz')
     out: dict[str, Any] = {'scenario': SCENARIO, 'duration_s': duration, 'control_dt_s': 0.005}
-    try:
-        t0 = time.perf_counter()
-        _, summary = run_scenario(SCENARIO, 'ftc', None, None, duration, reference_path=None)
-        wall = time.perf_counter() - t0
-        out['run_scenario_realtime_factor'] = summary['performance']['realtime_factor']
-        out['run_scenario_wall_incl_scoring_s'] = wall
-    except Exception as err:  # noqa: BLE001  (report, go on with the replica)
-        out['run_scenario_error'] = repr(err)
+    t0 = time.perf_counter()
+    _, summary = run_scenario(SCENARIO, 'ftc', None, None, duration)
+    out['run_scenario_wall_incl_scoring_s'] = time.perf_counter() - t0
+    out['run_scenario_realtime_factor'] = summary['performance']['realtime_factor']
+    out['summary'] = summary            # the reference of the graph equivalence check (part 2)
     loop = run_loop(duration)
     rf = loop['sim_s'] / loop['wall_s']
     out['loop_realtime_factor'] = rf
@@ -216,8 +232,12 @@ def part_inprocess(quick: bool) -> dict[str, Any]:
     out['breakdown']['loop_overhead'] = {'share': (tot - accounted) / tot}
     out['diagnosis_update_us'] = stats_us(loop['diagnosis'])
     out['controller_update_us'] = stats_us(loop['controller'])
+    out['smc_update_us'] = stats_us(loop['smc'])
+    out['reference_and_terms_us'] = stats_us(loop['model'])
     out['plant_step_us'] = stats_us(loop['plant'])
-    out['inprocess_realtime_factor'] = out.get('run_scenario_realtime_factor', rf)
+    out['allocation_in_loop_us'] = stats_us(loop['allocation'])
+    out['inprocess_realtime_factor'] = out['run_scenario_realtime_factor']
+    say(f'   run_scenario {out["inprocess_realtime_factor"]:.1f}x real time, bare loop {rf:.1f}x')
     return out
 
 
@@ -310,11 +330,28 @@ class Probe:
         rclpy.try_shutdown(context=self.ctx)
 
 
-def run_graph(rate_hz: int, clock: str, duration_s: float, listen: bool) -> dict[str, Any]:
-    """Start the three nodes (bringup's command lines), run to plant/done, stop; measure."""
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of pid (from /proc/pid/stat); nan if gone."""
+    try:
+        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    except OSError:
+        return math.nan
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def run_graph(rate_hz: int, clock: str, duration_s: float, listen: bool, monitor: bool = False,
+              env: dict[str, str] | None = None) -> dict[str, Any]:
+    """Start the three nodes (bringup's command lines), run to plant/done, stop; measure.
+
+    :param listen: record raw stamps of /wheel_states and /wheel_torque_cmd (latency figures)
+    :param monitor: also subscribe like scripts/bringup.py's monitor (fourwia_bringup.bringup.
+        Monitor: truth, diagnosis, commands, status, reference, deserialised), so the load is
+        that of `scripts/bringup.py`; its log gives the run's summary (``summary``)
+    :param env: extra environment of the node processes (e.g. FOURWIA_EXECUTOR)
+    """
     from std_srvs.srv import Trigger
 
-    from fourwia_bringup.bringup import GRAPH_ENDPOINTS, build_parser, node_commands
+    from fourwia_bringup.bringup import GRAPH_ENDPOINTS, Monitor, build_parser, node_commands
     from fourwia_bringup.graph import ProcessGraph
     from fourwia_bringup.ready import wait_for_endpoints
     from fourwia_plant.scenarios import load_scenario
@@ -324,9 +361,11 @@ def run_graph(rate_hz: int, clock: str, duration_s: float, listen: bool) -> dict
     scenario = load_scenario(opts.scenario)
     domain = bench_domain_id()
     log_dir = Path(tempfile.mkdtemp(prefix='fourwia-bench-'))
-    graph = ProcessGraph(log_dir, domain_id=domain)
+    graph = ProcessGraph(log_dir, domain_id=domain, env=env)
     probe = Probe(domain, listen)
-    res: dict[str, Any] = {'rate_hz': rate_hz, 'clock': clock, 'duration_s': duration_s}
+    mon = Monitor(probe.node) if monitor else None
+    res: dict[str, Any] = {'rate_hz': rate_hz, 'clock': clock, 'duration_s': duration_s,
+                           'env': dict(env or {}), 'monitor': monitor}
     rss: dict[str, int] = {}
     ok = False
     try:
@@ -334,15 +373,24 @@ def run_graph(rate_hz: int, clock: str, duration_s: float, listen: bool) -> dict
         for name, pkg, exe, args in node_commands(opts, scenario):
             graph.start_node(name, pkg, exe, args)
         expected = dict(GRAPH_ENDPOINTS)
+        extra = set()
         if listen:
-            for topic in ('/wheel_states', '/wheel_torque_cmd'):
-                pubs, subs = expected[topic]
-                expected[topic] = (pubs, subs + 1)
+            extra |= {'/wheel_states', '/wheel_torque_cmd'}
+        if monitor:
+            extra |= {'/truth/plant', '/wheel_torque_cmd', '/fault_diagnosis',
+                      '/driver/reference'}
+        for topic in extra:
+            pubs, subs = expected.get(topic, (1, 0))
+            expected[topic] = (pubs, subs + (2 if listen and monitor
+                                             and topic == '/wheel_torque_cmd' else 1))
         wait_for_endpoints(probe.node, expected, timeout_s=60.0, check=graph.check_alive)
         res['ready_s'] = time.monotonic() - t0
         client = probe.node.create_client(Trigger, '/plant_node/start')
         if not client.wait_for_service(timeout_sec=30.0):
             raise RuntimeError('plant_node/start service not available')
+        pids = {name: proc.popen.pid for name, proc in graph.processes.items()}
+        cpu0 = {name: _cpu_s(pid) for name, pid in pids.items()}
+        cpu0_self = time.process_time()
         future = client.call_async(Trigger.Request())
         while not future.done():
             probe.spin_once(0.01)
@@ -355,7 +403,8 @@ def run_graph(rate_hz: int, clock: str, duration_s: float, listen: bool) -> dict
         # realtime: a plant that cannot keep its rate would stretch the run; stop it here
         wall_cap = t_run + duration_s + 6.0 if clock == 'realtime' else math.inf
         res['stopped_at_wall_cap'] = False
-        while not probe.done:
+        done = (lambda: mon.done) if mon is not None else (lambda: probe.done)
+        while not done():
             probe.spin_once(0.05)
             now = time.monotonic()
             if now > wall_cap:
@@ -369,13 +418,32 @@ def run_graph(rate_hz: int, clock: str, duration_s: float, listen: bool) -> dict
             if now > limit:
                 raise RuntimeError(f'{clock} {rate_hz} Hz run did not finish in time')
         res['wall_s'] = time.monotonic() - t_run
+        cpu = {name: _cpu_s(pid) - cpu0[name] for name, pid in pids.items()}
+        cpu['bench_probe' + ('_and_monitor' if monitor else '')] = (time.process_time()
+                                                                   - cpu0_self)
+        for name, proc in graph.processes.items():
+            rss[name] = max(rss.get(name, 0), _vmrss_kb(proc.popen.pid))
         settle = time.monotonic() + 0.3
         while time.monotonic() < settle:
             probe.spin_once(0.02)
         res['vmrss_max_kb'] = rss
+        steps = max(int(round(duration_s * rate_hz)), 1)
+        res['cpu_s'] = cpu
+        res['cpu_us_per_step'] = {k: 1e6 * v / steps for k, v in cpu.items()}
+        res['cpu_share_of_wall'] = {k: v / res['wall_s'] for k, v in cpu.items()}
         codes = graph.stop()
         res['exit_codes'] = codes
-        ok = True
+        res['tracebacks'] = sorted(graph.tracebacks())
+        res['warnings'] = {name: [ln for ln in p.stderr_text().splitlines()
+                                  if ln.startswith(('[WARN]', '[ERROR]'))
+                                  and 'FAULT on wheel' not in ln][:5]
+                           for name, p in graph.processes.items()}
+        if mon is not None:
+            from fourwia_bringup.bringup import read_counts, score
+
+            res['messages'] = read_counts(graph)
+            res['summary'] = score(mon.log(), opts, scenario, duration_s, res['wall_s'])
+        ok = not res['tracebacks'] and all(c == 0 for c in codes.values())
     finally:
         graph.stop()
         probe.close()
@@ -385,12 +453,40 @@ def run_graph(rate_hz: int, clock: str, duration_s: float, listen: bool) -> dict
             say(f'node logs kept in {log_dir}')
     res['log_dir'] = str(log_dir)
     res['realtime_factor'] = duration_s / res['wall_s']
-    if listen:
+    if listen and clock == 'realtime':
         # simulated time reached = samples stepped (one per tick) x period
         res['sim_s_reached'] = len({st for st, _ in probe.samples}) / rate_hz
         res['realtime_factor'] = res['sim_s_reached'] / res['wall_s']
         res.update(latency_figures(probe.samples, probe.commands, 1.0 / rate_hz))
+    elif listen:
+        res['turnaround'] = turnaround_figures(probe.samples, probe.commands)
     return res
+
+
+def turnaround_figures(samples: list, commands: list) -> dict[str, Any]:
+    """Lockstep step split, as this process receives the messages: sample k -> its command
+    (the controller's part: the sample's messages in, control, command out) and command k ->
+    sample k+1 (the plant's part: command in, step, sample out), ms."""
+    first_s: dict[int, int] = {}
+    for st, r in samples:
+        first_s.setdefault(st, r)
+    first_c: dict[int, int] = {}
+    for st, r in commands:
+        first_c.setdefault(st, r)
+    stamps = sorted(first_s)
+    ctrl = [(first_c[a] - first_s[a]) * 1e-6 for a in stamps if a in first_c]
+    plant = [(first_s[b] - first_c[a]) * 1e-6 for a, b in zip(stamps, stamps[1:])
+             if a in first_c]
+    step = [(first_s[b] - first_s[a]) * 1e-6 for a, b in zip(stamps, stamps[1:])]
+    total = sum(step)
+    return {'sample_to_command_ms': {'p50': pct(ctrl, 50), 'p99': pct(ctrl, 99)},
+            'command_to_next_sample_ms': {'p50': pct(plant, 50), 'p99': pct(plant, 99)},
+            'step_ms': {'p10': pct(step, 10), 'p50': pct(step, 50), 'p90': pct(step, 90),
+                        'p99': pct(step, 99), 'max': max(step) if step else math.nan,
+                        'mean': statistics.fmean(step) if step else math.nan},
+            'share_of_time_in_steps_over_5ms': (sum(x for x in step if x > 5.0) / total
+                                                if total else math.nan),
+            'steps': len(stamps)}
 
 
 def latency_figures(samples: list, commands: list, period_s: float) -> dict[str, Any]:
@@ -432,59 +528,80 @@ def latency_figures(samples: list, commands: list, period_s: float) -> dict[str,
 
 
 # ---------------------------------------------------------------------------------- part 4
-def pong_server(domain_id: int) -> int:
-    """Child process of the ping-pong: echo /bench/ping to /bench/pong."""
+def _executor(kind: str, context: Any) -> Any:
+    from rclpy.executors import SingleThreadedExecutor
+
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
+
+
+def pong_server(domain_id: int, kind: str) -> int:
+    """Child process of the ping-pong: echo /bench/ping to /bench/pong (spin_once loop)."""
+    import signal
+
     import rclpy
+    from rclpy.context import Context
     from rclpy.executors import ExternalShutdownException
     from rclpy.node import Node
     from std_msgs.msg import Float64MultiArray
 
-    rclpy.init(domain_id=domain_id)
-    node = Node('bench_pong')
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain_id)
+    node = Node('bench_pong', context=ctx)
     pub = node.create_publisher(Float64MultiArray, '/bench/pong', 10)
     node.create_subscription(Float64MultiArray, '/bench/ping', pub.publish, 10)
+    ex = _executor(kind, ctx)
+    ex.add_node(node)
+    stop = []
+    signal.signal(signal.SIGINT, lambda *a: stop.append(1))
     try:
-        rclpy.spin(node)
+        while not stop and rclpy.ok(context=ctx):
+            ex.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        ex.shutdown()
         node.destroy_node()
-        rclpy.try_shutdown()
+        rclpy.try_shutdown(context=ctx)
     return 0
 
 
-def part_pingpong(rounds: int) -> dict[str, Any]:
+def part_pingpong(rounds: int, kind: str = 'single') -> dict[str, Any]:
+    """Round trip /bench/ping -> child process -> /bench/pong, both sides on `kind` executors
+    (rclpy's SingleThreadedExecutor or EventsExecutor), default QoS (reliable, depth 10)."""
     import rclpy
     from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     from std_msgs.msg import Float64MultiArray
 
     from fourwia_bringup.graph import ros_environment
 
-    say(f'4: bare rclpy ping-pong, {rounds} rounds of Float64MultiArray (16 doubles)')
+    say(f'4: bare rclpy ping-pong ({kind} executor), {rounds} rounds of Float64MultiArray '
+        '(16 doubles)')
     domain = bench_domain_id()
     child = subprocess.Popen([sys.executable, str(Path(__file__).resolve()), '--pong-server',
-                              str(domain)], env=ros_environment(domain),
-                             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                             start_new_session=True)
+                              str(domain), '--pong-executor', kind],
+                             env=ros_environment(domain), stdin=subprocess.DEVNULL,
+                             stdout=subprocess.DEVNULL, start_new_session=True)
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain)
     node = Node('bench_ping', context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
+    ex = _executor(kind, ctx)
     ex.add_node(node)
     got: list[int] = []
     pub = node.create_publisher(Float64MultiArray, '/bench/ping', 10)
     node.create_subscription(Float64MultiArray, '/bench/pong', lambda m: got.append(1), 10)
     rtt: list[float] = []
-    out: dict[str, Any] = {'rounds': rounds}
+    out: dict[str, Any] = {'rounds': rounds, 'executor': kind}
     try:
         deadline = time.monotonic() + 30.0
-        while (node.count_subscribers('/bench/ping') < 1
-               or node.count_publishers('/bench/pong') < 1):
+        while (pub.get_subscription_count() < 1 or node.count_publishers('/bench/pong') < 1):
             ex.spin_once(timeout_sec=0.05)
             if time.monotonic() > deadline or child.poll() is not None:
                 raise RuntimeError('ping-pong child did not match')
+        time.sleep(0.2)
         msg = Float64MultiArray(data=[float(i) for i in range(16)])
         for k in range(rounds + 50):               # 50 warm-up rounds not counted
             got.clear()
@@ -511,51 +628,93 @@ def part_pingpong(rounds: int) -> dict[str, Any]:
     ms = [x * 1e3 for x in rtt]
     out.update({'rtt_ms': {'p50': pct(ms, 50), 'p99': pct(ms, 99), 'max': max(ms),
                            'mean': statistics.fmean(ms)}})
+    say(f'   RTT p50 {out["rtt_ms"]["p50"]:.3f} ms, p99 {out["rtt_ms"]["p99"]:.3f} ms')
     return out
 
 
 # ---------------------------------------------------------------------------------- part 2, 3, 7
-def part_lockstep(quick: bool) -> dict[str, Any]:
-    duration = 1.0 if quick else 3.0
-    out: dict[str, Any] = {'duration_s': duration, 'rates': {}}
-    try:
-        from fourwia_bringup.bringup import build_parser, run
-    except ImportError as err:
-        out['bringup_error'] = repr(err)
-        run = None
+def node_executor() -> str:
+    """The executor the node processes use by default (fourwia_plant.base_node)."""
+    from fourwia_plant.base_node import DEFAULT_EXECUTOR
+
+    return os.environ.get('FOURWIA_EXECUTOR', DEFAULT_EXECUTOR)
+
+
+def _graph_entry(g: dict[str, Any]) -> dict[str, Any]:
+    keep = ('rate_hz', 'duration_s', 'env', 'wall_s', 'ready_s', 'realtime_factor',
+            'cpu_us_per_step', 'cpu_share_of_wall', 'vmrss_max_kb', 'warnings', 'exit_codes',
+            'tracebacks', 'messages')
+    return {k: g[k] for k in keep if k in g}
+
+
+def equivalence(graph: dict[str, Any], inproc: dict[str, Any]) -> dict[str, Any]:
+    """Graph run's summary against the in-process one: detections and tracking figures."""
+    def det(summary):
+        return [(d['wheel'], round(d['time_s'], 6)) for d in summary['diagnosis']['detected']]
+
+    diffs = {k: abs(v - inproc['tracking'][k]) for k, v in graph['tracking'].items()
+             if isinstance(v, float) and isinstance(inproc['tracking'].get(k), float)}
+    k_g = graph['diagnosis']['final']['k_hat']
+    k_i = inproc['diagnosis']['final']['k_hat']
+    out = {'detected_graph': det(graph), 'detected_inprocess': det(inproc),
+           'same_detections': det(graph) == det(inproc),
+           'tracking_max_abs_diff': max(diffs.values()) if diffs else math.nan,
+           'tracking_diffs': diffs,
+           'final_k_hat_max_abs_diff': max(abs(a - b) for a, b in zip(k_g, k_i)),
+           'lateral_error_max_m': graph['tracking'].get('lateral_error_max_m')}
+    out['equivalent'] = bool(out['same_detections'] and out['tracking_max_abs_diff'] < 1e-6)
+    return out
+
+
+def part_lockstep(quick: bool, reference: dict[str, Any] | None) -> dict[str, Any]:
+    """Lockstep graph with scripts/bringup.py's monitor load, at each rate; executors A/B."""
+    short = 1.0 if quick else 3.0
+    ref_duration = reference['duration_s'] if reference else (5.0 if quick else 10.0)
+    kind = node_executor()
+    other = 'events' if kind == 'single' else 'single'
+    out: dict[str, Any] = {'duration_s': short, 'executor': kind, 'rates': {},
+                           'source': 'bench harness: bringup node command lines + bringup.Monitor'
+                           ' subscriptions in this process (the load of scripts/bringup.py)'}
     for rate in LOCKSTEP_RATES:
-        say(f'2: graph in lockstep at {rate} Hz, {duration:g} s simulated')
-        entry: dict[str, Any] = {}
-        if run is not None and 'bringup_error' not in out:
-            try:
-                opts = build_parser().parse_args(['--scenario', SCENARIO, '--duration',
-                                                  f'{duration:g}', '--rate', str(rate),
-                                                  '--domain-id', str(bench_domain_id()),
-                                                  '--quiet'])
-                summary = run(opts)
-                wall = summary['graph']['wall_time_s']
-                entry = {'source': 'fourwia_bringup.bringup.run', 'wall_s': wall,
-                         'ready_s': summary['graph']['ready_s'],
-                         'realtime_factor': summary['duration_s'] / wall}
-            except Exception as err:  # noqa: BLE001  (bringup in progress: use our own harness)
-                out['bringup_error'] = repr(err)
-                say(f'   bringup.run failed ({err!r}); timing with the bench harness instead')
-        if not entry:
-            g = run_graph(rate, 'lockstep', duration, listen=False)
-            entry = {'source': 'bench harness (ProcessGraph, no monitor node)',
-                     'wall_s': g['wall_s'], 'ready_s': g['ready_s'],
-                     'realtime_factor': g['realtime_factor']}
+        dur = ref_duration if rate == 200 else short
+        say(f'2: graph in lockstep at {rate} Hz, {dur:g} s simulated ({kind} executor)')
+        g = run_graph(rate, 'lockstep', dur, listen=False, monitor=True,
+                      env={'FOURWIA_EXECUTOR': kind})
+        entry = _graph_entry(g)
+        if rate == 200 and reference is not None and dur == ref_duration:
+            entry['equivalence'] = equivalence(g['summary'], reference['summary'])
+            eq = entry['equivalence']
+            say(f'   equivalence with in-process: detections {eq["detected_graph"]} vs '
+                f'{eq["detected_inprocess"]}, tracking max diff {eq["tracking_max_abs_diff"]:.1e}')
         out['rates'][str(rate)] = entry
-        say(f'   {entry["realtime_factor"]:.2f}x real time, ready in {entry["ready_s"]:.1f} s')
+        cpu = ', '.join(f'{k} {v:.0f}' for k, v in g['cpu_us_per_step'].items())
+        say(f'   {g["realtime_factor"]:.2f}x real time, ready in {g["ready_s"]:.1f} s; CPU us '
+            f'per step: {cpu}')
+    rounds = 1 if quick else 2
+    ab: dict[str, list] = {kind: [], other: []}
+    for r in range(rounds):
+        for k in (other, kind):
+            say(f'2: executor A/B, round {r + 1}: lockstep 200 Hz {short:g} s with {k}')
+            g = run_graph(200, 'lockstep', short, listen=False, monitor=True,
+                          env={'FOURWIA_EXECUTOR': k})
+            ab[k].append(_graph_entry(g))
+            say(f'   {g["realtime_factor"]:.2f}x real time')
+    out['executor_ab_200hz'] = {
+        k: {'realtime_factor': [e['realtime_factor'] for e in v],
+            'realtime_factor_median': statistics.median(e['realtime_factor'] for e in v),
+            'cpu_us_per_step_total_median': statistics.median(
+                sum(e['cpu_us_per_step'].values()) for e in v),
+            'runs': v} for k, v in ab.items()}
     return out
 
 
 def part_realtime(quick: bool) -> dict[str, Any]:
     duration = 5.0 if quick else 30.0
-    out: dict[str, Any] = {'duration_s': duration, 'rates': {}}
+    kind = node_executor()
+    out: dict[str, Any] = {'duration_s': duration, 'executor': kind, 'rates': {}}
     for rate in REALTIME_RATES:
-        say(f'3: graph in realtime at {rate} Hz for {duration:g} s')
-        g = run_graph(rate, 'realtime', duration, listen=True)
+        say(f'3: graph in realtime at {rate} Hz for {duration:g} s ({kind} executor)')
+        g = run_graph(rate, 'realtime', duration, listen=True, env={'FOURWIA_EXECUTOR': kind})
         out['rates'][str(rate)] = g
         lat = g['latency_ms']
         say(f'   latency p50 {lat["p50"]:.3f} ms, p99 {lat["p99"]:.3f} ms, max '
@@ -752,6 +911,9 @@ def part_allocation(quick: bool) -> dict[str, Any]:
     alloc_fresh = ControlAllocator(params, cfg)
     t_used, r_used = timed(lambda v, b, lo, hi, w: alloc_fresh.allocate(v, b, lo, hi, weights=w),
                            problems)
+    alloc_osqp = ControlAllocator(params, cfg, solver='osqp')
+    t_aosqp, r_aosqp = timed(lambda v, b, lo, hi, w: alloc_osqp.allocate(v, b, lo, hi,
+                                                                         weights=w), problems)
     osq_used = _Osqp(as_used_settings)
     t_osqp, r_osqp = timed(osq_used.solve, qps)
     osq_tuned = _Osqp(tuned_settings)
@@ -778,6 +940,9 @@ def part_allocation(quick: bool) -> dict[str, Any]:
     iters_as = [r.iterations for r in r_as]
     out['closed_loop'] = {
         'allocate_as_used_us': stats_us(t_used),
+        'allocate_solver_as_used': cfg.alloc_solver,
+        'allocate_with_osqp_us': stats_us(t_aosqp),
+        'max_diff_allocate_osqp_vs_active_set': maxdiff([r.u for r in r_aosqp], exact),
         'osqp_as_configured_us': stats_us(t_osqp),
         'osqp_tuned_us': stats_us(t_tuned),
         'osqp_tuned_polished_us': stats_us(t_pol),
@@ -844,101 +1009,132 @@ def part_allocation(quick: bool) -> dict[str, Any]:
 def table(res: dict[str, Any]) -> str:
     lines: list[str] = []
     m = res['machine']
+    nan = math.nan
 
     def row(name: str, value: str, base: str = '', ratio: str = '') -> None:
         lines.append(f'| {name} | {value} | {base} | {ratio} |')
 
-    lines.append(f'Machine: {m["cpu"]}, {m["cores"]} cores, Python {m["python"]}, numpy '
-                 f'{m["numpy"]}, osqp {m["osqp"]}, {m["rmw"]}; load average at start '
-                 f'{m["load_avg_start"][0]:.1f}, at end {m.get("load_avg_end", [math.nan])[0]:.1f}'
+    def f3(d: dict, fmt: str = '.3f', keys=('p50', 'p99', 'max')) -> str:
+        return ' / '.join(format(d.get(k, nan), fmt) for k in keys)
+
+    lines.append(f'Machine: {m["cpu"]}, {m["cores"]} cores (nproc), Python {m["python"]}, numpy '
+                 f'{m["numpy"]}, osqp {m["osqp"]}, {m["rmw"]}, node executor '
+                 f'{res.get("node_executor")}; load average at start '
+                 f'{m["load_avg_start"][0]:.1f}, at end {m.get("load_avg_end", [nan])[0]:.1f}'
                  f'{"; --quick" if res["quick"] else ""}')
     lines.append('')
     lines.append('| figure | value | baseline (same run) | ratio |')
     lines.append('|---|---|---|---|')
     ip = res.get('inprocess', {})
-    rf_in = ip.get('inprocess_realtime_factor', math.nan)
+    rf_in = ip.get('inprocess_realtime_factor', nan)
     if ip:
-        row('in-process closed loop (run_scenario), x real time', f'{rf_in:.1f}x', '', '')
-        row('in-process loop, bare (replica, no logging), x real time',
+        row(f'in-process closed loop ({SCENARIO}, run_scenario), x real time', f'{rf_in:.1f}x',
+            'target 20x', f'{rf_in / 20:.2f}')
+        row('in-process loop without logging (replica), x real time',
             f'{ip["loop_realtime_factor"]:.1f}x', '', '')
         for k, v in ip['breakdown'].items():
-            us = v.get('us_per_cycle', {}).get('mean', math.nan)
+            us = v.get('us_per_cycle', {}).get('mean', nan)
             row(f'  share of loop: {k}', f'{100 * v["share"]:.0f} %',
-                f'{us:.0f} us/cycle' if math.isfinite(us) else '', '')
+                f'{us:.0f} us/cycle (mean)' if math.isfinite(us) else '', '')
         d, c = ip['diagnosis_update_us'], ip['controller_update_us']
+        smc, model = ip['smc_update_us'], ip['reference_and_terms_us']
         row('diagnosis update (4 wheels), us p50 / p99', f'{d["p50"]:.0f} / {d["p99"]:.0f}',
             '5000 us period', f'{d["p50"] / 5000:.3f}')
-        row('controller update (SMC + allocation), us p50 / p99',
+        row('SMC update (eqs. 41-45), us p50 / p99', f'{smc["p50"]:.1f} / {smc["p99"]:.1f}',
+            '5000 us period', f'{smc["p50"] / 5000:.4f}')
+        row('reference model + equivalent-control terms, us p50 / p99',
+            f'{model["p50"]:.0f} / {model["p99"]:.0f}', '', '')
+        row('controller update (all, with allocation), us p50 / p99',
             f'{c["p50"]:.0f} / {c["p99"]:.0f}', '5000 us period', f'{c["p50"] / 5000:.3f}')
     ls = res.get('lockstep', {})
     for rate, e in ls.get('rates', {}).items():
-        row(f'graph lockstep {rate} Hz, x real time', f'{e["realtime_factor"]:.2f}x',
-            f'in-process {rf_in:.1f}x', f'{e["realtime_factor"] / rf_in:.3f}')
+        row(f'graph lockstep {rate} Hz ({e["duration_s"]:g} s), x real time',
+            f'{e["realtime_factor"]:.2f}x', f'in-process {rf_in:.1f}x',
+            f'{e["realtime_factor"] / rf_in:.3f}')
+        cpu = e.get('cpu_us_per_step', {})
+        if cpu and rate == '200':
+            row('  CPU per step at 200 Hz, us: ' + ' / '.join(cpu),
+                ' / '.join(f'{v:.0f}' for v in cpu.values()),
+                f'total {sum(cpu.values()):.0f}', '')
+        eq = e.get('equivalence')
+        if eq:
+            row('  lockstep 200 Hz = in-process: detections; max tracking difference',
+                f'{eq["detected_graph"]}; {eq["tracking_max_abs_diff"]:.1e}',
+                f'in-process {eq["detected_inprocess"]}',
+                'equal' if eq['equivalent'] else 'DIFFERENT')
+    ab = ls.get('executor_ab_200hz', {})
+    if ab:
+        items = list(ab.items())
+        base_k, base_v = items[-1]
+        for k, v in items:
+            row(f'  executor {k}: lockstep 200 Hz x real time (median of '
+                f'{len(v["realtime_factor"])}); CPU us/step all processes',
+                f'{v["realtime_factor_median"]:.2f}x; {v["cpu_us_per_step_total_median"]:.0f}',
+                f'{base_k} {base_v["realtime_factor_median"]:.2f}x',
+                f'{v["realtime_factor_median"] / base_v["realtime_factor_median"]:.2f}')
     pp = res.get('pingpong', {})
     rtt = pp.get('rtt_ms', {})
+    for k, other in res.get('pingpong_by_executor', {}).items():
+        row(f'bare rclpy ping-pong RTT ({k} executor) p50 / p99 / max, ms',
+            f3(other.get('rtt_ms', {})), f'{other.get("rounds")} rounds', '')
     rt = res.get('realtime', {})
     for rate, g in rt.get('rates', {}).items():
         lat = g['latency_ms']
-        row(f'realtime {rate} Hz latency p50 / p99 / max, ms',
-            f'{lat["p50"]:.3f} / {lat["p99"]:.3f} / {lat["max"]:.2f}',
-            f'ping-pong RTT {rtt.get("p50", math.nan):.3f} / {rtt.get("p99", math.nan):.3f} / '
-            f'{rtt.get("max", math.nan):.2f}',
-            f'{lat["p50"] / rtt.get("p50", math.nan):.2f} / '
-            f'{lat["p99"] / rtt.get("p99", math.nan):.2f} / '
-            f'{lat["max"] / rtt.get("max", math.nan):.2f}')
-        row(f'realtime {rate} Hz: plant rate kept (sim s per wall s)',
-            f'{g["realtime_factor"]:.2f}', f'sample to this process p50 / p99 '
-            f'{g["sample_to_probe_ms"]["p50"]:.2f} / {g["sample_to_probe_ms"]["p99"]:.2f} ms', '')
-        row(f'realtime {rate} Hz missed deadlines', f'{g["missed"]} of {g["samples"]} '
-            f'({100 * g["missed_fraction"]:.2f} %)', '0.1 % target', '')
-    if rtt:
-        row('bare rclpy ping-pong RTT p50 / p99 / max, ms',
-            f'{rtt["p50"]:.3f} / {rtt["p99"]:.3f} / {rtt["max"]:.2f}', f'{pp["rounds"]} rounds',
-            '')
+        row(f'realtime {rate} Hz ({g["duration_s"]:g} s): sample stamp to command received '
+            'p50 / p99 / max, ms', f3(lat),
+            f'ping-pong RTT ({pp.get("executor")}) {f3(rtt)}',
+            ' / '.join(f'{lat[q] / rtt.get(q, nan):.2f}' for q in ('p50', 'p99', 'max')))
+        row(f'realtime {rate} Hz missed deadlines (no command before the next sample)',
+            f'{g["missed"]} of {g["samples"]} ({100 * g["missed_fraction"]:.2f} %)',
+            'target 0.1 %', f'{g["missed_fraction"] / 0.001:.1f}')
+        row(f'realtime {rate} Hz: sample period p50 / p99 / max, ms; sim s per wall s',
+            f'{f3(g["sample_period_ms"], ".2f")}; {g["realtime_factor"]:.2f}',
+            f'nominal {g["sample_period_ms"]["nominal"]:.2f}', '')
     al = res.get('allocation', {})
     if al:
         cl = al['closed_loop']
-        base = cl['allocate_as_used_us']['p50']
-        for key, name in (('allocate_as_used_us', 'ControlAllocator.allocate (as used)'),
-                          ('osqp_as_configured_us', 'OSQP alone, as configured'),
-                          ('osqp_tuned_us', 'OSQP tuned'),
+        base = cl['allocate_with_osqp_us']['p50']
+        for key, name in (('allocate_as_used_us',
+                           f'ControlAllocator.allocate as used ({cl["allocate_solver_as_used"]})'),
+                          ('allocate_with_osqp_us', 'ControlAllocator.allocate with OSQP'),
+                          ('osqp_as_configured_us', 'OSQP solve alone, as configured'),
+                          ('osqp_tuned_us', 'OSQP solve alone, tuned'),
                           ('osqp_tuned_polished_us', 'OSQP tuned + polish'),
-                          ('active_set_warm_us', 'active-set, warm start'),
-                          ('active_set_cold_us', 'active-set, cold start'),
-                          ('active_set_wls_from_b_warm_us',
-                           'active-set solve_wls (H, f built from B in floats), warm'),
-                          ('active_set_numpy_warm_us', 'active-set with numpy, warm')):
-            s = cl[key]
-            row(f'allocation {name}, us p50 / p99', f'{s["p50"]:.1f} / {s["p99"]:.1f}',
-                f'allocate {base:.1f}', f'{s["p50"] / base:.2f}')
+                          ('active_set_warm_us', 'active-set solve alone, warm start'),
+                          ('active_set_cold_us', 'active-set solve alone, cold start'),
+                          ('active_set_numpy_warm_us', 'active-set written with numpy, warm')):
+            st = cl[key]
+            row(f'allocation: {name}, us p50 / p99 ({al["closed_loop_problems"]} closed-loop '
+                'problems)', f'{st["p50"]:.1f} / {st["p99"]:.1f}',
+                f'allocate with OSQP {base:.1f}', f'{st["p50"] / base:.2f}')
         rd = al['random']
-        row(f'allocation, {rd["cases"]} random cases, us p50: active-set cold / OSQP as '
-            'configured / OSQP tuned', f'{rd["active_set_cold_us"]["p50"]:.1f} / '
+        row(f'allocation, {rd["cases"]} random feasible cases, us p50: active-set cold / OSQP '
+            'as configured / OSQP tuned', f'{rd["active_set_cold_us"]["p50"]:.1f} / '
             f'{rd["osqp_as_configured_us"]["p50"]:.1f} / {rd["osqp_tuned_us"]["p50"]:.1f}',
-            f'enumeration {rd["enumeration_us"]["p50"]:.0f}', '')
-        row(f'max |u| difference, random: active-set vs OSQP eps 1e-9 + polish (cases OSQP '
-            f'solved; {rd["osqp_reference_not_solved"]} hit its iteration limit)',
+            f'enumeration of 3^4 patterns {rd["enumeration_us"]["p50"]:.0f}', '')
+        row(f'max |u| difference over {rd["cases"]} random cases: active-set vs OSQP eps 1e-9 '
+            f'+ polish ({rd["osqp_reference_not_solved"]} not solved by OSQP)',
             f'{rd["max_diff_active_set_vs_osqp_reference"]:.2e}', '', '')
         row('max |u| difference, random: OSQP as configured / tuned vs active-set',
             f'{rd["max_diff_osqp_as_configured_vs_active_set"]:.2e} / '
             f'{rd["max_diff_osqp_tuned_vs_active_set"]:.2e}', '', '')
-        row('max |u| difference, closed loop: allocate / OSQP tuned / tuned + polish / OSQP '
-            'eps 1e-9 vs active-set', f'{cl["max_diff_allocate_vs_active_set"]:.2e} / '
+        row('max |u| difference, closed loop: allocate (OSQP) / OSQP tuned / OSQP eps 1e-9 vs '
+            'active-set', f'{cl["max_diff_allocate_osqp_vs_active_set"]:.2e} / '
             f'{cl["max_diff_osqp_tuned_vs_active_set"]:.2e} / '
-            f'{cl["max_diff_osqp_polished_vs_active_set"]:.2e} / '
             f'{cl["max_diff_active_set_vs_osqp_reference"]:.2e}', '', '')
         row('active-set KKT residual, max (closed loop / random)',
             f'{cl["active_set_max_kkt_residual"]:.1e} / {rd["active_set_max_kkt_residual"]:.1e}',
             '', '')
     mem = res.get('memory', {})
     for name, kb in mem.get('vmrss_max_kb', {}).items():
-        row(f'VmRSS {name}, MB (max over realtime runs)', f'{kb / 1024:.1f}',
-            f'bare rclpy {mem.get("bare_rclpy_kb", math.nan) / 1024:.1f}',
-            f'{kb / mem.get("bare_rclpy_kb", math.nan):.2f}')
+        row(f'VmRSS {name}, MB (max over graph runs)', f'{kb / 1024:.1f}',
+            f'bare rclpy process {mem.get("bare_rclpy_kb", nan) / 1024:.1f}',
+            f'{kb / mem.get("bare_rclpy_kb", nan):.2f}')
     if mem.get('ready_s'):
         r = mem['ready_s']
-        row('graph start-up to ready, s (median / max)', f'{statistics.median(r):.2f} / '
-            f'{max(r):.2f}', f'{len(r)} starts', '')
+        row('graph start-up to ready (processes started to all endpoints matched), s: median '
+            '/ max', f'{statistics.median(r):.2f} / {max(r):.2f}', f'{len(r)} starts', '')
+    row('bench wall time, s', f'{res.get("bench_wall_s", nan):.0f}', 'limit 300 (full)', '')
     for err in res.get('errors', []):
         lines.append(f'ERROR: {err}')
     return '\n'.join(lines)
@@ -981,19 +1177,22 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='bench.py', description=__doc__.split('\n')[0])
     ap.add_argument('--quick', action='store_true', help='short runs (about 1.5 minutes)')
     ap.add_argument('--json', metavar='FILE', help='write every figure as JSON here')
-    ap.add_argument('--only', default='', help=argparse.SUPPRESS)
+    ap.add_argument('--only', default='', help='comma-separated parts: inprocess, allocation, '
+                    'lockstep, pingpong, realtime (default: all)')
     ap.add_argument('--profile', action='store_true',
                     help='only print a cProfile of the in-process loop (10 s of j-turn)')
     ap.add_argument('--pong-server', type=int, default=None, help=argparse.SUPPRESS)
+    ap.add_argument('--pong-executor', default='single', help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.pong_server is not None:
-        return pong_server(args.pong_server)
+        return pong_server(args.pong_server, args.pong_executor)
     _add_source_paths()
     if args.profile:
         profile_loop(10.0, 40)
         return 0
     t_start = time.monotonic()
-    res: dict[str, Any] = {'quick': args.quick, 'machine': machine(), 'errors': []}
+    res: dict[str, Any] = {'quick': args.quick, 'machine': machine(), 'errors': [],
+                           'node_executor': node_executor()}
     only = set(args.only.split(',')) if args.only else None
 
     def part(key: str, fn: Callable) -> None:
@@ -1011,17 +1210,22 @@ def main(argv=None) -> int:
 
     part('inprocess', part_inprocess)
     part('allocation', part_allocation)
-    part('lockstep', part_lockstep)
-    part('pingpong', lambda quick: part_pingpong(PINGPONG_ROUNDS))
+    part('lockstep', lambda quick: part_lockstep(quick, res.get('inprocess')))
+
+    def pingpong(quick: bool) -> dict[str, Any]:
+        kinds = (node_executor(), 'events' if node_executor() == 'single' else 'single')
+        res['pingpong_by_executor'] = {k: part_pingpong(PINGPONG_ROUNDS, k) for k in kinds}
+        return res['pingpong_by_executor'][node_executor()]
+    part('pingpong', pingpong)
     part('realtime', part_realtime)
     # memory and start-up from the graph runs
     mem: dict[str, Any] = {'vmrss_max_kb': {}, 'ready_s': []}
-    for g in res.get('realtime', {}).get('rates', {}).values():
+    graphs = list(res.get('realtime', {}).get('rates', {}).values())
+    graphs += list(res.get('lockstep', {}).get('rates', {}).values())
+    for g in graphs:
         for name, kb in g.get('vmrss_max_kb', {}).items():
             mem['vmrss_max_kb'][name] = max(mem['vmrss_max_kb'].get(name, 0), kb)
         mem['ready_s'].append(g['ready_s'])
-    for e in res.get('lockstep', {}).get('rates', {}).values():
-        mem['ready_s'].append(e['ready_s'])
     mem['bare_rclpy_kb'] = res.get('pingpong', {}).get('rss_bare_rclpy_kb', math.nan)
     res['memory'] = mem
     res['machine']['load_avg_end'] = list(os.getloadavg())
@@ -1040,6 +1244,8 @@ def main(argv=None) -> int:
     for rate in LOCKSTEP_RATES:
         res[f'lockstep_realtime_factor_{rate}hz'] = get(['lockstep', 'rates', str(rate),
                                                          'realtime_factor'])
+    res['lockstep_200hz_equivalent_to_inprocess'] = get(['lockstep', 'rates', '200',
+                                                         'equivalence', 'equivalent'], None)
     for rate in REALTIME_RATES:
         base = ['realtime', 'rates', str(rate)]
         res[f'realtime_{rate}hz_latency_p50_ms'] = get(base + ['latency_ms', 'p50'])
@@ -1051,6 +1257,9 @@ def main(argv=None) -> int:
     res['realtime_1000hz_latency_p99_over_pingpong_p99'] = (
         res['realtime_1000hz_latency_p99_ms'] / res['pingpong_rtt_p99_ms'])
     res['allocation_us_p50'] = get(['allocation', 'closed_loop', 'allocate_as_used_us', 'p50'])
+    res['allocation_solver'] = get(['allocation', 'closed_loop', 'allocate_solver_as_used'], None)
+    res['allocation_osqp_allocate_us_p50'] = get(['allocation', 'closed_loop',
+                                                  'allocate_with_osqp_us', 'p50'])
     res['allocation_osqp_us_p50'] = get(['allocation', 'closed_loop', 'osqp_as_configured_us',
                                          'p50'])
     res['allocation_osqp_tuned_us_p50'] = get(['allocation', 'closed_loop', 'osqp_tuned_us',
@@ -1060,7 +1269,11 @@ def main(argv=None) -> int:
     res['allocation_max_diff_random'] = get(['allocation', 'random',
                                              'max_diff_active_set_vs_osqp_reference'])
     res['diagnosis_update_us_p50'] = get(['inprocess', 'diagnosis_update_us', 'p50'])
+    res['smc_update_us_p50'] = get(['inprocess', 'smc_update_us', 'p50'])
     res['controller_update_us_p50'] = get(['inprocess', 'controller_update_us', 'p50'])
+    res['graph_ready_s_median'] = (statistics.median(mem['ready_s']) if mem['ready_s']
+                                   else math.nan)
+    res['vmrss_mb'] = {k: v / 1024 for k, v in mem['vmrss_max_kb'].items()}
     print(table(res))
     if args.json:
         Path(args.json).write_text(json.dumps(_finite_json(res), indent=2) + '\n')

@@ -25,7 +25,7 @@ import time
 from typing import Any, Sequence
 
 from fourwia_bringup.graph import GraphError, ProcessGraph, pick_domain_id, ros_args
-from fourwia_bringup.ready import spin_once, wait_for_endpoints
+from fourwia_bringup.ready import spin_once, wait_for_endpoints, wait_for_matched
 from fourwia_plant.base_node import COUNTS_MARKER
 
 # topic -> (publishers, subscribers) of the three nodes; the monitor (and recorder) add one
@@ -58,7 +58,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument('--domain-id', type=int, default=None, metavar='N',
                     help='ROS_DOMAIN_ID (default: one picked for this run)')
     ap.add_argument('--record', default=None, metavar='DIR',
-                    help='record every topic to a rosbag2-layout MCAP bag in DIR')
+                    help='record every topic to a rosbag2-layout MCAP bag: DIR is the bag '
+                    'directory to create (as ros2 bag record -o); it must not exist')
     ap.add_argument('--log-dir', default=None, metavar='DIR',
                     help='where node logs go (default: a temporary folder, kept on failure)')
     ap.add_argument('--timeout', type=float, default=None, metavar='SECONDS',
@@ -88,9 +89,9 @@ def validate(opts: argparse.Namespace) -> None:
         raise ValueError(f'--rate {opts.rate}: the period must be a whole number of ms')
     if opts.domain_id is not None and not 0 <= opts.domain_id <= 232:
         raise ValueError(f'--domain-id {opts.domain_id} outside [0, 232]')
-    if opts.record is not None and Path(opts.record).exists() and any(Path(opts.record).iterdir()):
-        raise ValueError(f'--record {opts.record}: exists and is not empty (bags are never '
-                         'overwritten)')
+    if opts.record is not None and Path(opts.record).exists():
+        raise ValueError(f'--record {opts.record}: exists (the bag directory is created by the '
+                         'recorder; bags are never overwritten)')
 
 
 def node_commands(opts: argparse.Namespace, scenario: Any) -> list[tuple[str, str, str, list]]:
@@ -138,6 +139,7 @@ class Monitor:
         self.done = False
         self.received: dict[str, int] = {}
         self.last_sim_time = 0.0
+        self.subscriptions: dict[str, Any] = {}
         stamp = self._stamp
 
         def keep(store: dict, topic: str):
@@ -151,18 +153,21 @@ class Monitor:
             self.last_sim_time = msg.sim_time
             self.received['/truth/plant'] = self.received.get('/truth/plant', 0) + 1
 
-        node.create_subscription(PlantTruth, '/truth/plant', on_truth, RECORD_QOS)
+        self.subscriptions['/truth/plant'] = node.create_subscription(
+            PlantTruth, '/truth/plant', on_truth, RECORD_QOS)
         dq = type(DIAGNOSIS_QOS)(history=DIAGNOSIS_QOS.history, depth=1000,
                                  reliability=DIAGNOSIS_QOS.reliability,
                                  durability=DIAGNOSIS_QOS.durability)
-        node.create_subscription(FaultDiagnosis, '/fault_diagnosis',
-                                 keep(self.diag, '/fault_diagnosis'), dq)
-        node.create_subscription(JointState, '/wheel_torque_cmd',
-                                 keep(self.cmd, '/wheel_torque_cmd'), RECORD_QOS)
-        node.create_subscription(ControllerStatus, '/controller/status',
-                                 keep(self.status, '/controller/status'), RECORD_QOS)
-        node.create_subscription(DriverReference, '/driver/reference',
-                                 keep(self.ref, '/driver/reference'), RECORD_QOS)
+        self.subscriptions['/fault_diagnosis'] = node.create_subscription(
+            FaultDiagnosis, '/fault_diagnosis', keep(self.diag, '/fault_diagnosis'), dq)
+        self.subscriptions['/wheel_torque_cmd'] = node.create_subscription(
+            JointState, '/wheel_torque_cmd', keep(self.cmd, '/wheel_torque_cmd'), RECORD_QOS)
+        self.subscriptions['/controller/status'] = node.create_subscription(
+            ControllerStatus, '/controller/status', keep(self.status, '/controller/status'),
+            RECORD_QOS)
+        self.subscriptions['/driver/reference'] = node.create_subscription(
+            DriverReference, '/driver/reference', keep(self.ref, '/driver/reference'),
+            RECORD_QOS)
 
         def on_done(msg):
             self.done = self.done or bool(msg.data)
@@ -174,52 +179,9 @@ class Monitor:
 
     def log(self) -> dict[str, Any]:
         """Arrays in the layout of fourwia_ftc.closed_loop's log (rows: truth samples)."""
-        import numpy as np
+        from fourwia_bringup.runlog import build_log
 
-        stamps = sorted(self.truth, key=lambda s: self.truth[s].sim_time)
-        # A resent sample has the same stamp: dict keys already merged them.
-        n = len(stamps)
-        log: dict[str, Any] = {}
-
-        def col(name, values):
-            log[name] = np.array(values, dtype=float)
-
-        tr = [self.truth[s] for s in stamps]
-        col('t_s', [m.sim_time for m in tr])
-        col('x_m', [m.x for m in tr])
-        col('y_m', [m.y for m in tr])
-        col('psi_rad', [m.yaw for m in tr])
-        col('vx_mps', [m.vx for m in tr])
-        col('vy_mps', [m.vy for m in tr])
-        col('yaw_rate_radps', [m.yaw_rate for m in tr])
-        col('delta_rad', [m.road_wheel_angle for m in tr])
-        log['k_true'] = np.array([list(m.k) for m in tr], dtype=float).reshape(n, 4)
-        log['torque_nm'] = np.array([list(m.torque) for m in tr], dtype=float).reshape(n, 4)
-        log['omega_radps'] = np.array([list(m.omega) for m in tr], dtype=float).reshape(n, 4)
-        col('mu_true', [m.mu for m in tr])
-        nan4 = [math.nan] * 4
-        col('v_des_mps', [self.ref[s].desired_speed if s in self.ref else math.nan
-                          for s in stamps])
-        for key, field in (('mu_hat', 'mu_hat'), ('k_hat', 'k_hat'), ('phi_nm', 'phi'),
-                           ('e_k', 'e_k'), ('e_k_threshold', 'threshold')):
-            log[key] = np.array([list(getattr(self.diag[s], field)) if s in self.diag else nan4
-                                 for s in stamps], dtype=float).reshape(n, 4)
-        log['faulty'] = np.array([list(self.diag[s].faulty) if s in self.diag else [False] * 4
-                                  for s in stamps], dtype=bool).reshape(n, 4)
-        log['excited'] = np.array([list(self.diag[s].excited) if s in self.diag else [False] * 4
-                                   for s in stamps], dtype=bool).reshape(n, 4)
-        log['torque_cmd_nm'] = np.array([list(self.cmd[s].effort) if s in self.cmd else nan4
-                                         for s in stamps], dtype=float).reshape(n, 4)
-        log['gains_used'] = np.array([list(self.status[s].gains_used) if s in self.status
-                                      else nan4 for s in stamps], dtype=float).reshape(n, 4)
-        col('iterations', [self.status[s].solver_iterations if s in self.status else math.nan
-                           for s in stamps])
-        col('solve_time_s', [self.status[s].solve_time if s in self.status else math.nan
-                             for s in stamps])
-        log['fallback'] = np.array([bool(self.status[s].fallback) if s in self.status else False
-                                    for s in stamps], dtype=bool)
-        log['stamps_ns'] = stamps
-        return log
+        return build_log(self.truth, self.diag, self.cmd, self.status, self.ref)
 
 
 def read_counts(graph: ProcessGraph) -> dict[str, int]:
@@ -235,8 +197,79 @@ def read_counts(graph: ProcessGraph) -> dict[str, int]:
     return dict(sorted(counts.items()))
 
 
-def run(opts: argparse.Namespace, progress: Any = None) -> dict[str, Any]:
+# Node-published topics the readiness wait does not list for the monitor, with their
+# (publishers, subscribers) before the recorder; used when recording.
+def recorded_extra_endpoints(opts: argparse.Namespace,
+                             expected: dict[str, tuple[int, int]]) -> dict[str, tuple[int, int]]:
+    """Endpoints to wait for so that the recorder has subscribed every node-published topic."""
+    lockstep = opts.clock == 'lockstep'
+    extra = {'/controller/status': (1, 1), '/plant/done': (1, 1), '/diagnostics': (3, 0),
+             '/clock': (1, 2 if lockstep else 0)}   # diagnosis and controller use sim time
+    return {t: v for t, v in extra.items() if t not in expected}
+
+
+def start_recorder(graph: ProcessGraph, node: Any, opts: argparse.Namespace) -> None:
+    """Start the recorder before the nodes and wait until it listens.
+
+    It records every topic (subscribing each once a publisher appears, with a QoS adapted to
+    the offers, deep reliable queues). The nodes publish /diagnostics on a wall timer from their
+    start, before the run, transient local (depth 10): the recorder, subscribing transient local
+    to match, also gets the reports sent before discovery matched it. The run's options go into
+    the bag's custom_data (fourwia_bringup.runlog.RUN_INFO_KEY) for report and re-diagnosis.
+    """
+    from fourwia_bringup.runlog import RUN_INFO_KEY, run_info_from_opts
+
+    info = json.dumps(run_info_from_opts(opts), sort_keys=True)
+    graph.start_node('recorder', 'fourwia_bringup', 'recorder',
+                     ['--all', '--output', str(opts.record),
+                      '--custom-data', f'{RUN_INFO_KEY}={info}'])
+
+
+def stop_graph(graph: ProcessGraph, last: Sequence[str] = ('recorder',),
+               timeout_s: float = 10.0) -> dict[str, int]:
+    """Stop the nodes (SIGINT together), then the processes in ``last`` (the recorder).
+
+    The recorder stops after every node has exited, so it has all they published; it then
+    drains its queues and closes the bag. Return name -> exit code of every process.
+    """
+    import signal
+    import subprocess
+
+    first = [n for n, p in graph.processes.items() if n not in last and p.returncode is None]
+    for name in first:
+        graph.signal(name, signal.SIGINT)
+    deadline = time.monotonic() + timeout_s
+    for name in first:
+        try:
+            graph.processes[name].popen.wait(max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            pass
+    for name in first:
+        if graph.processes[name].returncode is None:
+            graph.stop_one(name, timeout_s=1.0)   # escalates to SIGTERM/SIGKILL
+    for name in last:
+        if name in graph.processes:
+            graph.stop_one(name, timeout_s=30.0)
+    return graph.stop()
+
+
+def recorder_counts(graph: ProcessGraph) -> dict[str, int]:
+    """Per-topic counts the recorder printed at exit (its last JSON line); {} if none."""
+    proc = graph.processes.get('recorder')
+    if proc is None:
+        return {}
+    for line in reversed(proc.stdout_text().splitlines()):
+        if line.startswith('{'):
+            return dict(sorted(json.loads(line).get('counts', {}).items()))
+    return {}
+
+
+def run(opts: argparse.Namespace, progress: Any = None,
+        log_out: dict | None = None) -> dict[str, Any]:
     """Run the graph for these options; return the summary dict (see module doc).
+
+    :param log_out: if given, filled with the run's log (closed_loop column names, one row per
+        sensor stamp), for tests and tools that compare trajectories
 
     :raises GraphError: a node died, the graph never matched, or the run timed out.
     """
@@ -265,20 +298,21 @@ def run(opts: argparse.Namespace, progress: Any = None) -> dict[str, Any]:
     ok = False
     try:
         monitor = Monitor(node)
+        if opts.record:
+            start_recorder(graph, node, opts)
         for name, pkg, exe, args in node_commands(opts, scenario):
             graph.start_node(name, pkg, exe, args)
-        if opts.record:
-            graph.start_node('recorder', 'fourwia_bringup', 'recorder',
-                             ['--all', '--output', str(opts.record)])
         expected = dict(GRAPH_ENDPOINTS)
         for topic in ('/truth/plant', '/wheel_torque_cmd', '/fault_diagnosis',
                       '/driver/reference'):
             pubs, subs = expected.get(topic, (1, 0))
             expected[topic] = (pubs, subs + 1)     # the monitor
         if opts.record:
+            expected.update(recorded_extra_endpoints(opts, expected))
             expected = {t: (p, s + 1) for t, (p, s) in expected.items()}
         say(f'graph: domain {domain}, logs in {log_dir}; waiting for endpoints to match')
         wait_for_endpoints(node, expected, timeout_s=60.0, check=graph.check_alive)
+        wait_for_matched(node, monitor.subscriptions, timeout_s=30.0, check=graph.check_alive)
         t_ready = time.monotonic() - t_start
         client = node.create_client(Trigger, '/plant_node/start')
         if not client.wait_for_service(timeout_sec=30.0):
@@ -309,11 +343,22 @@ def run(opts: argparse.Namespace, progress: Any = None) -> dict[str, Any]:
                 say(f'  t = {sim:6.2f} / {duration:g} s  ({sim / max(now - t_run0, 1e-9):.2f}x '
                     'real time)')
         wall_run = time.monotonic() - t_run0
-        # Let the last messages in flight arrive.
-        settle = time.monotonic() + 1.0
-        while time.monotonic() < settle:
+        # Let the last messages in flight arrive: until every stream the monitor scores has as
+        # many stamps as the truth, or nothing arrived for 1 s (at most 15 s).
+        settle_end = time.monotonic() + 15.0
+        quiet_since, last_total = time.monotonic(), -1
+        while time.monotonic() < settle_end:
             spin_once(node, 0.02)
-        codes = graph.stop()
+            want = len(monitor.truth)
+            if all(len(store) >= want for store in (monitor.diag, monitor.cmd,
+                                                      monitor.status, monitor.ref)):
+                break
+            total = sum(monitor.received.values())
+            if total != last_total:
+                quiet_since, last_total = time.monotonic(), total
+            elif time.monotonic() - quiet_since > 1.0:
+                break
+        codes = stop_graph(graph)
         bad = {n: c for n, c in codes.items() if c != 0}
         if bad:
             raise GraphError('node exited non-zero at shutdown: ' + ', '.join(
@@ -321,7 +366,10 @@ def run(opts: argparse.Namespace, progress: Any = None) -> dict[str, Any]:
         tracebacks = graph.tracebacks()
         if tracebacks:
             raise GraphError(f'traceback on stderr of {", ".join(tracebacks)}')
-        summary = score(monitor.log(), opts, scenario, duration, wall_run)
+        run_log = monitor.log()
+        if log_out is not None:
+            log_out.update(run_log)
+        summary = score(run_log, opts, scenario, duration, wall_run)
         summary['messages'] = read_counts(graph)
         summary['graph'] = {'domain_id': domain, 'clock': opts.clock, 'rate_hz': opts.rate,
                             'ready_s': t_ready, 'wall_time_s': wall_run,
@@ -329,12 +377,18 @@ def run(opts: argparse.Namespace, progress: Any = None) -> dict[str, Any]:
                             'log_dir': str(log_dir)}
         if opts.record:
             summary['graph']['bag'] = str(opts.record)
+            recorded = recorder_counts(graph)
+            summary['graph']['recorded'] = recorded
+            lost = {t: (n, recorded.get(t, 0)) for t, n in summary['messages'].items()
+                    if recorded.get(t, 0) != n}
+            if lost:
+                say(f'recorded counts differ from published (published, recorded): {lost}')
         ok = True
         if opts.plot:
-            plot_run(monitor.log(), summary, opts.plot)
+            plot_run(run_log, summary, opts.plot)
         return summary
     finally:
-        graph.stop()
+        stop_graph(graph)
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)

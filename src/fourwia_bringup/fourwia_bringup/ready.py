@@ -50,3 +50,27 @@ def wait_for_endpoints(node: Node, expected: Mapping[str, tuple[int, int]], time
                              for t, (have, want) in missing.items())
             raise TimeoutError(f'graph not ready after {timeout_s:.0f} s: {text}')
         spin_once(node, poll_s)
+
+
+def wait_for_matched(node: Node, subscriptions: Mapping[str, object], timeout_s: float,
+                     check: Callable[[], None] | None = None, poll_s: float = 0.05) -> None:
+    """Spin `node` until each of its own subscriptions has matched at least one publisher.
+
+    The graph counts of wait_for_endpoints show endpoints this process has *discovered*; a
+    reliable volatile reader only gets what is published after its writer has *matched* it,
+    which this checks (rcl's matched-publisher count of each subscription).
+
+    :param subscriptions: topic -> rclpy Subscription of `node`
+    :raises TimeoutError: naming each subscription with no matched publisher
+    """
+    deadline = time.monotonic() + timeout_s
+    while True:
+        missing = [t for t, sub in subscriptions.items() if sub.get_publisher_count() < 1]
+        if not missing:
+            return
+        if check is not None:
+            check()
+        if time.monotonic() > deadline:
+            raise TimeoutError(f'no matched publisher after {timeout_s:.0f} s on: '
+                               + ', '.join(missing))
+        spin_once(node, poll_s)

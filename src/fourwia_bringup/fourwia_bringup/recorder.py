@@ -231,8 +231,9 @@ def build_arg_parser() -> argparse.ArgumentParser:
     parser.add_argument('--exclude', nargs='+', default=[], metavar='TOPIC',
                         help='topics not to record')
     parser.add_argument('--type', dest='types', action='append', default=[],
-                        metavar='TOPIC:=TYPE',
-                        help='subscribe TOPIC as TYPE before its publisher appears')
+                        metavar='TOPIC=TYPE',
+                        help='subscribe TOPIC as TYPE before its publisher appears (not '
+                        "TOPIC:=TYPE: rcl takes a bare 'a:=b' argument as a remap rule)")
     parser.add_argument('-o', '--output', default=None,
                         help='bag directory to create (default rosbag2_YYYY_MM_DD-HH_MM_SS)')
     parser.add_argument('--compression', choices=('zstd', 'lz4', 'none'), default='zstd',
@@ -243,6 +244,8 @@ def build_arg_parser() -> argparse.ArgumentParser:
                         help='close a chunk at least every S seconds')
     parser.add_argument('--polling-interval', type=float, default=0.1, metavar='S',
                         help='topic discovery period')
+    parser.add_argument('--custom-data', nargs='+', default=[], metavar='KEY=VALUE',
+                        help='strings stored in metadata.yaml custom_data (as rosbag2 does)')
     parser.add_argument('--summary-json', default=None, metavar='FILE',
                         help='write {"bag":..., "counts": {...}} to FILE at exit')
     return parser
@@ -260,12 +263,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_arg_parser().parse_args(cli)
     topic_types = {}
     for item in args.types:
-        if ':=' not in item:
-            print(f'error: --type expects TOPIC:=TYPE, got {item!r}', file=sys.stderr)
+        topic, sep, type_name = item.replace(':=', '=', 1).partition('=')
+        if not sep or not topic or not type_name:
+            print(f'error: --type expects TOPIC=TYPE, got {item!r}', file=sys.stderr)
             rclpy.try_shutdown()
             return 2
-        topic, type_name = item.split(':=', 1)
         topic_types[topic] = type_name
+    custom_data = {}
+    for item in args.custom_data:
+        key, sep, value = item.partition('=')
+        if not sep or not key:
+            print(f'error: --custom-data expects KEY=VALUE, got {item!r}', file=sys.stderr)
+            rclpy.try_shutdown()
+            return 2
+        custom_data[key] = value
     stop = {'signal': None}
 
     def on_signal(signum: int, _frame: Any) -> None:
@@ -278,7 +289,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                             topic_types=topic_types,
                             include_hidden=args.include_hidden_topics, exclude=args.exclude,
                             qos_depth=args.qos_depth, discovery_period_s=args.polling_interval,
-                            compression=args.compression, flush_interval_s=args.flush_interval)
+                            compression=args.compression, flush_interval_s=args.flush_interval,
+                            custom_data=custom_data)
     except (ValueError, FileExistsError, OSError) as err:
         print(f'error: {err}', file=sys.stderr)
         rclpy.try_shutdown()

@@ -55,6 +55,8 @@ class PlayOptions:
     :param rate: playback speed factor (> 0) in timed mode.
     :param topics: only these topics (None: all).
     :param start_offset_s: start this many seconds after the bag's first message.
+    :param duration_s: play only this much bag time from the start (None: to the end), as
+        ``ros2 bag play --playback-duration``.
     :param loops: times to play the bag; 0 plays until shutdown.
     :param clock_hz: publish /clock from bag time at this rate (0: no clock).
     :param clock_on_message: also publish /clock just before every message.
@@ -72,6 +74,7 @@ class PlayOptions:
     rate: float = 1.0
     topics: Sequence[str] | None = None
     start_offset_s: float = 0.0
+    duration_s: float | None = None
     loops: int = 1
     clock_hz: float = 0.0
     clock_on_message: bool = False
@@ -92,6 +95,8 @@ class PlayOptions:
             raise ValueError(f'rate must be > 0, got {self.rate}')
         if self.start_offset_s < 0.0:
             raise ValueError(f'start offset must be >= 0, got {self.start_offset_s}')
+        if self.duration_s is not None and not self.duration_s > 0.0:
+            raise ValueError(f'playback duration must be > 0, got {self.duration_s}')
         if self.loops < 0:
             raise ValueError(f'loops must be >= 0, got {self.loops}')
         if self.match_delay_s < 0.0:
@@ -365,16 +370,27 @@ class Player(Node):
                 return False
             self._play_executor.spin_once(timeout_sec=0.005)
 
-    def play(self) -> PlayResult:
+    def play(self, messages: Sequence[BagMessage] | None = None) -> PlayResult:
         """Play the bag (blocking) and return what was published.
 
+        :param messages: play these messages of the bag, in this order, instead of the bag's
+            log-time order (e.g. a causal order for lockstep); start, duration and topic
+            options then do not filter them, timed mode still spaces them by log time.
         :return: the counts and timing.
         :raises LockstepTimeoutError: in lockstep mode with on_timeout='raise'.
+        :raises ValueError: if a given message is on a topic that is not played.
         """
         opts = self.options
+        if messages is not None:
+            messages = list(messages)
+            stray = sorted({m.topic for m in messages} - set(self.topics))
+            if stray:
+                raise ValueError(f'messages on topics not played: {stray}')
         unmatched = self.wait_for_subscribers() if opts.wait_for_subscribers else []
         first_ns, _ = self.reader.time_range_ns()
         start_ns = first_ns + int(round(opts.start_offset_s * 1e9))
+        end_ns = (None if opts.duration_s is None
+                  else start_ns + int(round(opts.duration_s * 1e9)))
         published = {t: 0 for t in self.topics}
         timeouts = 0
         loops_done = 0
@@ -387,7 +403,10 @@ class Player(Node):
             def bag_time_at(now: float, _ws: float = wall_start) -> int:
                 return start_ns + int((now - _ws) * opts.rate * 1e9)
 
-            for msg in self.reader.messages(topics=self.topics, start_ns=start_ns):
+            source = (messages if messages is not None else
+                      self.reader.messages(topics=self.topics, start_ns=start_ns,
+                                           end_ns=end_ns))
+            for msg in source:
                 if not rclpy.ok(context=self.context):
                     break
                 if self.lockstep is None:
@@ -441,13 +460,16 @@ def build_arg_parser() -> argparse.ArgumentParser:
                         help='only these topics')
     parser.add_argument('--start', '--start-offset', dest='start', type=float, default=0.0,
                         metavar='S', help='start S seconds into the bag')
+    parser.add_argument('--playback-duration', type=float, default=None, metavar='S',
+                        help='play only S seconds of the bag from the start point')
     parser.add_argument('-l', '--loop', action='store_true', help='play until interrupted')
     parser.add_argument('--clock', type=float, nargs='?', const=40.0, default=0.0,
                         metavar='HZ', help='publish /clock from bag time (default 40 Hz)')
     parser.add_argument('--clock-topics-all', action='store_true',
                         help='also publish /clock before every message')
-    parser.add_argument('--remap', nargs='+', default=[], metavar='FROM:=TO',
-                        help='publish bag topic FROM on TO')
+    parser.add_argument('--remap', nargs='+', default=[], metavar='FROM=TO',
+                        help="publish bag topic FROM on TO (not FROM:=TO: rcl takes a bare "
+                        "'a:=b' argument as a remap rule of its own)")
     parser.add_argument('--no-wait', action='store_true',
                         help='do not wait for subscribers before the first message')
     parser.add_argument('--wait-topics', nargs='+', default=None, metavar='TOPIC',
@@ -476,9 +498,9 @@ def build_arg_parser() -> argparse.ArgumentParser:
 def _parse_remap(items: Sequence[str]) -> dict[str, str]:
     out = {}
     for item in items:
-        if ':=' not in item:
-            raise ValueError(f'--remap expects FROM:=TO, got {item!r}')
-        src, dst = item.split(':=', 1)
+        src, sep, dst = item.replace(':=', '=', 1).partition('=')
+        if not sep or not src or not dst:
+            raise ValueError(f'--remap expects FROM=TO, got {item!r}')
         out[src] = dst
     return out
 
@@ -497,6 +519,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         options = PlayOptions(
             rate=args.rate, topics=args.topics, start_offset_s=args.start,
+            duration_s=args.playback_duration,
             loops=0 if args.loop else 1, clock_hz=args.clock,
             clock_on_message=args.clock_topics_all, remap=_parse_remap(args.remap),
             wait_for_subscribers=not args.no_wait, wait_topics=args.wait_topics,

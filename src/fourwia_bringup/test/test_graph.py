@@ -15,7 +15,7 @@ import rclpy
 import rclpy.executors
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -336,3 +336,74 @@ def test_player_start_offset_loops_rate_and_bad_options(tmp_path):
     assert result.published == {'/wheel_speeds': 2 * 50} and result.loops == 2
     # Two passes of 0.49 s of bag at rate 4: ~0.25 s of wall time.
     assert 0.2 < elapsed < 2.0
+
+
+def test_recorder_cli_declared_type_and_custom_data(tmp_path):
+    """--type TOPIC=TYPE subscribes before any publisher; --custom-data lands in metadata.yaml.
+
+    (TOPIC:=TYPE cannot work on a command line: rcl takes a bare 'a:=b' as a remap rule.)
+    """
+    env = _env(8)
+    bag_dir = str(tmp_path / 'declared')
+    recorder = _start(['-m', 'fourwia_bringup.recorder', '--type',
+                       '/wheel_speeds=sensor_msgs/msg/JointState', '-o', bag_dir,
+                       '--custom-data', 'run={"scenario": "j-turn"}', 'note=a=b'], env)
+    publisher = _start([HELPERS, 'pub', '50', '200'], env)
+    try:
+        _read_line(publisher, 'matched')
+        assert json.loads(_read_line(publisher, '{')) == {'published': 50, 'acked': True}
+        assert publisher.wait(timeout=20) == 0
+        recorder.send_signal(signal.SIGINT)
+        out, err = recorder.communicate(timeout=30)
+    finally:
+        _stop(publisher)
+        _stop(recorder)
+    assert recorder.returncode == 0, err
+    assert json.loads(out.strip().splitlines()[-1])['counts'] == {'/wheel_speeds': 50}
+    info = bag.read_metadata_yaml(bag_dir)
+    assert info['custom_data'] == {'run': '{"scenario": "j-turn"}', 'note': 'a=b'}
+    bad = subprocess.run([sys.executable, '-m', 'fourwia_bringup.recorder', '--type',
+                          'no_type_here', '-o', str(tmp_path / 'bad')], env=env,
+                         capture_output=True, text=True, timeout=30)
+    assert bad.returncode == 2 and 'TOPIC=TYPE' in bad.stderr
+
+
+def test_player_duration_given_order_and_remap_syntax(tmp_path):
+    from fourwia_bringup.replay import _parse_remap
+
+    bag_dir = str(tmp_path / 'order')
+    _write_replay_bag(bag_dir, 100, 10_000_000)
+    context = rclpy.context.Context()
+    rclpy.init(context=context, domain_id=_domain(9))
+    try:
+        player = Player(bag_dir, PlayOptions(rate=4.0, duration_s=0.25, wait_for_subscribers=False,
+                                             topics=['/wheel_speeds']), context=context)
+        result = player.play()            # log times 0, 10, ..., 240 ms: 25 messages
+        player.destroy_node()
+        reader = bag.BagReader(bag_dir)
+        chosen = list(reader.messages(topics=['/wheel_speeds']))[:5][::-1]
+        sink = Node('sink', context=context)
+        got = []
+        sink.create_subscription(JointState, '/wheel_speeds',
+                                 lambda m: got.append(m.velocity[0]),
+                                 QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+        player = Player(bag_dir, PlayOptions(topics=['/wheel_speeds']),
+                        Lockstep(condition=lambda m: deserialize_message(
+                            m.data, JointState).velocity[0] in got),
+                        context=context)
+        player.executor.add_node(sink)
+        result2 = player.play(chosen)      # in the given (reversed) order, each answered
+        with pytest.raises(ValueError, match='not played'):
+            player.play(list(reader.messages(topics=['/torque_cmd']))[:1])
+        player.destroy_node()
+        sink.destroy_node()
+        with pytest.raises(ValueError, match='duration'):
+            PlayOptions(duration_s=0.0).validate()
+    finally:
+        rclpy.try_shutdown(context=context)
+    assert result.published == {'/wheel_speeds': 25}
+    assert result2.published == {'/wheel_speeds': 5} and result2.lockstep_timeouts == 0
+    assert got == [4.0, 3.0, 2.0, 1.0, 0.0]
+    assert _parse_remap(['/a=/b', '/c:=/d']) == {'/a': '/b', '/c': '/d'}
+    with pytest.raises(ValueError, match='FROM=TO'):
+        _parse_remap(['/a'])

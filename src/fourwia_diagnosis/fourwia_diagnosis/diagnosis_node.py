@@ -9,18 +9,33 @@ wheel: OK healthy, WARN cannot tell, ERROR faulty) at ``diagnostics_rate_hz`` an
 change. Each fault onset is logged once.
 
 The gains and rules are the keys of config/diagnosis.yaml, declared as parameters of this node.
+
+Bad and stale input (rules of fourwia_plant.messages; each refusal counted per kind, logged once
+per episode, shown on ``/diagnostics``):
+
+* a message failing its checks (non-finite, lengths, joint names, implausible, bad stamp) or
+  with a stamp at or before the newest sample taken, or more than ``future_tolerance_s`` ahead
+  of the node's clock, is dropped (in lockstep a bad part stamped with the current sim time
+  completes its sample as invalid, so the sample is answered);
+* a complete sample that is invalid, moved faster than the vehicle can (SampleGate), or whose
+  command never came, is not given to the estimator. A ``fault_diagnosis`` is published for it
+  all the same: the held estimates and fault flags, every wheel ``excited = false`` ("cannot
+  tell") and ``inputs_valid = false``. Nothing is raised or cleared from such a sample;
+* realtime: no sample for ``input_timeout_s`` (wall) = inputs stale: ``/diagnostics`` says
+  "cannot tell (inputs stale)" for every wheel until samples return (the estimates are held:
+  the estimator only moves on samples).
 """
 
 from __future__ import annotations
 
 from collections import OrderedDict
-import dataclasses
 import math
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nav_msgs.msg import Odometry
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import Imu, JointState
 
 from fourwia_diagnosis.config import _KEY_TO_FIELD, config_from_parameters, load_diagnosis_config
@@ -30,6 +45,7 @@ from fourwia_plant import WHEELS
 from fourwia_plant.base_node import (
     DIAGNOSIS_QOS,
     DIAGNOSTICS_QOS,
+    OUTPUT_QOS,
     SENSOR_QOS,
     FourwiaNode,
     ParameterError,
@@ -39,12 +55,13 @@ from fourwia_plant.base_node import (
 )
 from fourwia_plant.messages import (
     InvalidInputError,
+    SampleGate,
+    check_stamp,
     decode_command,
-    decode_sensors,
+    decode_part,
     ns_to_stamp,
-    stamp_to_ns,
+    sample_from_parts,
 )
-from fourwia_plant.params import load_vehicle_params
 from fourwia_plant.sync import StampSync
 from fourwia_plant.tire import load_tire_model
 
@@ -61,6 +78,14 @@ class DiagnosisNode(FourwiaNode):
                lo=0.0, hi=1000.0, read_only=True)
         self.diag_rate = p('diagnostics_rate_hz', 2.0, '/diagnostics publish rate, Hz',
                            lo=0.1, hi=100.0)
+        future_tol = p('future_tolerance_s', 0.5, "a message stamped further ahead of this "
+                       "node's clock is refused, s", lo=0.001, hi=60.0, read_only=True)
+        self.wait_cmd_s = p('lockstep_command_wait_s', 2.0, 'lockstep: wall time a sample '
+                            'waits for the command it needs before it is skipped, s', lo=0.0,
+                            hi=60.0)
+        self.input_timeout_s = p('input_timeout_s', 0.1, 'realtime: no sensor sample for this '
+                                 'long (wall) = inputs stale, every wheel "cannot tell", s',
+                                 lo=0.005, hi=60.0)
         defaults = load_diagnosis_config()
         self._config_keys = {}
         values = {}
@@ -77,10 +102,9 @@ class DiagnosisNode(FourwiaNode):
         except ValueError as err:
             raise ParameterError(str(err)) from None
         self.values = values
-        params = load_vehicle_params()
-        if k0 > 0:
-            params = dataclasses.replace(params, k0=k0)
+        params = self.vehicle_params(k0)
         self.k0 = params.k0
+        self.u_min, self.u_max = params.u_min, params.u_max
         try:
             self.diagnoser = FaultDiagnoser(params, load_tire_model(), config, 1.0 / rate)
         except ValueError as err:
@@ -90,11 +114,17 @@ class DiagnosisNode(FourwiaNode):
         self.pub = self.create_publisher(FaultDiagnosis, 'fault_diagnosis', DIAGNOSIS_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
         self.sync = StampSync(('wheel_states', 'odom', 'imu'))
-        self.create_subscription(JointState, 'wheel_states',
-                                 lambda m: self.on_part('wheel_states', m), SENSOR_QOS)
-        self.create_subscription(Odometry, 'odom', lambda m: self.on_part('odom', m), SENSOR_QOS)
-        self.create_subscription(Imu, 'imu', lambda m: self.on_part('imu', m), SENSOR_QOS)
-        self.create_subscription(JointState, 'wheel_torque_cmd', self.on_command, SENSOR_QOS)
+        self.gate = SampleGate(future_tol)
+        self.lockstep = bool(self.get_parameter('use_sim_time').value)
+        self.create_decoded_subscription(JointState, 'wheel_states',
+                                         lambda m: self.on_part('wheel_states', m), SENSOR_QOS)
+        self.create_decoded_subscription(Odometry, 'odom', lambda m: self.on_part('odom', m),
+                                         SENSOR_QOS)
+        self.create_decoded_subscription(Imu, 'imu', lambda m: self.on_part('imu', m), SENSOR_QOS)
+        # Transient local (the controller publishes OUTPUT_QOS): a command published before
+        # this reader matched (start-up, a restart) is still delivered.
+        self.create_decoded_subscription(JointState, 'wheel_torque_cmd', self.on_command,
+                                         OUTPUT_QOS)
         self.commands: OrderedDict[int, np.ndarray] = OrderedDict()
         self.pending: OrderedDict[int, object] = OrderedDict()   # samples waiting for a command
         self.prev_ns: int | None = None
@@ -103,6 +133,15 @@ class DiagnosisNode(FourwiaNode):
         self.last_diag_pub_s = -math.inf
         self.announced = [False] * 4
         self.samples = 0
+        self.cannot_tell = 0          # samples answered with "cannot tell" (inputs not usable)
+        self.newest_cmd_ns: int | None = None
+        self.command_wait_max_s = 0.0   # longest wall wait of a sample for its command
+        self.wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.last_sample_wall: float | None = None
+        self.stale = False
+        self.stale_entries = 0
+        self.create_timer(0.05, self.watchdog, clock=self.wall)
+        self.create_timer(1.0, self.publish_input_status, clock=self.wall)
         self.get_logger().info(f'diagnosis_node: {rate:g} Hz, k0 {self.k0:g}, known_mu '
                                f'{config.known_mu}, d0 {config.d0_n:g} N')
 
@@ -118,50 +157,94 @@ class DiagnosisNode(FourwiaNode):
                                    'running (the estimates depend on them): restart the node '
                                    'with the new value')
 
+    def now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
+
+    def wall_s(self) -> float:
+        return self.wall.now().nanoseconds * 1e-9
+
     # ------------------------------------------------------------ inputs
     def on_part(self, part: str, msg) -> None:
-        done = self.sync.add(part, stamp_to_ns(msg.header.stamp), msg)
+        try:
+            t_ns = check_stamp(msg.header.stamp)
+            self.gate.check_stamp(t_ns, self.now_ns())
+        except InvalidInputError as err:
+            self.input_error(err.kind, f'{part}: {err.detail}')
+            return
+        try:
+            value, valid = decode_part(part, msg), True
+        except InvalidInputError as err:
+            self.input_error(err.kind, f'{part} at {t_ns * 1e-9:.3f} s: {err.detail}')
+            if not (self.lockstep and t_ns == self.now_ns()):
+                return
+            value, valid = msg, False
+        done = self.sync.add(part, t_ns, value, valid)
         if done is None:
             return
-        t_ns = stamp_to_ns(done['wheel_states'].header.stamp)
-        try:
-            sample = decode_sensors(done['wheel_states'], done['odom'], done['imu'])
-        except InvalidInputError as err:
-            self.input_error(err.kind, f'sensor sample at {t_ns * 1e-9:.3f} s: {err.detail}')
-            return
-        if self.prev_ns is not None and t_ns <= self.prev_ns:
-            self.input_error('stamp_backwards', f'sample at {t_ns * 1e-9:.3f} s is not after '
-                                                f'{self.prev_ns * 1e-9:.3f} s')
-            return
-        self.pending[t_ns] = (sample, self.prev_ns)
+        self.gate.take(t_ns)
+        self.last_sample_wall = self.wall_s()
+        sample = None
+        if self.sync.invalid_parts:
+            reason = 'invalid ' + ', '.join(self.sync.invalid_parts)
+        else:
+            sample = sample_from_parts(t_ns, done['wheel_states'], done['odom'], done['imu'])
+            try:
+                self.gate.check_sample(sample)
+                self.gate.accept(sample)
+                reason = ''
+            except InvalidInputError as err:
+                self.input_error(err.kind, f'sample at {t_ns * 1e-9:.3f} s: {err.detail}')
+                sample, reason = None, err.kind
+        self.pending[t_ns] = (sample, self.prev_ns, reason, self.wall_s())
         self.prev_ns = t_ns
         self.drain()
 
     def on_command(self, msg: JointState) -> None:
-        t_ns = stamp_to_ns(msg.header.stamp)
         try:
+            t_ns = check_stamp(msg.header.stamp)
             torque = decode_command(msg)
+            if t_ns > self.now_ns() + self.gate.future_tolerance_ns and self.now_ns() > 0:
+                raise InvalidInputError('stamp_future', f'stamp {t_ns * 1e-9:.3f} s ahead of '
+                                                        'the clock')
         except InvalidInputError as err:
-            self.input_error(err.kind, f'wheel_torque_cmd at {t_ns * 1e-9:.3f} s: {err.detail}')
+            self.input_error(err.kind, f'wheel_torque_cmd: {err.detail}')
             return
-        self.commands[t_ns] = torque / self.k0
+        # What the plant applies: the command clipped to the motor-driver input range.
+        self.commands[t_ns] = np.clip(torque / self.k0, self.u_min, self.u_max)
+        if self.newest_cmd_ns is None or t_ns > self.newest_cmd_ns:
+            self.newest_cmd_ns = t_ns
         while len(self.commands) > 200:
             self.commands.popitem(last=False)
         self.drain()
 
     def drain(self) -> None:
-        """Diagnose waiting samples, in order, as soon as the command each one needs is here."""
+        """Diagnose waiting samples, in order, as soon as the command each one needs is here.
+
+        A sample whose command has not come is skipped ("cannot tell") in realtime as soon as a
+        newer sample is here; in lockstep only after ``lockstep_command_wait_s`` (wall): there
+        the command is only late (a reliable sample re-sent by DDS), and skipping would make the
+        run differ from the in-process one.
+        """
         while self.pending:
-            t_ns, (sample, prev_ns) = next(iter(self.pending.items()))
+            t_ns, (sample, prev_ns, reason, since) = next(iter(self.pending.items()))
+            if sample is None:
+                self.pending.popitem(last=False)
+                self.publish_cannot_tell(t_ns, reason)
+                continue
             if prev_ns is None:
                 u = np.zeros(4)   # the first sample: nothing was applied before it
             elif prev_ns in self.commands:
                 u = self.commands[prev_ns]
-            elif len(self.pending) > 1:
+                waited = self.wall_s() - since
+                if waited > self.command_wait_max_s:
+                    self.command_wait_max_s = waited
+            elif (len(self.pending) > 1 and not self.lockstep) or (
+                    self.lockstep and self.wall_s() - since > self.wait_cmd_s):
                 # A newer sample is here and the command for this one never came: the plant
                 # applied something we did not see. Skip it rather than guess.
                 self.pending.popitem(last=False)
                 self.input_error('missing_command', f'no command for {prev_ns * 1e-9:.3f} s')
+                self.publish_cannot_tell(t_ns, 'missing_command')
                 continue
             else:
                 return
@@ -174,6 +257,7 @@ class DiagnosisNode(FourwiaNode):
             out = self.diagnoser.update(sample, u)
         except ValueError as err:
             self.input_error('rejected_by_estimator', str(err))
+            self.publish_cannot_tell(t_ns, 'rejected_by_estimator')
             return
         self.input_ok()
         self.samples += 1
@@ -208,24 +292,117 @@ class DiagnosisNode(FourwiaNode):
                 self.get_logger().info(f'wheel {w} fault cleared at t = {sample.t_s:.3f} s')
         self.publish_diagnostics(sample.t_s, out, msg.header.stamp)
 
-    def publish_diagnostics(self, t_s: float, out, stamp) -> None:
-        levels = tuple(DiagnosticStatus.ERROR if out.faulty[i] else (
-            DiagnosticStatus.OK if out.excited[i] else DiagnosticStatus.WARN) for i in range(4))
-        if levels == self.last_levels and t_s - self.last_diag_pub_s < 1.0 / self.diag_rate:
+    def publish_cannot_tell(self, t_ns: int, reason: str) -> None:
+        """A sample the estimator could not use: held estimates, every wheel "cannot tell"."""
+        self.cannot_tell += 1
+        out = self.diagnoser.last_output
+        msg = FaultDiagnosis()
+        msg.header.stamp = ns_to_stamp(t_ns)
+        msg.header.frame_id = 'base_link'
+        msg.k_nominal = [float(self.k0)] * 4
+        msg.excited = [False] * 4
+        msg.inputs_valid = False
+        if out is None:
+            cfg = self.diagnoser.config
+            msg.mu_hat = [float(cfg.mu_known if cfg.known_mu else cfg.mu_init)] * 4
+            msg.k_hat = [float(self.k0)] * 4
+            msg.threshold = [math.inf] * 4
+            msg.detectable = [math.inf] * 4
+            msg.isolated_wheel = -1
+        else:
+            msg.mu_hat = [float(v) for v in out.mu_hat]
+            msg.mu_bar = float(out.mu_bar) if math.isfinite(out.mu_bar) else 0.0
+            msg.k_hat = [float(v) for v in out.k_hat]
+            msg.phi = [float(v) for v in out.phi_nm]
+            msg.e_k = [float(v) for v in out.e_k]
+            msg.threshold = [float(v) for v in out.threshold]
+            msg.detectable = [2.0 * float(v) for v in out.threshold]
+            msg.omega_hat = [float(v) for v in out.omega_hat_radps]
+            msg.faulty = [bool(v) for v in out.faulty]
+            msg.isolated_wheel = int(out.isolated_wheel)
+            msg.detection_time = (float(out.detection_time_s)
+                                  if math.isfinite(out.detection_time_s) else 0.0)
+        self.publish(self.pub, msg)
+        if out is not None:
+            self.publish_diagnostics(t_ns * 1e-9, out, msg.header.stamp,
+                                     cannot_tell=f'inputs {reason}')
+
+    def publish_diagnostics(self, t_s: float, out, stamp, cannot_tell: str = '') -> None:
+        if cannot_tell:
+            levels = tuple(DiagnosticStatus.ERROR if out.faulty[i] else DiagnosticStatus.WARN
+                           for i in range(4))
+        else:
+            levels = tuple(DiagnosticStatus.ERROR if out.faulty[i] else (
+                DiagnosticStatus.OK if out.excited[i] else DiagnosticStatus.WARN)
+                for i in range(4))
+        key = (levels, cannot_tell)
+        if key == self.last_levels and t_s - self.last_diag_pub_s < 1.0 / self.diag_rate:
             return
-        self.last_levels = levels
+        self.last_levels = key
         self.last_diag_pub_s = t_s
         statuses = []
         for i, w in enumerate(WHEELS):
             text = {DiagnosticStatus.ERROR: 'motor/driver fault',
                     DiagnosticStatus.OK: 'healthy',
-                    DiagnosticStatus.WARN: 'cannot tell (low excitation)'}[levels[i]]
+                    DiagnosticStatus.WARN: f'cannot tell ({cannot_tell or "low excitation"})'
+                    }[levels[i]]
             statuses.append(diagnostic_status(
                 f'fourwia/diagnosis/wheel_{w}', levels[i], text, f'motor_{w}',
                 {'mu_hat': float(out.mu_hat[i]), 'k_hat': float(out.k_hat[i]),
                  'phi_nm': float(out.phi_nm[i]), 'e_k': float(out.e_k[i]),
                  'threshold': float(out.threshold[i]), 'excited': bool(out.excited[i])}))
         self.publish(self.pub_diag, diagnostic_array(stamp, statuses))
+
+    # ------------------------------------------------------------ staleness, input status
+    def watchdog(self) -> None:
+        """Realtime: inputs stale when no sample came for input_timeout_s (wall)."""
+        if self.lockstep:
+            if self.pending:
+                self.drain()      # the command wait of the oldest sample may have run out
+            return
+        if self.last_sample_wall is None:
+            return
+        age = self.wall_s() - self.last_sample_wall
+        stale = age > self.input_timeout_s
+        if stale and not self.stale:
+            self.stale_entries += 1
+            self.log_event('stale', f'no sensor sample for {age:.2f} s: inputs stale, '
+                           'estimates held, every wheel "cannot tell"')
+            out = self.diagnoser.last_output
+            if out is not None:
+                self.last_levels = None
+                self.publish_diagnostics(self.last_diag_pub_s, out,
+                                         self.get_clock().now().to_msg(),
+                                         cannot_tell='inputs stale')
+        elif not stale and self.stale:
+            self.log_event('fresh', 'sensor samples are back', 'info')
+        self.stale = stale
+
+    def input_ages(self) -> tuple[float, float]:
+        """(sensor sample age, command age) by this node's clock, s (inf before the first)."""
+        now = self.now_ns()
+        newest = self.gate.newest_ns
+        sample_age = math.inf if newest is None else max(0.0, (now - newest) * 1e-9)
+        cmd_age = (math.inf if self.newest_cmd_ns is None
+                   else max(0.0, (now - self.newest_cmd_ns) * 1e-9))
+        return sample_age, cmd_age
+
+    def publish_input_status(self) -> None:
+        sample_age, cmd_age = self.input_ages()
+        bad = self.stale or any(self._episodes.values())
+        level = DiagnosticStatus.WARN if bad else DiagnosticStatus.OK
+        message = ('inputs stale: estimates held' if self.stale else
+                   'refusing inputs: ' + ', '.join(k for k, v in self._episodes.items() if v)
+                   if bad else 'ok')
+        status = diagnostic_status(
+            'fourwia/diagnosis/inputs', level, message, 'diagnosis_node',
+            {'sample_age_s': sample_age, 'command_age_s': cmd_age, 'stale': self.stale,
+             'samples_diagnosed': self.samples,
+             'command_wait_max_s': self.command_wait_max_s, 'stale_entries': self.stale_entries,
+             'cannot_tell_samples': self.cannot_tell,
+             'sync_dropped': self.sync.dropped, 'sync_duplicates': self.sync.duplicates,
+             **{f'refused_{k}': v for k, v in sorted(self.input_errors.items())}})
+        self.publish(self.pub_diag, diagnostic_array(self.get_clock().now().to_msg(), [status]))
 
 
 def main(args=None) -> int:

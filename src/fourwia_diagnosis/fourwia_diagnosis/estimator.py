@@ -37,7 +37,9 @@ What runs for each wheel i at every sample (wheel order fl, fr, rl, rr):
    ``known_mu`` fixes mu_hat (paper Fig. 3: phi alone diagnoses).
 4. mu_bar (eq. 33): of the four mu_hat, the three that agree best (smallest max - min), and of
    those the one of the wheel with the largest |slip|, where the force says most about mu.
-5. Gain estimate, eq. 33: k_hat = (I_w omega_dot_hat + R (Fx_hat(mu_bar) + Froll_hat)) / u,
+5. Gain estimate, eq. 33: k_hat = (I_w omega_dot_hat + R (Fx_hat(mu_bar) + Froll_hat)) / u
+   (updated only while |k0 u| >= min_torque_nm, held below; the raw quotient clamped to
+   [-1, 3] k0),
    then a first-order low-pass (``k_hat_filter_tau_s``); e_k = (k_hat - k0) / k0, eq. 34;
    threshold 2 R d0 / |T0| (eq. 36) and detectability bound 4 R d0 / |T0| (eq. 39), T0 = k0 u.
 6. Decision. A wheel is *excited* (a decision can be made) when: the warm-up after reset is over;
@@ -86,6 +88,8 @@ __all__ = [
 _N = 4
 _DMU = 1e-3            # forward-difference step for dFx/dmu (-)
 _ROLL_SIGN_EPS_MPS = 0.1   # wheel surface speed over which rolling resistance changes sign (m/s)
+_K_RAW_MIN = -1.0      # clamp of the raw eq. 33 quotient, in units of k0: a motor cannot deliver
+_K_RAW_MAX = 3.0       # less than -k0 or more than 3 k0 (well outside any real gain error)
 
 
 def _plant_kinematics() -> tuple[Any, float]:
@@ -446,6 +450,8 @@ class FaultDiagnoser:
         g_k = (1.0 - math.exp(-dt / cfg.k_hat_filter_tau_s)) if cfg.k_hat_filter_tau_s > 0.0 \
             else 1.0
         two_rd0 = 2.0 * self._rd0
+        min_t0 = max(cfg.min_torque_nm, 1e-9)
+        k_lo, k_hi = _K_RAW_MIN * k0, _K_RAW_MAX * k0
         w_hat, phi, k_hat = self._w_hat, self._phi, self._k_hat
         new_mu = list(mu)
         e_k = [0.0] * n
@@ -480,11 +486,15 @@ class FaultDiagnoser:
                 m = mu[i] - rate * sens / (sens * sens + s0_sq) * phi[i] * dt
                 new_mu[i] = mu_lo if m < mu_lo else (mu_hi if m > mu_hi else m)
             # gain estimate eq. 33 (low-passed), normalised error eq. 34, bounds eq. 36 / 39
-            if abs(u[i]) > 1e-9:
+            # Updated only where the command carries information (|k0 u| >= min_torque_nm):
+            # below that the quotient is noise over a small number, so the estimate is held,
+            # and the raw quotient is clamped to the physical range [k_raw_min, k_raw_max] k0.
+            at0 = abs(t0)
+            if at0 >= min_t0:
                 k_raw = (i_w * wd + r * (fx_bar + f_roll)) / u[i]
+                k_raw = k_lo if k_raw < k_lo else (k_hi if k_raw > k_hi else k_raw)
                 k_hat[i] += g_k * (k_raw - k_hat[i])
             e_k[i] = (k_hat[i] - k0) / k0
-            at0 = abs(t0)
             abs_t0[i] = at0
             if at0 > 0.0:
                 thr[i] = two_rd0 / at0

@@ -110,6 +110,18 @@
     alloc.clip_to_attainable: true
     # Smallest gain estimate used to convert a torque bound to a control bound, fraction of k0 (-).
     alloc.gain_floor_frac: 0.05
+    # Solver of the QP: 'active-set' (fourwia_ftc.active_set: exact, warm-started from the last
+    # cycle's working set) or 'osqp' (ADMM, the settings below). scripts/bench.py measures both
+    # on the closed-loop problems and on 10,000 random feasible ones: they agree to OSQP's
+    # tolerance, and the active-set solve is several times faster (see the README's table).
+    alloc.solver: active-set
+    # Also solve every cycle with the other solver and report the largest |u| difference
+    # (ControllerStatus is unchanged; AllocationResult.cross_check_diff, and a count of cycles
+    # above the tolerance). Costs the other solver's time; the command stays the primary's.
+    alloc.cross_check: false
+    # Difference counted as a disagreement, control-signal units (0..10): OSQP at eps 1e-6 was
+    # measured up to 8.5e-3 off the exact optimum from a cold start, ~1e-3 warm in closed loop.
+    alloc.cross_check_tol: 0.02
     # OSQP settings: tolerances in normalised units (control signal ~ 0..10): 1e-6 puts u within
     # ~0.003 of the exact optimum (checked against an active-set enumeration in the tests);
     # iterations cap: warm-started closed-loop cycles need ~25; the worst seen (a large unreachable

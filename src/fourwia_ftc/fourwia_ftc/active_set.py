@@ -232,6 +232,19 @@ def solve_box_qp(h, f, lo, hi, active: Sequence[int] | None = None,
     return _solve(h, f, lo, hi, active, max_iter)
 
 
+def solve_box_qp_floats(h: list, f: list, lo: list, hi: list,
+                        active: Sequence[int] | None = None, max_iter: int = 50) -> BoxQPResult:
+    """solve_box_qp for callers that already hold checked plain floats (the controller's cycle).
+
+    No copies and no checks beyond solve_box_qp's rounding guards: H must be a symmetric
+    positive definite list of lists, f, lo and hi lists of floats with lo <= hi, all finite
+    (fourwia_ftc.allocation checks its inputs once per cycle before building them).
+
+    :raises ValueError: H not positive definite (seen in the factorisation)
+    """
+    return _solve(h, f, lo, hi, active, max_iter)
+
+
 def solve_wls(b_mat, w, b_reg: float, v, lo, hi, active: Sequence[int] | None = None,
               max_iter: int = 50) -> BoxQPResult:
     """Eq. 46 directly: min (v - B u)' W (v - B u) + b |u|^2, lo <= u <= hi.

@@ -1,4 +1,4 @@
-"""Control allocation of paper eq. 46, solved with OSQP.
+"""Control allocation of paper eq. 46: an exact active-set solver, OSQP as the cross-check.
 
     min_U (v - B U)' Q (v - B U) + b |U|^2    s.t.  u_lo <= U <= u_hi
 
@@ -9,9 +9,20 @@ rr (-l_r, -l_s), front wheels steered by delta).
 
 The QP is solved in normalised units: every axis is expressed as a wheel-force equivalent
 (ax*M, ay*M, yaw_acc*Iz/l_s) divided by k0/R_eff, so B's entries are O(1) and the weights q and
-b are dimensionless. The OSQP problem is set up once (dense upper-triangular 4x4 pattern for P,
-identity A); each cycle only P's values, q and the bounds are updated and the solver is warm
-started.
+b are dimensionless.
+
+Solvers (``alloc_solver``):
+  * 'active-set' (default): fourwia_ftc.active_set, primal active-set on the 4 box bounds in
+    plain floats, warm-started from the previous cycle's working set. Exact (KKT residual at
+    rounding level); scripts/bench.py measures it against OSQP on the closed-loop problems and
+    on 10,000 random feasible ones, and ~4x faster than OSQP as configured here.
+  * 'osqp': OSQP (ADMM), set up once (dense upper-triangular 4x4 pattern for P, identity A); each
+    cycle only P's values, q and the bounds are updated and the solver is warm started. Its
+    answer is within its tolerances of the optimum (~1e-3 in u at eps 1e-6).
+  * ``alloc_cross_check``: every cycle is solved by the other solver too; the largest |u|
+    difference is reported (AllocationResult.cross_check_diff) and cycles above
+    ``alloc_cross_check_tol`` are counted (ControlAllocator.cross_check_disagreements). The
+    command is always the primary solver's.
 
 Beyond the paper:
   * attainable-set check (as PX4's control allocator does): per axis, the range B U can reach
@@ -21,8 +32,9 @@ Beyond the paper:
     coupling_tol of its norm left after projection on the higher-priority rows (e.g. ax and yaw
     when both wheels of one side are lost) is down-weighted by priority_downweight, so the
     higher-priority axis is served first. b > 0 keeps P positive definite whatever B is.
-  * fallback: any solver status other than solved / solved-inaccurate, or a non-finite solution,
-    gives the previous valid command clipped to the current bounds (or, before any valid
+  * fallback: any OSQP status other than solved / solved-inaccurate, an active-set solver error
+    (it raises only on input it refuses), or a non-finite solution, gives the previous valid
+    command clipped to the current bounds (or, before any valid
     command, the longitudinal demand split equally over the wheels and clipped), reported in
     AllocationResult.fallback.
 """
@@ -37,6 +49,7 @@ import numpy as np
 import osqp
 from scipy import sparse
 
+from .active_set import solve_box_qp_floats
 from .config import ControllerConfig
 
 # dense upper triangle of a 4x4 matrix in CSC order (column by column)
@@ -73,10 +86,12 @@ class AllocationResult:
     :ivar residual: |v - B u| (plain 2-norm of the physical units)
     :ivar residual_weighted: |Q^(1/2) (v - B u)| in the normalised units
     :ivar weights: axis weights actually used [ax, ay, yaw]
-    :ivar iterations: OSQP iterations (0 if no solve)
-    :ivar solve_time_s: wall time of update + solve, s
-    :ivar status: OSQP status string or 'fallback'
+    :ivar iterations: OSQP iterations, or the active-set solver's linear solves (0 if no solve)
+    :ivar solve_time_s: wall time of the whole allocation (with the cross-check if on), s
+    :ivar status: 'solved', OSQP's 'solved inaccurate', or 'fallback'
     :ivar fallback: None, or the reason the fallback command was used
+    :ivar solver: 'active-set' or 'osqp' (the one whose answer u is)
+    :ivar cross_check_diff: max |u - u_other| against the other solver; nan when not checked
     """
 
     u: np.ndarray
@@ -89,19 +104,31 @@ class AllocationResult:
     solve_time_s: float
     status: str
     fallback: str | None
+    solver: str = 'osqp'
+    cross_check_diff: float = math.nan
 
 
 class ControlAllocator:
-    """Weighted least-squares allocation (eq. 46) with box bounds, OSQP backend.
+    """Weighted least-squares allocation (eq. 46) with box bounds (see the module doc).
 
     :param params: nominal VehicleParams (mass_kg, i_z_kgm2, r_eff_m, l_s_m, l_f_m, l_r_m, k0)
-    :param config: ControllerConfig
-    :param setup_once: True (default) sets OSQP up once and updates it; False sets up a new
-        solver on every call (for the benchmark only)
+    :param config: ControllerConfig (alloc_solver, alloc_cross_check, alloc_osqp_*)
+    :param setup_once: True (default) sets OSQP up once and updates it, and warm-starts the
+        active-set solver; False sets up a new OSQP solver on every call and starts the
+        active-set solver cold (for the benchmark only)
+    :param solver: 'active-set' or 'osqp' instead of config.alloc_solver
     """
 
-    def __init__(self, params, config: ControllerConfig, setup_once: bool = True) -> None:
+    def __init__(self, params, config: ControllerConfig, setup_once: bool = True,
+                 solver: str | None = None) -> None:
         self.cfg = config
+        self.solver = config.alloc_solver if solver is None else solver
+        if self.solver not in ('active-set', 'osqp'):
+            raise ValueError(f"solver must be 'active-set' or 'osqp', got {self.solver!r}")
+        self.cross_check = bool(config.alloc_cross_check)
+        self.cross_check_tol = float(config.alloc_cross_check_tol)
+        self.cross_check_disagreements = 0
+        self.cross_check_max_diff = 0.0
         self.mass_kg = float(params.mass_kg)
         self.i_z_kgm2 = float(params.i_z_kgm2)
         self.r_eff_m = float(params.r_eff_m)
@@ -135,7 +162,9 @@ class ControlAllocator:
         self._solver = None
         self._core = None
         self._u_prev: np.ndarray | None = None
-        if setup_once:
+        self._active: tuple | None = None          # active-set warm start
+        self._uses_osqp = self.solver == 'osqp' or self.cross_check
+        if setup_once and self._uses_osqp:
             self._solver = self._new_solver(self._p_init(), np.zeros(4), np.zeros(4), np.ones(4))
             self._core = _ext_solver(self._solver)
 
@@ -256,10 +285,65 @@ class ControlAllocator:
         g1 = [w1 * x for x in r1]
         g2 = [w2 * x for x in r2]
         bb = self.b
-        px = np.array([g0[i] * r0[k] + g1[i] * r1[k] + g2[i] * r2[k] + (bb if i == k else 0.0)
-                       for i, k in _TRIU_PAIRS])
-        lin = np.array([-(g0[i] * vn[0] + g1[i] * vn[1] + g2[i] * vn[2]) for i in range(4)])
+        lin_l = [-(g0[i] * vn[0] + g1[i] * vn[1] + g2[i] * vn[2]) for i in range(4)]
+        lo_l, hi_l = u_lo.tolist(), u_hi.tolist()
+        other = None
+        if self.solver == 'active-set':
+            hess = [[0.0] * 4 for _ in range(4)]
+            for i, k in _TRIU_PAIRS:       # symmetric exactly: each pair computed once
+                hess[i][k] = hess[k][i] = (g0[i] * r0[k] + g1[i] * r1[k] + g2[i] * r2[k]
+                                           + (bb if i == k else 0.0))
+            try:
+                x, iters = self._solve_active_set(hess, lin_l, lo_l, hi_l)
+            except (ValueError, RuntimeError) as exc:
+                return self._fallback(v, b_mat, u_lo, u_hi, f'active-set raised {exc!r}', t0)
+            status = 1
+            if self.cross_check:
+                px = np.array([hess[i][k] for i, k in _TRIU_PAIRS])
+                other = self._solve_osqp(px, np.array(lin_l), u_lo, u_hi)
+        else:
+            px = np.array([g0[i] * r0[k] + g1[i] * r1[k] + g2[i] * r2[k]
+                           + (bb if i == k else 0.0) for i, k in _TRIU_PAIRS])
+            got = self._solve_osqp(px, np.array(lin_l), u_lo, u_hi)
+            if isinstance(got, str):
+                return self._fallback(v, b_mat, u_lo, u_hi, got, t0)
+            status, iters, x = got
+            if status not in _OSQP_OK or x is None or not math.isfinite(float(x @ x)):
+                name = _STATUS_NAMES.get(int(status), f'status {status}')
+                return self._fallback(v, b_mat, u_lo, u_hi, f'osqp status {name!r}', t0,
+                                      iterations=iters)
+            if self.cross_check:
+                hess = [[0.0] * 4 for _ in range(4)]
+                for (i, k), val in zip(_TRIU_PAIRS, px.tolist()):
+                    hess[i][k] = hess[k][i] = val
+                try:
+                    other = (1, 0, self._solve_active_set(hess, lin_l, lo_l, hi_l)[0])
+                except (ValueError, RuntimeError) as exc:
+                    other = f'active-set raised {exc!r}'
+        u = np.minimum(np.maximum(x, u_lo), u_hi)
+        diff = math.nan
+        if self.cross_check:
+            diff = self._cross_check(u, other, u_lo, u_hi)
+        self._u_prev = u
         vn = np.array(vn)
+        achieved = b_mat @ u
+        err_n = vn - tn * achieved
+        dv = v - achieved
+        return AllocationResult(
+            u=u, achieved=achieved, v_used=vn / tn, residual=math.sqrt(float(dv @ dv)),
+            residual_weighted=math.sqrt(float(err_n @ (w * err_n))), weights=w,
+            iterations=iters, solve_time_s=time.perf_counter() - t0,
+            status='solved' if status == 1 else 'solved inaccurate', fallback=None,
+            solver=self.solver, cross_check_diff=diff)
+
+    def _solve_active_set(self, hess: list, lin: list, lo: list, hi: list):
+        """(u as an array, linear solves) from the active-set solver, warm-started."""
+        res = solve_box_qp_floats(hess, lin, lo, hi, self._active if self.setup_once else None)
+        self._active = res.active
+        return res.u, res.iterations
+
+    def _solve_osqp(self, px: np.ndarray, lin: np.ndarray, u_lo: np.ndarray, u_hi: np.ndarray):
+        """(status, iterations, x) from OSQP, or the reason string if it raised."""
         if self.setup_once:
             solver = self._solver
         else:
@@ -275,28 +359,28 @@ class ControlAllocator:
                     core.update_data_vec(q=lin, l=u_lo, u=u_hi)
                 core.solve()
                 info = core.info
-                status, iters, x = info.status_val, int(info.iter), np.array(core.solution.x)
-            else:
-                if self.setup_once:
-                    solver.update(Px=px, q=lin, l=u_lo, u=u_hi)
-                res = solver.solve(raise_error=False)
-                status, iters, x = res.info.status_val, int(res.info.iter), res.x
+                return info.status_val, int(info.iter), np.array(core.solution.x)
+            if self.setup_once:
+                solver.update(Px=px, q=lin, l=u_lo, u=u_hi)
+            res = solver.solve(raise_error=False)
+            return res.info.status_val, int(res.info.iter), res.x
         except Exception as exc:  # noqa: BLE001  (any solver error -> defined fallback)
-            return self._fallback(v, b_mat, u_lo, u_hi, f'osqp raised {exc!r}', t0)
-        if status not in _OSQP_OK or x is None or not math.isfinite(float(x @ x)):
-            name = _STATUS_NAMES.get(int(status), f'status {status}')
-            return self._fallback(v, b_mat, u_lo, u_hi, f'osqp status {name!r}', t0,
-                                  iterations=iters)
-        u = np.minimum(np.maximum(x, u_lo), u_hi)
-        self._u_prev = u
-        achieved = b_mat @ u
-        err_n = vn - tn * achieved
-        dv = v - achieved
-        return AllocationResult(
-            u=u, achieved=achieved, v_used=vn / tn, residual=math.sqrt(float(dv @ dv)),
-            residual_weighted=math.sqrt(float(err_n @ (w * err_n))), weights=w,
-            iterations=iters, solve_time_s=time.perf_counter() - t0,
-            status='solved' if status == 1 else 'solved inaccurate', fallback=None)
+            return f'osqp raised {exc!r}'
+
+    def _cross_check(self, u: np.ndarray, other, u_lo: np.ndarray, u_hi: np.ndarray) -> float:
+        """Largest |u - u_other|; count it when above the tolerance (a failed check counts)."""
+        if isinstance(other, str) or other[0] not in _OSQP_OK or other[2] is None:
+            diff = math.inf
+        else:
+            x = np.minimum(np.maximum(other[2], u_lo), u_hi)
+            diff = float(np.max(np.abs(u - x)))
+            if not math.isfinite(diff):
+                diff = math.inf
+        if diff > self.cross_check_tol:
+            self.cross_check_disagreements += 1
+        if diff > self.cross_check_max_diff:
+            self.cross_check_max_diff = diff
+        return diff
 
     def _fallback(self, v, b_mat, u_lo, u_hi, reason: str, t0: float,
                   iterations: int = 0) -> AllocationResult:

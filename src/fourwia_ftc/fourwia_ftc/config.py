@@ -10,6 +10,7 @@ from typing import Any
 import yaml
 
 MODES = ('ftc', 'no-reconfig', 'open-loop')
+ALLOC_SOLVERS = ('active-set', 'osqp')
 NODE_NAME = 'controller_node'
 
 
@@ -62,6 +63,9 @@ class ControllerConfig:
     alloc_priority_downweight: float = 1e-3
     alloc_clip_to_attainable: bool = True
     alloc_gain_floor_frac: float = 0.05
+    alloc_solver: str = 'active-set'
+    alloc_cross_check: bool = False
+    alloc_cross_check_tol: float = 2e-2
     alloc_osqp_eps_abs: float = 1e-6
     alloc_osqp_eps_rel: float = 1e-6
     alloc_osqp_max_iter: int = 1000
@@ -92,6 +96,9 @@ class ControllerConfig:
                 object.__setattr__(self, f.name, float(val))
         if self.mode not in MODES:
             raise ValueError(f'mode must be one of {MODES}, got {self.mode!r}')
+        if self.alloc_solver not in ALLOC_SOLVERS:
+            raise ValueError(f'alloc_solver must be one of {ALLOC_SOLVERS}, got '
+                             f'{self.alloc_solver!r}')
         for name in ('smc_k', 'smc_phi', 'alloc_q'):
             val = tuple(float(x) for x in getattr(self, name))
             if len(val) != 3 or not all(math.isfinite(x) for x in val):
@@ -108,7 +115,8 @@ class ControllerConfig:
                     'smc_speed_filter_tau_s', 'smc_drift_filter_tau_s',
                     'diag_k_filter_tau_s', 'friction_mu_nominal', 'friction_mu_min',
                     'alloc_friction_margin', 'alloc_gain_floor_frac', 'alloc_osqp_eps_abs',
-                    'alloc_osqp_eps_rel', 'alloc_osqp_rho', 'diag_k_max_frac')
+                    'alloc_osqp_eps_rel', 'alloc_osqp_rho', 'diag_k_max_frac',
+                    'alloc_cross_check_tol')
         for name in positive:
             val = getattr(self, name)
             if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0.0):

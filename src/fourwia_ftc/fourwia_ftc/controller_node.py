@@ -9,18 +9,37 @@ realtime it takes the newest one it has and never waits.
 Outputs: ``wheel_torque_cmd`` (JointState, effort = k0 u per wheel, N m, stamped t_k) and
 ``controller/status`` (fourwia_msgs/ControllerStatus).
 
-Safe command: when the state is older than ``state_timeout_s`` the controller sends zero torque
-(see FaultTolerantController.safe_output); when the diagnosis is older than
-``diagnosis_timeout_s`` it keeps controlling on the last estimates and says so in the status and
-the log (once).
+Bad input (rules of fourwia_plant.messages, counted per kind, logged once per episode, on
+``/diagnostics``): a message failing its checks, or stamped at or before the newest sample taken,
+or more than ``future_tolerance_s`` ahead of the node's clock, is dropped (in lockstep a bad part
+stamped with the current sim time completes its sample as invalid, so the sample is answered).
+A sample re-sent by the plant (lockstep: our answer was lost) is answered again.
+
+Safe command (``ControllerStatus.safe_mode`` true, the reason in ``fallback``), sent for a
+complete sample that is invalid, moved faster than the vehicle can (SampleGate), is refused by
+the controller core, or (realtime) is older than ``state_timeout_s`` when it arrives: the last
+good command is held for ``safe_hold_s`` after the last good sample, then every torque ramps to
+zero at ``safe_ramp_nm_per_s`` (time by the sample stamps in lockstep, by the node's clock in
+realtime). When good samples return the controller resumes at once; after a safe episode longer
+than ``state_timeout_s`` its core is reset first (filters restart from the measurements; the
+fault flags come back with the next diagnosis). No sample at all (realtime): nothing is sent,
+and the plant's own command timeout applies (plant_node: safe ramp to zero).
+
+Diagnosis: a ``fault_diagnosis`` that is non-finite, implausible (mu_hat outside [0, 2], k_hat
+beyond 10 k0, isolated wheel outside -1..3) or from the future is dropped. When the newest
+diagnosis is older than ``diagnosis_timeout_s`` the controller keeps controlling on the last
+estimates (a fault flagged before stays compensated) and says so: the log (once),
+``/diagnostics`` (WARN) and ``ControllerStatus.diagnosis_age``; a restarted diagnosis node's
+fresh estimates are used as soon as they come. Every command is finite and within
+[k0 u_min, k0 u_max] (clipped as a last guard).
 """
 
 from __future__ import annotations
 
 from collections import OrderedDict
-import dataclasses
 import math
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nav_msgs.msg import Odometry
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
@@ -33,13 +52,25 @@ from fourwia_ftc.controller import FaultTolerantController
 from fourwia_msgs.msg import ControllerStatus, DriverReference, FaultDiagnosis
 from fourwia_plant.base_node import (
     DIAGNOSIS_QOS,
+    DIAGNOSTICS_QOS,
+    OUTPUT_QOS,
     SENSOR_QOS,
     FourwiaNode,
     ParameterError,
+    diagnostic_array,
+    diagnostic_status,
     run_node,
 )
-from fourwia_plant.messages import InvalidInputError, decode_sensors, encode_command, stamp_to_ns
-from fourwia_plant.params import load_vehicle_params
+from fourwia_plant.messages import (
+    LIMITS,
+    InvalidInputError,
+    SampleGate,
+    check_stamp,
+    decode_part,
+    encode_command,
+    sample_from_parts,
+    stamp_to_ns,
+)
 from fourwia_plant.sync import StampSync
 from fourwia_plant.tire import load_tire_model
 
@@ -63,6 +94,38 @@ def _finite_diagnosis(msg: FaultDiagnosis) -> bool:
     return all(math.isfinite(v) for arr in (msg.mu_hat, msg.k_hat) for v in arr)
 
 
+def check_diagnosis(msg: FaultDiagnosis, k0: float) -> None:
+    """Refuse a FaultDiagnosis the controller must not use.
+
+    :raises InvalidInputError: non_finite, implausible (mu_hat outside [0, 2], |k_hat| > 10 k0,
+        isolated_wheel outside -1..3) or bad_stamp.
+    """
+    check_stamp(msg.header.stamp)
+    if not _finite_diagnosis(msg):
+        raise InvalidInputError('non_finite', 'fault_diagnosis holds non-finite estimates')
+    if not all(0.0 <= v <= 2.0 for v in msg.mu_hat):
+        raise InvalidInputError('implausible', f'mu_hat {list(msg.mu_hat)} outside [0, 2]')
+    if not all(abs(v) <= 10.0 * k0 for v in msg.k_hat):
+        raise InvalidInputError('implausible', f'k_hat {list(msg.k_hat)} beyond 10 k0')
+    if not -1 <= msg.isolated_wheel <= 3:
+        raise InvalidInputError('implausible', f'isolated_wheel {msg.isolated_wheel}')
+
+
+def decode_reference(msg: DriverReference) -> tuple[float, float]:
+    """DriverReference -> (desired speed m/s, road-wheel angle rad).
+
+    :raises InvalidInputError: bad_stamp, non_finite or implausible.
+    """
+    check_stamp(msg.header.stamp)
+    v_des, delta = float(msg.desired_speed), float(msg.road_wheel_angle)
+    if not (math.isfinite(v_des) and math.isfinite(delta)):
+        raise InvalidInputError('non_finite', 'driver/reference holds non-finite values')
+    if abs(v_des) > LIMITS['speed_mps'] or abs(delta) > LIMITS['delta_rad']:
+        raise InvalidInputError('implausible', f'driver/reference speed {v_des:.4g} m/s, '
+                                               f'angle {delta:.4g} rad')
+    return v_des, delta
+
+
 class ControllerNode(FourwiaNode):
     """SMC + allocation for each state sample, with the diagnosis of the previous sample."""
 
@@ -72,8 +135,15 @@ class ControllerNode(FourwiaNode):
         rate = p('rate_hz', 200.0, 'control rate, Hz', lo=10.0, hi=2000.0, read_only=True)
         k0 = p('k0', 0.0, 'nominal motor gain k0, N m per unit control; 0 keeps vehicle.yaml',
                lo=0.0, hi=1000.0, read_only=True)
-        self.state_timeout_s = p('state_timeout_s', 0.05, 'state age beyond which the safe '
-                                 'command (zero torque) is sent, s', lo=0.001, hi=10.0)
+        self.state_timeout_s = p('state_timeout_s', 0.05, 'realtime: a sample older than '
+                                 'this on arrival is answered with the safe command, s',
+                                 lo=0.001, hi=10.0)
+        self.safe_hold_s = p('safe_hold_s', 0.05, 'safe command: the last good command is '
+                             'held this long after the last good sample, s', lo=0.0, hi=10.0)
+        self.safe_ramp = p('safe_ramp_nm_per_s', 2000.0, 'safe command: then every torque '
+                           'ramps to zero at this rate, N m/s', lo=1.0, hi=1e6)
+        future_tol = p('future_tolerance_s', 0.5, "a message stamped further ahead of this "
+                       "node's clock is refused, s", lo=0.001, hi=60.0, read_only=True)
         self.diag_timeout_s = p('diagnosis_timeout_s', 0.1, 'diagnosis age beyond which the '
                                 'controller says it runs on its last estimates, s', lo=0.001,
                                 hi=60.0)
@@ -103,9 +173,7 @@ class ControllerNode(FourwiaNode):
         except (ValueError, TypeError) as err:
             raise ParameterError(str(err)) from None
         self.values = values
-        params = load_vehicle_params()
-        if k0 > 0:
-            params = dataclasses.replace(params, k0=k0)
+        params = self.vehicle_params(k0)
         self.k0 = params.k0
         self.dt = 1.0 / rate
         try:
@@ -115,17 +183,22 @@ class ControllerNode(FourwiaNode):
         self.add_on_set_parameters_callback(self._check_config)
         self.lockstep = bool(self.get_parameter('use_sim_time').value)
 
-        self.pub_cmd = self.create_publisher(JointState, 'wheel_torque_cmd', SENSOR_QOS)
-        self.pub_status = self.create_publisher(ControllerStatus, 'controller/status', SENSOR_QOS)
+        self.pub_cmd = self.create_publisher(JointState, 'wheel_torque_cmd', OUTPUT_QOS)
+        self.pub_status = self.create_publisher(ControllerStatus, 'controller/status', OUTPUT_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
         self.sync = StampSync(('wheel_states', 'odom', 'imu', 'reference'))
-        self.create_subscription(JointState, 'wheel_states',
-                                 lambda m: self.on_part('wheel_states', m), SENSOR_QOS)
-        self.create_subscription(Odometry, 'odom', lambda m: self.on_part('odom', m), SENSOR_QOS)
-        self.create_subscription(Imu, 'imu', lambda m: self.on_part('imu', m), SENSOR_QOS)
-        self.create_subscription(DriverReference, 'driver/reference',
-                                 lambda m: self.on_part('reference', m), SENSOR_QOS)
-        self.create_subscription(FaultDiagnosis, 'fault_diagnosis', self.on_diagnosis,
-                                 DIAGNOSIS_QOS)
+        self.gate = SampleGate(future_tol)
+        self.t_min = self.k0 * self.ctrl.u_min
+        self.t_max = self.k0 * self.ctrl.u_max
+        self.create_decoded_subscription(JointState, 'wheel_states',
+                                         lambda m: self.on_part('wheel_states', m), SENSOR_QOS)
+        self.create_decoded_subscription(Odometry, 'odom', lambda m: self.on_part('odom', m),
+                                         SENSOR_QOS)
+        self.create_decoded_subscription(Imu, 'imu', lambda m: self.on_part('imu', m), SENSOR_QOS)
+        self.create_decoded_subscription(DriverReference, 'driver/reference',
+                                         lambda m: self.on_part('reference', m), SENSOR_QOS)
+        self.create_decoded_subscription(FaultDiagnosis, 'fault_diagnosis', self.on_diagnosis,
+                                         DIAGNOSIS_QOS)
         self.diagnoses: OrderedDict[int, DiagnosisOutput] = OrderedDict()
         self.latest_diag: DiagnosisOutput | None = None
         self.waiting: tuple | None = None      # (t_ns, sample, ref, prev_ns, since_wall_s)
@@ -134,8 +207,17 @@ class ControllerNode(FourwiaNode):
         self.diag_stale_said = False
         self.fallbacks = 0
         self.cycles = 0
+        self.safe_cycles = 0
+        self.safe_entries = 0
+        self.diag_stale_entries = 0
+        self.resends_answered = 0
+        self.last_good: tuple[float, np.ndarray] | None = None   # (t_s, torque) last good cycle
+        self.in_safe = False
+        self.safe_reason = ''
+        self.newest_diag_ns: int | None = None
         self.wall_clock = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.05, self.watchdog, clock=self.wall_clock)
+        self.create_timer(1.0, self.publish_health, clock=self.wall_clock)
         self.get_logger().info(f'controller_node: mode {config.mode}, {rate:g} Hz, '
                                f'{"lockstep" if self.lockstep else "realtime"}')
 
@@ -154,12 +236,23 @@ class ControllerNode(FourwiaNode):
         return self.wall_clock.now().nanoseconds * 1e-9
 
     # ------------------------------------------------------------ inputs
+    def now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
+
     def on_diagnosis(self, msg: FaultDiagnosis) -> None:
-        if not _finite_diagnosis(msg):
-            self.input_error('non_finite', 'fault_diagnosis holds non-finite estimates')
+        try:
+            check_diagnosis(msg, self.k0)
+            t_ns = stamp_to_ns(msg.header.stamp)
+            now = self.now_ns()
+            if now > 0 and t_ns > now + self.gate.future_tolerance_ns:
+                raise InvalidInputError('stamp_future', f'fault_diagnosis stamped '
+                                                        f'{(t_ns - now) * 1e-9:.3f} s ahead')
+        except InvalidInputError as err:
+            self.input_error(err.kind, f'fault_diagnosis: {err.detail}')
             return
         diag = diagnosis_from_msg(msg)
-        t_ns = stamp_to_ns(msg.header.stamp)
+        if self.newest_diag_ns is None or t_ns > self.newest_diag_ns:
+            self.newest_diag_ns = t_ns
         self.diagnoses[t_ns] = diag
         while len(self.diagnoses) > 50:
             self.diagnoses.popitem(last=False)
@@ -169,31 +262,51 @@ class ControllerNode(FourwiaNode):
             self.run_waiting()
 
     def on_part(self, part: str, msg) -> None:
-        t_ns = stamp_to_ns(msg.header.stamp)
-        if part == 'wheel_states' and self.last_cmd is not None and t_ns == self.last_cmd[0]:
-            # The plant published this sample again (it did not get our answer): answer again.
-            self.publish(self.pub_cmd, self.last_cmd[1])
+        try:
+            t_ns = check_stamp(msg.header.stamp)
+        except InvalidInputError as err:
+            self.input_error(err.kind, f'{part}: {err.detail}')
             return
-        done = self.sync.add(part, t_ns, msg)
-        if done is None:
+        if self.last_cmd is not None and t_ns == self.last_cmd[0]:
+            if part == 'wheel_states':
+                # The plant published this sample again (it did not get our answer): answer
+                # again. The other parts of a re-sent sample are ignored.
+                self.resends_answered += 1
+                self.publish(self.pub_cmd, self.last_cmd[1])
             return
         try:
-            sample = decode_sensors(done['wheel_states'], done['odom'], done['imu'])
-            ref = done['reference']
-            v_des, delta = float(ref.desired_speed), float(ref.road_wheel_angle)
-            if not (math.isfinite(v_des) and math.isfinite(delta)):
-                raise InvalidInputError('non_finite', 'driver/reference holds non-finite values')
+            self.gate.check_stamp(t_ns, self.now_ns())
+            value = decode_reference(msg) if part == 'reference' else decode_part(part, msg)
+            valid = True
         except InvalidInputError as err:
-            self.input_error(err.kind, f'sample at {t_ns * 1e-9:.3f} s: {err.detail}')
+            self.input_error(err.kind, f'{part} at {t_ns * 1e-9:.3f} s: {err.detail}')
+            if err.kind.startswith('stamp_') or not (self.lockstep and t_ns == self.now_ns()):
+                return
+            value, valid = msg, False
+        done = self.sync.add(part, t_ns, value, valid)
+        if done is None:
             return
-        if self.prev_ns is not None and t_ns <= self.prev_ns:
-            self.input_error('stamp_backwards', f'sample at {t_ns * 1e-9:.3f} s')
-            return
+        self.gate.take(t_ns)
+        reason = ''
+        sample = None
+        ref = (0.0, 0.0)
+        if self.sync.invalid_parts:
+            reason = 'invalid ' + ', '.join(self.sync.invalid_parts)
+        else:
+            sample = sample_from_parts(t_ns, done['wheel_states'], done['odom'], done['imu'])
+            ref = done['reference']
+            try:
+                self.gate.check_sample(sample)
+                self.gate.accept(sample)
+            except InvalidInputError as err:
+                self.input_error(err.kind, f'sample at {t_ns * 1e-9:.3f} s: {err.detail}')
+                sample, reason = None, err.kind
         prev_ns, self.prev_ns = self.prev_ns, t_ns
         if self.waiting is not None:
             self.run_waiting(force=True)    # a newer sample is here: do not hold the old one
-        self.waiting = (t_ns, sample, (v_des, delta), prev_ns, self.wall_s())
-        if not self.lockstep or prev_ns is None or prev_ns in self.diagnoses:
+        self.waiting = (t_ns, sample, ref, prev_ns, self.wall_s(), reason)
+        if (not self.lockstep or prev_ns is None or prev_ns in self.diagnoses
+                or sample is None):
             self.run_waiting()
 
     def watchdog(self) -> None:
@@ -204,9 +317,34 @@ class ControllerNode(FourwiaNode):
             self.run_waiting(force=True)
 
     # ------------------------------------------------------------ one cycle
+    def safe_command(self, t_s: float, reason: str):
+        """The safe command: hold the last good command safe_hold_s, then ramp to zero."""
+        out = self.ctrl.safe_output(t_s, reason)
+        if self.last_good is not None:
+            t_good, torque = self.last_good
+            now_s = t_s if self.lockstep else max(t_s, self.now_ns() * 1e-9)
+            drop = self.safe_ramp * max(0.0, now_s - t_good - self.safe_hold_s)
+            torque = np.sign(torque) * np.maximum(np.abs(torque) - drop, 0.0)
+            out.torque_cmd_nm = torque
+            out.u = torque / self.k0
+        if not self.in_safe:
+            self.safe_entries += 1
+            self.log_event('safe', f'safe command from t = {t_s:.3f} s ({reason}): last command '
+                           f'held {self.safe_hold_s:g} s, then torques ramp to zero at '
+                           f'{self.safe_ramp:g} N m/s')
+        self.in_safe = True
+        self.safe_reason = reason
+        self.safe_cycles += 1
+        return out
+
     def run_waiting(self, force: bool = False) -> None:
-        t_ns, sample, (v_des, delta), prev_ns, _ = self.waiting
+        t_ns, sample, (v_des, delta), prev_ns, _, reason = self.waiting
         self.waiting = None
+        if sample is None:
+            diag = self.latest_diag
+            diag_age = math.inf if diag is None else max(0.0, t_ns * 1e-9 - diag.t_s)
+            self.answer(t_ns, self.safe_command(t_ns * 1e-9, reason), diag_age)
+            return
         if self.lockstep and prev_ns is not None:
             diag = self.diagnoses.get(prev_ns)
             if diag is None:
@@ -223,25 +361,45 @@ class ControllerNode(FourwiaNode):
             out.torque_cmd_nm = np.full(4, self.constant_torque)
             out.fallback, out.status, out.mode, out.safe_mode = None, 'constant', 'constant', False
         elif not self.lockstep and state_age > self.state_timeout_s:
-            out = self.ctrl.safe_output(sample.t_s, f'state {state_age * 1e3:.0f} ms old')
+            self.input_error('stale_state', f'sample at {sample.t_s:.3f} s arrived '
+                                            f'{state_age * 1e3:.0f} ms old')
+            out = self.safe_command(sample.t_s, f'state {state_age * 1e3:.0f} ms old')
         else:
+            if self.in_safe and self.last_good is not None and \
+                    sample.t_s - self.last_good[0] > self.state_timeout_s:
+                self.ctrl.reset()
+                self.log_event('reset', f'good state again at t = {sample.t_s:.3f} s after '
+                               f'{sample.t_s - self.last_good[0]:.2f} s: controller restarted '
+                               'from the measurements', 'info')
             try:
                 out = self.ctrl.update(sample, v_des, delta, diag)
                 self.input_ok()
+                if self.in_safe:
+                    self.log_event('safe_left', f'safe command left at t = {sample.t_s:.3f} s',
+                                   'info')
+                self.in_safe = False
             except ValueError as err:
                 self.input_error('rejected_by_controller', str(err))
-                out = self.ctrl.safe_output(sample.t_s, f'input refused: {err}')
+                out = self.safe_command(sample.t_s, f'input refused: {err}')
         stale = diag is not None and diag_age > self.diag_timeout_s
         if stale and not self.diag_stale_said:
-            self.get_logger().warning(f'diagnosis is {diag_age:.2f} s old: controlling on the '
-                                      'last estimates')
+            self.diag_stale_entries += 1
+            self.log_event('diag_stale', f'diagnosis is {diag_age:.2f} s old: controlling on the '
+                           'last estimates')
         elif not stale and self.diag_stale_said:
-            self.get_logger().info('fresh diagnosis again')
+            self.log_event('diag_fresh', 'fresh diagnosis again', 'info')
         self.diag_stale_said = stale
+        self.answer(t_ns, out, diag_age)
+
+    def answer(self, t_ns: int, out, diag_age: float) -> None:
+        """Publish the command answering the sample t_ns (finite, within the motor range)."""
         torque = np.asarray(out.torque_cmd_nm, dtype=float)
         if not np.all(np.isfinite(torque)):
-            out = self.ctrl.safe_output(sample.t_s, 'non-finite command')
+            out = self.safe_command(t_ns * 1e-9, 'non-finite command')
             torque = np.asarray(out.torque_cmd_nm, dtype=float)
+        torque = np.clip(torque, self.t_min, self.t_max)
+        if not out.safe_mode:
+            self.last_good = (t_ns * 1e-9, torque)
         cmd = encode_command(torque, t_ns)
         self.publish(self.pub_cmd, cmd)
         self.last_cmd = (t_ns, cmd)
@@ -268,6 +426,45 @@ class ControllerNode(FourwiaNode):
         msg.safe_mode = bool(out.safe_mode)
         msg.diagnosis_age = float(diag_age)
         return msg
+
+    # ------------------------------------------------------------ health on /diagnostics
+    def input_ages(self) -> tuple[float, float]:
+        """(state age, diagnosis age) by this node's clock, s (inf before the first)."""
+        now = self.now_ns()
+        newest = self.gate.newest_ns
+        state_age = math.inf if newest is None else max(0.0, (now - newest) * 1e-9)
+        diag_age = (math.inf if self.newest_diag_ns is None
+                    else max(0.0, (now - self.newest_diag_ns) * 1e-9))
+        return state_age, diag_age
+
+    def publish_health(self) -> None:
+        state_age, diag_age = self.input_ages()
+        refusing = [k for k, v in self._episodes.items() if v]
+        no_state = (not self.lockstep and self.gate.newest_ns is not None
+                    and state_age > self.state_timeout_s)
+        if self.in_safe:
+            level, message = DiagnosticStatus.WARN, f'safe command ({self.safe_reason})'
+        elif no_state:
+            level, message = DiagnosticStatus.WARN, (
+                f'no state for {state_age:.2f} s: nothing sent (the plant command timeout '
+                'applies)')
+        elif self.diag_stale_said:
+            level, message = DiagnosticStatus.WARN, (
+                f'diagnosis {diag_age:.2f} s old: controlling on the last estimates')
+        elif refusing:
+            level, message = DiagnosticStatus.WARN, 'refusing inputs: ' + ', '.join(refusing)
+        else:
+            level, message = DiagnosticStatus.OK, 'ok'
+        status = diagnostic_status(
+            'fourwia/controller', level, message, 'controller_node',
+            {'state_age_s': state_age, 'diagnosis_age_s': diag_age,
+             'diagnosis_stale': self.diag_stale_said, 'safe_mode': self.in_safe,
+             'cycles': self.cycles, 'safe_cycles': self.safe_cycles,
+             'safe_entries': self.safe_entries, 'diagnosis_stale_entries': self.diag_stale_entries,
+             'fallbacks': self.fallbacks, 'resends_answered': self.resends_answered,
+             'sync_dropped': self.sync.dropped, 'sync_duplicates': self.sync.duplicates,
+             **{f'refused_{k}': v for k, v in sorted(self.input_errors.items())}})
+        self.publish(self.pub_diag, diagnostic_array(self.get_clock().now().to_msg(), [status]))
 
 
 def main(args=None) -> int:

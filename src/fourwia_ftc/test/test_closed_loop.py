@@ -145,3 +145,14 @@ def test_both_left_wheels_lost_yaw_has_priority():
     assert np.all(np.abs(log['yaw_rate_radps'][late]) < 0.02)  # no spin
     assert s['tracking']['lateral_error_max_m'] < 0.5 * s_ol['tracking']['lateral_error_max_m']
     assert np.min(log['vx_mps']) > 15.0                       # open-loop ends up spinning
+
+
+def test_gain_estimate_of_a_dead_motor_stays_physical(lanechange):
+    # rr -> 0 at 2.3 s: the allocator then gives rr little or no command, where eq. 33's quotient
+    # is noise over a small number. The estimate is held there and never leaves [-k0, 3 k0].
+    log = lanechange['ftc'][0]
+    k_hat = log['k_hat'][np.isfinite(log['k_hat']).all(axis=1)]
+    assert np.all(k_hat >= -30.0) and np.all(k_hat <= 90.0)
+    late = log['t_s'] > 4.0
+    rr = log['k_hat'][late, 3]
+    assert np.all(np.abs(rr) < 6.0), (rr.min(), rr.max())   # true gain 0: stays near it

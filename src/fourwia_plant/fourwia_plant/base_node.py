@@ -10,12 +10,21 @@ QoS of the graph (one place, so every node agrees):
   message published. The publisher's depth is what a slow reliable reader can fall behind before
   it loses samples (0.5 s at 200 Hz); the control nodes never act on a backlog: they pair by
   stamp and drop what is older than the newest complete sample.
-* ``RECORD_QOS``: what recorders and monitors subscribe with: as SENSOR_QOS, depth 1000.
+* ``OUTPUT_QOS``: what the nodes *publish* those streams with: as SENSOR_QOS but
+  TRANSIENT_LOCAL. The control nodes subscribe VOLATILE (SENSOR_QOS) and so never get history
+  (a restarted node does not act on old samples); a recorder or monitor subscribes
+  TRANSIENT_LOCAL (``RECORD_QOS``) and gets the samples published in the moment between its
+  reader matching the writer and the writer matching the reader (DDS discovery is two one-way
+  matches): without it the first messages of a run were seen lost to the monitor.
+* ``RECORD_QOS``: what recorders and monitors subscribe with: RELIABLE, TRANSIENT_LOCAL,
+  KEEP_LAST 1000.
 * ``DIAGNOSIS_QOS`` for fault_diagnosis: RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 100: every
   estimate reaches the controller (which pairs it by stamp: depth 1 would let a newer estimate
   overwrite one not yet delivered), and a late-joining controller gets the newest at once.
 * ``LATCHED_QOS`` for plant/done: RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 1 (as nav2 latches poses).
-* ``/diagnostics``: RELIABLE, VOLATILE, KEEP_LAST 10 (what the standard aggregators expect).
+* ``/diagnostics``: RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 10. The standard aggregators subscribe
+  volatile, which matches; a recorder subscribing transient local also gets the 1 Hz reports a
+  node sent before discovery matched it (seen: 1.4-2.4 s with LOCALHOST discovery).
 * ``/clock``: RELIABLE, KEEP_LAST 1 publisher (rclpy's time source subscribes best effort).
 """
 
@@ -24,7 +33,10 @@ from __future__ import annotations
 import json
 import math
 import os
+import signal
 import sys
+import threading
+import time
 from typing import Any, Callable, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -39,13 +51,17 @@ from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValu
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
+OUTPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                         reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 DIAGNOSIS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                            reliability=ReliabilityPolicy.RELIABLE,
                            durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -54,7 +70,7 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                              reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.VOLATILE)
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                        reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
@@ -68,6 +84,8 @@ class ParameterError(ValueError):
 
 
 EXECUTORS = ('single', 'events')
+DEFAULT_EXECUTOR = 'single'
+"""What the nodes spin on without `FOURWIA_EXECUTOR` (scripts/bench.py measures both)."""
 
 
 def make_executor(kind: str | None = None) -> Any:
@@ -76,13 +94,36 @@ def make_executor(kind: str | None = None) -> Any:
     'single' is rclpy's SingleThreadedExecutor. 'events' is rclpy's EventsExecutor
     (rclpy.experimental), which dispatches in C++ and costs less per callback.
     """
-    kind = kind or os.environ.get('FOURWIA_EXECUTOR', 'single')
+    kind = kind or os.environ.get('FOURWIA_EXECUTOR', DEFAULT_EXECUTOR)
     if kind not in EXECUTORS:
         raise ParameterError(f'FOURWIA_EXECUTOR={kind!r}: use one of {EXECUTORS}')
     if kind == 'events':
         from rclpy.experimental import EventsExecutor
         return EventsExecutor()
     return SingleThreadedExecutor()
+
+
+def _start_profiler() -> Any:
+    """cProfile of the spinning node when `FOURWIA_PROFILE` names a folder (for scripts/bench.py
+    and by hand); None otherwise. Set-up (imports, parameters) is not profiled. The profile
+    counts the CPU time of the spinning thread (`FOURWIA_PROFILE_CLOCK=wall` for wall time)."""
+    if not os.environ.get('FOURWIA_PROFILE'):
+        return None
+    import cProfile
+    import time
+
+    wall = os.environ.get('FOURWIA_PROFILE_CLOCK', 'cpu') == 'wall'
+    profiler = cProfile.Profile(time.perf_counter if wall else time.thread_time)
+    profiler.enable()
+    return profiler
+
+
+def _stop_profiler(profiler: Any, name: str) -> None:
+    """Write the profile to $FOURWIA_PROFILE/<node name>.prof (pstats format)."""
+    profiler.disable()
+    folder = os.environ['FOURWIA_PROFILE']
+    os.makedirs(folder, exist_ok=True)
+    profiler.dump_stats(os.path.join(folder, f'{name}.prof'))
 
 
 def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -> int:
@@ -92,16 +133,32 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -
     :param args: command-line arguments (default: sys.argv).
     :return: process exit code: 0 on a clean shutdown, 2 on refused parameters.
     """
-    rclpy.init(args=args)
+    # SIGINT/SIGTERM only set a flag, checked between callbacks: a signal never lands in the
+    # middle of a callback (a command published but not counted, a half-updated estimator).
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as err:  # noqa: BLE001  (rcl's RCLError: unreadable params file, bad -p)
+        text = ' '.join(str(err).split())
+        print(f'[fatal] invalid arguments: {text}', file=sys.stderr, flush=True)
+        return 2
+    stop = threading.Event()
+
+    def on_signal(signum, frame) -> None:
+        stop.set()
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, on_signal)
     node = None
+    profiler = None
     code = 0
     executor = make_executor()
     try:
         node = make_node()
         executor.add_node(node)
+        profiler = _start_profiler()
         # spin_once in a loop, not spin(): the EventsExecutor's spin() was seen here to never
         # fire timers; spin_once serves both executors the same way.
-        while rclpy.ok():
+        while rclpy.ok() and not stop.is_set():
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -109,6 +166,8 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -
         print(f'[fatal] invalid parameter: {err}', file=sys.stderr, flush=True)
         code = 2
     finally:
+        if profiler is not None and node is not None:
+            _stop_profiler(profiler, node.get_name())
         if node is not None:
             if isinstance(node, FourwiaNode):
                 node.report_counts()
@@ -132,8 +191,12 @@ class FourwiaNode(Node):
         self._checks: dict[str, Callable[[Any], str | None]] = {}
         self._read_only: set[str] = set()
         self.published: dict[str, int] = {}
+        self._topic_names: dict[Any, str] = {}
         self._episodes: dict[str, bool] = {}
         self.input_errors: dict[str, int] = {}
+        self._refused: str | None = None      # reason of the last refused parameter value
+        self._last_error_s: dict[str, float] = {}
+        self._event_log: dict[str, tuple[float, int]] = {}
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
     # ------------------------------------------------------------ parameters
@@ -186,8 +249,13 @@ class FourwiaNode(Node):
             desc.dynamic_typing = True
             desc.floating_point_range = []
         try:
+            self._refused = None
             value = self.declare_parameter(name, default, desc).value
-        except (InvalidParameterValueException, InvalidParameterTypeException) as err:
+        except InvalidParameterValueException as err:
+            reason = self._refused or str(err)
+            raise ParameterError(reason if reason.startswith(name) else f'{name}: {reason}') \
+                from None
+        except InvalidParameterTypeException as err:
             raise ParameterError(f'{name}: {err}') from None
         if isinstance(default, float):
             if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -205,15 +273,74 @@ class FourwiaNode(Node):
                 continue
             reason = rule(p.value)
             if reason:
+                self._refused = reason
                 return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)
 
+    def vehicle_params(self, k0: float = 0.0) -> Any:
+        """Declare ``vehicle.<field>`` (read-only; defaults from config/vehicle.yaml) and
+        return the validated VehicleParams (the nominal model of this node).
+
+        :param k0: > 0 replaces vehicle.k0 (the node's own ``k0`` parameter).
+        :raises ParameterError: a value VehicleParams refuses (e.g. a negative mass), with why.
+        """
+        from dataclasses import fields, replace
+
+        from fourwia_plant.params import load_vehicle_params
+
+        base = load_vehicle_params()
+        values = {}
+        for f in fields(base):
+            default = getattr(base, f.name)
+            values[f.name] = self.param(f'vehicle.{f.name}', default,
+                                        f'vehicle parameter {f.name} (SI, see '
+                                        'fourwia_plant config/vehicle.yaml)', read_only=True)
+        try:
+            params = replace(base, **values)
+            if k0 > 0:
+                params = replace(params, k0=k0)
+        except (TypeError, ValueError) as err:
+            raise ParameterError(str(err)) from None
+        return params
+
     # ------------------------------------------------------------ publishing
     def publish(self, publisher: Any, msg: Any) -> None:
-        """Publish and count per topic (the counts are reported at exit)."""
+        """Publish and count per topic (the counts are reported at exit).
+
+        :param msg: the message, or its serialization (bytes, e.g. from fourwia_plant.cdr)
+        """
         publisher.publish(msg)
-        topic = publisher.topic_name
+        topic = self._topic_names.get(publisher)
+        if topic is None:
+            topic = self._topic_names[publisher] = publisher.topic_name
         self.published[topic] = self.published.get(topic, 0) + 1
+
+    # ------------------------------------------------------------ decoded raw subscriptions
+    def create_decoded_subscription(self, msg_type: Any, topic: str,
+                                    callback: Callable[[Any], None], qos: Any) -> Any:
+        """Subscribe to `topic` and hand `callback` each message as a fourwia_plant.cdr view.
+
+        The view has the message's attribute names (``msg.header.stamp``, ``msg.velocity``), so
+        a callback written for the typed message reads it unchanged; it costs a fraction of
+        rclpy's conversion to message objects (see fourwia_plant.cdr, scripts/bench.py).
+        Bytes that do not decode are refused input of kind 'malformed' (counted, logged once
+        per episode); the callback is not called. `FOURWIA_WIRE=rclpy` subscribes typed
+        instead (same callback), for comparison.
+        """
+        if os.environ.get('FOURWIA_WIRE', 'cdr') == 'rclpy':
+            return self.create_subscription(msg_type, topic, callback, qos)
+        from fourwia_plant.cdr import CdrError, codec_for
+
+        decode = codec_for(msg_type).decode
+
+        def on_bytes(data: bytes) -> None:
+            try:
+                msg = decode(data)
+            except CdrError as err:
+                self.input_error('malformed', f'{topic}: {err}')
+                return
+            callback(msg)
+        return self.create_subscription(msg_type, topic, on_bytes, qos, raw=True)
 
     def report_counts(self) -> None:
         """Print the per-topic publish counts as one JSON line on stdout."""
@@ -221,21 +348,50 @@ class FourwiaNode(Node):
               flush=True)
 
     # ------------------------------------------------------------ bad input, once per episode
+    EPISODE_QUIET_S = 1.0
+    """A bad-input episode of one kind ends once inputs are good and that kind has not been seen
+    for this long (wall, s): bad messages interleaved with good ones are one episode, not one
+    log line each."""
+
     def input_error(self, kind: str, detail: str) -> None:
-        """Count a refused input; log it once per episode (until :meth:`input_ok`)."""
+        """Count a refused input; log it once per episode (see :attr:`EPISODE_QUIET_S`)."""
         self.input_errors[kind] = self.input_errors.get(kind, 0) + 1
+        self._last_error_s[kind] = time.monotonic()
         if not self._episodes.get(kind):
             self._episodes[kind] = True
             self.get_logger().warning(f'refused input ({kind}): {detail}; further ones counted '
                                       'silently until inputs are good again')
 
+    def log_event(self, key: str, text: str, level: str = 'warning',
+                  period_s: float = 5.0) -> None:
+        """Log a recurring event (safe command entered, data stale) at most once per period_s
+        (wall); the times it happened in between are counted and named in the next line."""
+        now = time.monotonic()
+        last, skipped = self._event_log.get(key, (-math.inf, 0))
+        if now - last < period_s:
+            self._event_log[key] = (last, skipped + 1)
+            return
+        self._event_log[key] = (now, 0)
+        if skipped:
+            text += f' ({skipped} more times in the last {now - last:.0f} s)'
+        # One call site per severity: rclpy refuses a severity change at the same call site.
+        if level == 'info':
+            self.get_logger().info(text)
+        else:
+            self.get_logger().warning(text)
+
     def input_ok(self) -> None:
-        """Inputs are good again: end every open bad-input episode (and log that once)."""
-        if any(self._episodes.values()):
-            ended = [k for k, v in self._episodes.items() if v]
+        """A good input: end the open bad-input episodes that have been quiet (logged once)."""
+        if not self._episodes:
+            return
+        now = time.monotonic()
+        ended = [k for k, v in self._episodes.items()
+                 if v and now - self._last_error_s.get(k, 0.0) >= self.EPISODE_QUIET_S]
+        if ended:
             self.get_logger().info(f'inputs good again after: {", ".join(ended)} '
                                    f'(refused so far: {self.input_errors})')
-            self._episodes = {}
+            for k in ended:
+                del self._episodes[k]
 
 
 def diagnostic_status(name: str, level: int, message: str, hardware_id: str = '',

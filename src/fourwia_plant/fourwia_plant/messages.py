@@ -13,6 +13,20 @@ Topics and types (wheel order fl, fr, rl, rr; ISO 8855; SI):
 Decoding never lets a bad number through: a message that fails a check raises
 :class:`InvalidInputError`, whose ``kind`` names the rule (counted, reported once per episode).
 This module imports message types but not rclpy.
+
+Input rules (each refuses the whole message or sample; the kind is in brackets):
+
+* every value the nodes use is finite [non_finite];
+* JointState arrays as long as ``name`` [bad_length]; each expected joint exactly once
+  [bad_names]; no joint the topic does not define [unknown_names];
+* header stamps with nanosec < 1e9 and sec >= 0 [bad_stamp]; per node (:class:`SampleGate`):
+  a stamp equal to the newest one already taken [stamp_repeated], older [stamp_backwards], or
+  more than ``future_tolerance_s`` ahead of the node's clock [stamp_future];
+* absolute plausibility, :data:`LIMITS` [implausible]; odometry orientation a unit
+  quaternion [implausible];
+* change since the last accepted sample within what the vehicle can do in the elapsed time plus
+  a noise margin, :data:`RATE_LIMITS` [implausible_jump]: a glitch (one or a few samples) never
+  reaches an estimator, a real change is followed once the elapsed-time allowance covers it.
 """
 
 from __future__ import annotations
@@ -41,6 +55,28 @@ LIMITS = {
     'accel_mps2': 30.0,        # 3 g
     'delta_rad': 0.7,          # 40 deg road-wheel angle
     'torque_nm': 5000.0,       # far above any motor here: a corrupted command
+}
+
+# Rate plausibility (SampleGate): |x_k - x_ref| <= margin + rate * (t_k - t_ref), x_ref the last
+# accepted sample. The rates are physical bounds of this vehicle, the margins cover sensor noise
+# (config/sensors.yaml std) with a wide factor. Over the six scenarios (closed loop, 200 Hz,
+# default noise) the largest sample-to-sample changes seen were: wheel speed 0.14 rad/s, vx
+# 0.25 m/s, yaw rate 0.010 rad/s, road-wheel angle 0.0026 rad: all far inside the bounds.
+RATE_LIMITS = {
+    # wheel: motor limit k0 u_max = 300 N m over I_w = 3 kg m^2 is 100 rad/s^2; drive-only
+    # motors and the tire force (which pulls the wheel toward road speed) do not exceed it in
+    # the scenarios. Margin: 0.3 rad/s = 10 sigma of the difference of two samples (0.02 rad/s
+    # encoder noise). At 200 Hz a single sample may move 0.8 rad/s. A one-sample wheel-speed
+    # glitch of 1.5 rad/s made the diagnoser declare a false fault on j-turn (measured), so the
+    # bound must stay below that.
+    'omega_radps2': 100.0, 'omega_margin_radps': 0.3,
+    # vx: 3 g of acceleration; margin 0.5 m/s = 7 sigma of the difference (0.05 m/s GPS noise).
+    'vx_mps2': 30.0, 'vx_margin_mps': 0.5,
+    # yaw rate: the tires' largest yaw moment (mu 1.2, 7650 N, 0.8 m arm) over I_z 590 kg m^2 is
+    # 12.5 rad/s^2 -> 20; margin 0.05 rad/s = 18 sigma (0.002 rad/s gyro noise).
+    'yaw_accel_radps2': 20.0, 'yaw_margin_radps': 0.05,
+    # road-wheel angle: 2 rad/s steering rate; margin 0.01 rad (0.0005 rad noise).
+    'delta_rate_radps': 2.0, 'delta_margin_rad': 0.01,
 }
 
 
@@ -103,10 +139,25 @@ def _joint_index(msg: JointState, joints: Sequence[str]) -> list[int]:
     if len(set(names)) != len(names):
         raise InvalidInputError('bad_names', f'repeated joint names {names}')
     try:
-        return [names.index(j) for j in joints]
+        idx = [names.index(j) for j in joints]
     except ValueError:
         missing = [j for j in joints if j not in names]
         raise InvalidInputError('bad_names', f'joints {missing} missing from {names}') from None
+    if len(names) != len(joints):
+        unknown = [n for n in names if n not in joints]
+        raise InvalidInputError('unknown_names', f'unknown joints {unknown}; expected only '
+                                                 f'{list(joints)}')
+    return idx
+
+
+def check_stamp(stamp: Time) -> int:
+    """A header stamp -> integer nanoseconds, refusing malformed ones.
+
+    :raises InvalidInputError: [bad_stamp] negative seconds or nanosec >= 1e9.
+    """
+    if stamp.sec < 0 or not 0 <= stamp.nanosec < 1_000_000_000:
+        raise InvalidInputError('bad_stamp', f'stamp sec={stamp.sec} nanosec={stamp.nanosec}')
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 # ---------------------------------------------------------------- sensor sample <-> messages
@@ -173,6 +224,10 @@ def decode_odometry(msg: Odometry) -> tuple[float, float, float, float, float, f
     t = msg.twist.twist
     values = [p.x, p.y, q.x, q.y, q.z, q.w, t.linear.x, t.linear.y, t.angular.z]
     _finite('odometry', values)
+    norm_sq = q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w
+    if abs(norm_sq - 1.0) > 0.02:
+        raise InvalidInputError('implausible', f'orientation quaternion of norm '
+                                               f'{math.sqrt(norm_sq):.4g}, not 1')
     _limit('vx', t.linear.x, LIMITS['speed_mps'])
     _limit('vy', t.linear.y, LIMITS['speed_mps'])
     _limit('yaw rate', t.angular.z, LIMITS['yaw_rate_radps'])
@@ -188,7 +243,33 @@ def decode_imu(msg: Imu) -> tuple[float, float]:
     _finite('imu acceleration', [a.x, a.y, msg.angular_velocity.z])
     _limit('ax', a.x, LIMITS['accel_mps2'])
     _limit('ay', a.y, LIMITS['accel_mps2'])
+    _limit('imu yaw rate', msg.angular_velocity.z, LIMITS['yaw_rate_radps'])
     return a.x, a.y
+
+
+def decode_part(part: str, msg) -> tuple:
+    """Decode one part of a sensor sample ('wheel_states', 'odom' or 'imu').
+
+    :return: the decode_* tuple of that part.
+    :raises InvalidInputError: the part fails a check (its stamp included).
+    :raises KeyError: an unknown part name.
+    """
+    check_stamp(msg.header.stamp)
+    return _PART_DECODERS[part](msg)
+
+
+_PART_DECODERS = {'wheel_states': decode_wheel_states, 'odom': decode_odometry,
+                  'imu': decode_imu}
+
+
+def sample_from_parts(t_ns: int, wheels: tuple, odom: tuple, imu: tuple) -> SensorSample:
+    """SensorSample from the decoded parts of one stamp (see :func:`decode_part`)."""
+    omega, delta = wheels
+    x, y, psi, vx, vy, r = odom
+    ax, ay = imu
+    return SensorSample(t_s=t_ns * 1e-9, omega_radps=omega, vx_mps=vx, vy_mps=vy,
+                        yaw_rate_radps=r, ax_mps2=ax, ay_mps2=ay, delta_rad=delta,
+                        x_m=x, y_m=y, psi_rad=psi)
 
 
 def decode_sensors(js: JointState, odom: Odometry, imu: Imu) -> SensorSample:
@@ -196,15 +277,93 @@ def decode_sensors(js: JointState, odom: Odometry, imu: Imu) -> SensorSample:
 
     :raises InvalidInputError: any check failing, or stamps that differ.
     """
-    t_ns = stamp_to_ns(js.header.stamp)
+    t_ns = check_stamp(js.header.stamp)
     if stamp_to_ns(odom.header.stamp) != t_ns or stamp_to_ns(imu.header.stamp) != t_ns:
         raise InvalidInputError('stamp_mismatch', 'wheel_states, odom and imu stamps differ')
-    omega, delta = decode_wheel_states(js)
-    x, y, psi, vx, vy, r = decode_odometry(odom)
-    ax, ay = decode_imu(imu)
-    return SensorSample(t_s=t_ns * 1e-9, omega_radps=omega, vx_mps=vx, vy_mps=vy,
-                        yaw_rate_radps=r, ax_mps2=ax, ay_mps2=ay, delta_rad=delta,
-                        x_m=x, y_m=y, psi_rad=psi)
+    return sample_from_parts(t_ns, decode_wheel_states(js), decode_odometry(odom),
+                             decode_imu(imu))
+
+
+class SampleGate:
+    """Per-node checks of a stream of samples: stamp order, stamps from the future, rates.
+
+    Pure Python; the node feeds it the stamp of each message (:meth:`check_stamp`) and each
+    complete sample (:meth:`check_sample`, then :meth:`accept` if it is used).
+
+    :param future_tolerance_s: how far a stamp may be ahead of the node's clock, s.
+    :param limits: rate bounds (default :data:`RATE_LIMITS`).
+    """
+
+    def __init__(self, future_tolerance_s: float = 0.5,
+                 limits: dict | None = None) -> None:
+        if not (math.isfinite(future_tolerance_s) and future_tolerance_s > 0.0):
+            raise ValueError(f'future_tolerance_s must be > 0, got {future_tolerance_s!r}')
+        self.future_tolerance_ns = int(future_tolerance_s * 1e9)
+        self.limits = dict(RATE_LIMITS if limits is None else limits)
+        self.newest_ns: int | None = None     # newest stamp taken (valid or not)
+        self._ref: tuple | None = None        # (t_s, omega, vx, r, delta) last accepted
+
+    def check_stamp(self, t_ns: int, now_ns: int) -> None:
+        """Refuse a stamp at or before the newest one taken, or too far in the future.
+
+        :param now_ns: the node's clock; 0 = unknown (sim time before the first /clock): the
+            future check is skipped.
+        :raises InvalidInputError: stamp_repeated, stamp_backwards or stamp_future.
+        """
+        if self.newest_ns is not None and t_ns <= self.newest_ns:
+            if t_ns == self.newest_ns:
+                raise InvalidInputError('stamp_repeated', f'stamp {t_ns * 1e-9:.3f} s again')
+            raise InvalidInputError('stamp_backwards', f'stamp {t_ns * 1e-9:.3f} s is before '
+                                                       f'{self.newest_ns * 1e-9:.3f} s')
+        if now_ns > 0 and t_ns > now_ns + self.future_tolerance_ns:
+            raise InvalidInputError('stamp_future', f'stamp {t_ns * 1e-9:.3f} s is '
+                                                    f'{(t_ns - now_ns) * 1e-9:.3f} s ahead of '
+                                                    'the clock')
+
+    def take(self, t_ns: int) -> None:
+        """Record that the sample stamped t_ns was taken (valid or not): later stamps only."""
+        self.newest_ns = t_ns
+
+    def check_sample(self, sample: SensorSample) -> None:
+        """Refuse a sample that changed faster than the vehicle can since the last accepted.
+
+        :raises InvalidInputError: implausible_jump.
+        """
+        ref = self._ref
+        if ref is None:
+            return
+        lim = self.limits
+        dt = max(sample.t_s - ref[0], 0.0)
+        bound = lim['omega_margin_radps'] + lim['omega_radps2'] * dt
+        omega = sample.omega_radps
+        for i in range(4):
+            jump = float(omega[i]) - ref[1][i]
+            if abs(jump) > bound:
+                raise InvalidInputError(
+                    'implausible_jump', f'wheel speed {WHEELS[i]} moved {jump:+.3g} rad/s in '
+                    f'{dt * 1e3:.0f} ms (bound {bound:.3g})')
+        for name, value, old, rate, margin, unit in (
+                ('vx', sample.vx_mps, ref[2], 'vx_mps2', 'vx_margin_mps', 'm/s'),
+                ('yaw rate', sample.yaw_rate_radps, ref[3], 'yaw_accel_radps2',
+                 'yaw_margin_radps', 'rad/s'),
+                ('road-wheel angle', sample.delta_rad, ref[4], 'delta_rate_radps',
+                 'delta_margin_rad', 'rad')):
+            bound = lim[margin] + lim[rate] * dt
+            if abs(value - old) > bound:
+                raise InvalidInputError(
+                    'implausible_jump', f'{name} moved {value - old:+.3g} {unit} in '
+                    f'{dt * 1e3:.0f} ms (bound {bound:.3g})')
+
+    def accept(self, sample: SensorSample) -> None:
+        """The sample is used: it becomes the reference of the rate checks."""
+        self._ref = (float(sample.t_s), [float(w) for w in sample.omega_radps],
+                     float(sample.vx_mps), float(sample.yaw_rate_radps),
+                     float(sample.delta_rad))
+
+    def reset(self) -> None:
+        """Forget the stamp order and the rate reference."""
+        self.newest_ns = None
+        self._ref = None
 
 
 # ---------------------------------------------------------------- torque command
@@ -224,6 +383,7 @@ def decode_command(msg: JointState) -> np.ndarray:
 
     :raises InvalidInputError: missing joints, wrong length, non-finite or implausible effort.
     """
+    check_stamp(msg.header.stamp)
     idx = _joint_index(msg, WHEEL_JOINTS)
     if len(msg.effort) != len(msg.name):
         raise InvalidInputError('bad_length',

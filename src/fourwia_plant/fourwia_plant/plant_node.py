@@ -16,11 +16,19 @@ Clock modes (parameter ``clock_mode``):
   zero at ``safe_ramp_nm_per_s``; this is logged once and shown on ``/diagnostics`` (WARN) until
   commands return.
 
+Commands (``wheel_torque_cmd``) are refused, counted per kind and reported once per episode when
+they fail the checks of fourwia_plant.messages.decode_command (joint names, lengths, non-finite,
+beyond 5000 N m, bad stamp); in lockstep a refused command for the waiting sample holds the last
+good command for that step. In realtime a command must answer one of the last 400 samples
+published and be newer than the last one applied [unknown_stamp / stale_command]. A good
+command is clipped to the motor-driver range [k0 u_min, k0 u_max].
+
 When the scenario's duration is reached the plant stops stepping and latches ``plant/done``.
 """
 
 from __future__ import annotations
 
+from collections import deque
 import math
 import time
 
@@ -40,6 +48,7 @@ from fourwia_plant.base_node import (
     CLOCK_QOS,
     DIAGNOSTICS_QOS,
     LATCHED_QOS,
+    OUTPUT_QOS,
     SENSOR_QOS,
     FourwiaNode,
     ParameterError,
@@ -57,7 +66,9 @@ from fourwia_plant.messages import (
     stamp_to_ns,
 )
 from fourwia_plant.motors import Fault, parse_faults
+from fourwia_plant.params import load_vehicle_params
 from fourwia_plant.scenarios import list_scenarios, load_scenario
+from fourwia_plant.sim import PlantSim
 
 
 def _scenario_check(name: str) -> str | None:
@@ -112,6 +123,7 @@ class PlantNode(FourwiaNode):
                                   lo=0.01, hi=60.0)
         self.autostart = p('autostart', True, 'start once a command publisher and sensor '
                            'subscribers are matched (else wait for ~/start)')
+        vehicle = self.vehicle_params()
 
         dt = 1.0 / rate
         n_sub = dt / integ_dt
@@ -124,6 +136,12 @@ class PlantNode(FourwiaNode):
                                        driver_lag_s=None if driver_lag < 0 else driver_lag,
                                        control_dt=dt, integration_dt=integ_dt, seed=seed,
                                        sensor_preset=sensors)
+            if vehicle != load_vehicle_params():
+                # vehicle.* parameters given: the same plant with those parameters.
+                self.sim = PlantSim(self.sim.scenario, params=vehicle, sensors=self.sim.sensors,
+                                    rng_seed=seed, control_dt=dt, integration_dt=integ_dt,
+                                    mu=None if mu < 0 else mu,
+                                    faults=None if faults == 'scenario' else parse_faults(faults))
         except ValueError as err:
             raise ParameterError(str(err)) from None
         self.dt_ns = s_to_ns(dt)
@@ -131,14 +149,15 @@ class PlantNode(FourwiaNode):
         self.k0 = self.sim.params.k0
 
         self.pub_clock = self.create_publisher(ClockMsg, '/clock', CLOCK_QOS)
-        self.pub_wheels = self.create_publisher(JointState, 'wheel_states', SENSOR_QOS)
-        self.pub_odom = self.create_publisher(Odometry, 'odom', SENSOR_QOS)
-        self.pub_imu = self.create_publisher(Imu, 'imu', SENSOR_QOS)
-        self.pub_ref = self.create_publisher(DriverReference, 'driver/reference', SENSOR_QOS)
-        self.pub_truth = self.create_publisher(PlantTruth, 'truth/plant', SENSOR_QOS)
+        self.pub_wheels = self.create_publisher(JointState, 'wheel_states', OUTPUT_QOS)
+        self.pub_odom = self.create_publisher(Odometry, 'odom', OUTPUT_QOS)
+        self.pub_imu = self.create_publisher(Imu, 'imu', OUTPUT_QOS)
+        self.pub_ref = self.create_publisher(DriverReference, 'driver/reference', OUTPUT_QOS)
+        self.pub_truth = self.create_publisher(PlantTruth, 'truth/plant', OUTPUT_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
         self.pub_done = self.create_publisher(Bool, 'plant/done', LATCHED_QOS)
-        self.create_subscription(JointState, 'wheel_torque_cmd', self.on_command, SENSOR_QOS)
+        self.create_decoded_subscription(JointState, 'wheel_torque_cmd', self.on_command,
+                                         SENSOR_QOS)
         self.create_service(InjectFault, '~/inject_fault', self.on_inject_fault)
         self.create_service(Trigger, '~/start', self.on_start)
 
@@ -156,6 +175,15 @@ class PlantNode(FourwiaNode):
         self.resends = 0
         self.t0_wall_ns = 0
         self.current_ns = 0                  # stamp of the sample waiting for its command
+        self.recent: deque[int] = deque(maxlen=400)   # realtime: stamps published lately
+        self.recent_set: set[int] = set()
+        self.applied_ns: int | None = None   # realtime: stamp of the newest applied command
+        self.safe_entries = 0
+        self.refused_current = False         # lockstep: a refused command for this step came
+        self.holds = 0                       # lockstep: steps run on the held command
+        self.safe_ticks = 0
+        self.safe_entry_age_s = math.nan     # command age (wall) when the safe command began
+        self.cmd_latency_max_s = 0.0         # realtime: arrival - stamp, largest since status
         self.sample = self.sim.reset()
         self.sent_wall = 0.0
         if self.clock_mode == 'lockstep':
@@ -163,7 +191,7 @@ class PlantNode(FourwiaNode):
         else:
             self.create_timer(dt, self.realtime_tick, clock=self.wall)
         self.create_timer(1.0, self.publish_status, clock=self.wall)
-        self.pub_done.publish(Bool(data=False))
+        self.publish(self.pub_done, Bool(data=False))
         self.get_logger().info(
             f'plant_node: scenario {self.sim.scenario.name}, mu {self.sim.mu}, faults '
             f'{self.sim.faults.to_string()}, {self.clock_mode} at {rate:g} Hz, '
@@ -198,6 +226,11 @@ class PlantNode(FourwiaNode):
     def publish_sample(self) -> None:
         t_ns = self.stamp_ns()
         self.current_ns = t_ns
+        if self.clock_mode == 'realtime':
+            if len(self.recent) == self.recent.maxlen:
+                self.recent_set.discard(self.recent[0])
+            self.recent.append(t_ns)
+            self.recent_set.add(t_ns)
         stamp = ns_to_stamp(t_ns)
         if self.clock_mode == 'lockstep':
             self.publish(self.pub_clock, ClockMsg(clock=stamp))
@@ -228,6 +261,7 @@ class PlantNode(FourwiaNode):
         msg.road_wheel_angle = float(truth['delta_rad'])
         self.publish(self.pub_truth, msg)
         self.sent_wall = time.monotonic()
+        self.refused_current = False
 
     def advance(self, u: np.ndarray) -> None:
         """Step the plant one control period with control signals u, then publish."""
@@ -256,22 +290,35 @@ class PlantNode(FourwiaNode):
         t_ns = stamp_to_ns(msg.header.stamp)
         try:
             torque = decode_command(msg)
-            self.input_ok()
         except InvalidInputError as err:
             self.commands_refused += 1
             self.input_error(err.kind, f'wheel_torque_cmd: {err.detail}')
-            if self.clock_mode == 'lockstep' and self.started and not self.done \
-                    and t_ns == self.current_ns:
-                self.advance(self.last_u)   # hold the last good command for this step
+            if self.clock_mode == 'lockstep' and t_ns == self.current_ns:
+                # A good command for this step may still come (a bad copy must not pre-empt
+                # it); if none has by the resend timeout, the last good command is held.
+                self.refused_current = True
             return
         u = np.clip(torque / self.k0, self.sim.params.u_min, self.sim.params.u_max)
         if self.clock_mode == 'lockstep':
             if not self.started or self.done or t_ns != self.current_ns:
                 self.late_commands += 1     # duplicate, stale or early: not for this step
                 return
+            self.input_ok()
             self.commands_applied += 1
             self.advance(u)
         else:
+            if t_ns not in self.recent_set:
+                self.commands_refused += 1
+                self.input_error('unknown_stamp', f'wheel_torque_cmd stamped {t_ns * 1e-9:.3f} '
+                                 's answers no sample published lately')
+                return
+            if self.applied_ns is not None and t_ns <= self.applied_ns:
+                self.late_commands += 1     # older than one applied already: out of order
+                return
+            self.input_ok()
+            latency = self.get_clock().now().nanoseconds - t_ns
+            self.cmd_latency_max_s = max(self.cmd_latency_max_s, latency * 1e-9)
+            self.applied_ns = t_ns
             self.commands_applied += 1
             self.pending_u = u
             self.last_good_cmd_wall = time.monotonic()
@@ -286,6 +333,13 @@ class PlantNode(FourwiaNode):
         if self.done:
             return
         if time.monotonic() - self.sent_wall > self.resend_timeout_s:
+            if self.refused_current:
+                self.holds += 1
+                self.get_logger().warning(
+                    f'only refused commands for t = {self.current_ns * 1e-9:.3f} s within '
+                    f'{self.resend_timeout_s:g} s: holding the last good command for this step')
+                self.advance(self.last_u)
+                return
             self.resends += 1
             if self.resends == 1 or self.resends % 50 == 0:
                 self.get_logger().warning(
@@ -308,15 +362,19 @@ class PlantNode(FourwiaNode):
                  and now - self.last_good_cmd_wall <= self.command_timeout_s)
         if fresh:
             if self.safe_mode:
-                self.get_logger().info('commands are back: leaving the safe command')
+                self.log_event('safe_left', 'commands are back: leaving the safe command', 'info')
             self.safe_mode = False
             u = self.pending_u
         else:
             if not self.safe_mode and self.last_good_cmd_wall is not None:
-                self.get_logger().warning(
-                    f'no command for {self.command_timeout_s:g} s: safe command (torques ramp '
-                    f'to zero at {self.safe_ramp:g} N m/s)')
+                self.safe_entries += 1
+                self.safe_entry_age_s = now - self.last_good_cmd_wall
+                self.log_event('safe', f'no command for {self.safe_entry_age_s:.3f} s (timeout '
+                               f'{self.command_timeout_s:g} s): safe command (torques ramp to '
+                               f'zero at {self.safe_ramp:g} N m/s)')
             self.safe_mode = self.last_good_cmd_wall is not None or self.sim.t_s > 0.5
+            if self.safe_mode:
+                self.safe_ticks += 1
             step = self.safe_ramp * self.sim.control_dt / self.k0
             u = np.sign(self.last_u) * np.maximum(np.abs(self.last_u) - step, 0.0)
         self.advance(u)
@@ -362,8 +420,13 @@ class PlantNode(FourwiaNode):
             {'sim_time_s': self.sim.t_s, 'clock_mode': self.clock_mode,
              'commands_applied': self.commands_applied, 'commands_refused': self.commands_refused,
              'late_commands': self.late_commands, 'resends': self.resends,
+             'holds': self.holds, 'safe_entries': self.safe_entries, 'safe_ticks': self.safe_ticks,
+             'safe_entry_command_age_s': self.safe_entry_age_s,
+             'command_timeout_s': self.command_timeout_s,
+             'command_latency_max_s': self.cmd_latency_max_s,
              'faults': self.sim.faults.to_string(), **{f'refused_{k}': v for k, v in
                                                        self.input_errors.items()}})
+        self.cmd_latency_max_s = 0.0
         self.publish(self.pub_diag, diagnostic_array(self.get_clock().now().to_msg(), [status]))
 
 

@@ -97,3 +97,25 @@ def test_stamp_sync_pairs_by_stamp_and_drops_the_stale():
     assert sync.dropped == 2
     with pytest.raises(KeyError):
         sync.add('c', 30, None)
+
+
+def test_stamp_sync_valid_part_wins_and_a_bad_part_completes_only_when_resent():
+    sync = StampSync(('a', 'b'))
+    # A bad copy first, then the good part: the good one is used.
+    assert sync.add('a', 10, 'bad', valid=False) is None
+    assert sync.add('b', 10, 'b10') is None          # the bad 'a' alone does not complete
+    assert sync.add('a', 10, 'a10') == {'a': 'a10', 'b': 'b10'}
+    assert sync.invalid_parts == ()
+    # A good part is never replaced by a later copy, good or bad.
+    assert sync.add('a', 20, 'a20') is None
+    assert sync.add('a', 20, 'bad', valid=False) is None
+    assert sync.add('a', 20, 'a20-again') is None
+    assert sync.duplicates == 2
+    assert sync.add('b', 20, 'b20') == {'a': 'a20', 'b': 'b20'}
+    # The sender's own part is bad and comes again (a re-sent sample): the set completes,
+    # flagged, so that it can be answered.
+    assert sync.add('a', 30, 'bad1', valid=False) is None
+    assert sync.add('b', 30, 'b30') is None
+    assert sync.add('a', 30, 'other', valid=False) is None    # a different bad copy
+    assert sync.add('a', 30, 'bad1', valid=False) == {'a': 'bad1', 'b': 'b30'}
+    assert sync.invalid_parts == ('a',)

@@ -1,0 +1,452 @@
+"""Re-diagnose a recorded run: replay its inputs into a fresh diagnosis_node and compare.
+
+This is how a field diagnosis is reproduced at a desk: the bag's sensor and command topics
+(``/wheel_states``, ``/odom``, ``/imu``, ``/wheel_torque_cmd``, and ``/clock`` when the node runs
+on sim time) are played in lockstep into a new ``diagnosis_node`` process (the installed
+executable, with the parameters of the recorded run: ``bringup.node_commands`` applied to the
+run description bringup stored in the bag), in a ROS domain of its own. Its
+``/fault_diagnosis`` answers are paired with the recorded ones by header stamp and compared
+field by field.
+
+Lockstep: the node answers a sample stamped t_k once it has the three sensor messages of t_k
+and the command stamped t_{k-1}. The player sends, per sample, /clock, that command and the
+three sensor messages (:func:`causal_order`, not the recorder's receive order), then waits
+until the answer stamped t_k has arrived, so timing (machine load, replay speed, delivery
+order of the recording) cannot change what the node sees.
+
+Same code, same input: the answers are expected to be bit-identical (default tolerance 0).
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Mapping, Sequence
+import dataclasses
+import json
+import math
+import os
+from pathlib import Path
+import struct
+import sys
+import tempfile
+import time
+from typing import Any
+
+SENSOR_TOPICS = ('/wheel_states', '/odom', '/imu')
+COMMAND_TOPIC = '/wheel_torque_cmd'
+DIAGNOSIS_TOPIC = '/fault_diagnosis'
+CLOCK_TOPIC = '/clock'
+# FaultDiagnosis fields compared (header.stamp is the pairing key).
+COMPARED_FIELDS = ('mu_hat', 'mu_bar', 'k_hat', 'k_nominal', 'phi', 'e_k', 'threshold',
+                   'detectable', 'omega_hat', 'faulty', 'excited', 'inputs_valid',
+                   'isolated_wheel', 'detection_time')
+
+
+@dataclasses.dataclass
+class RediagnoseResult:
+    """Outcome of a re-diagnosis.
+
+    :param recorded: recorded /fault_diagnosis messages (distinct stamps).
+    :param replayed: answers of the fresh node (distinct stamps).
+    :param compared: stamps present in both.
+    :param identical_bytes: compared stamps whose serialized messages are byte-identical.
+    :param mismatches: stamps (ns) whose fields differ by more than the tolerance.
+    :param missing: recorded stamps the fresh node did not answer.
+    :param extra: stamps the fresh node answered that the recording does not have.
+    :param max_abs_diff: field -> largest |recorded - replayed| over compared stamps.
+    :param first_mismatch: description of the first mismatching stamp (or None).
+    :param atol: the tolerance used.
+    :param published: messages played per topic.
+    :param lockstep_timeouts: samples whose answer did not come in time.
+    :param wall_time_s: wall time of the replay.
+    :param diagnosis_params: parameters the fresh node ran with.
+    """
+
+    recorded: int
+    replayed: int
+    compared: int
+    identical_bytes: int
+    mismatches: list[int]
+    missing: list[int]
+    extra: list[int]
+    max_abs_diff: dict[str, float]
+    first_mismatch: str | None
+    atol: float
+    published: dict[str, int]
+    lockstep_timeouts: int
+    wall_time_s: float
+    diagnosis_params: list[str]
+
+    @property
+    def agree(self) -> bool:
+        """True when every recorded answer was reproduced within the tolerance."""
+        return (self.compared > 0 and not self.mismatches and not self.missing
+                and not self.extra and self.lockstep_timeouts == 0)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict (stamp lists shortened to their first 20)."""
+        out = dataclasses.asdict(self)
+        for key in ('mismatches', 'missing', 'extra'):
+            out[f'{key}_count'] = len(out[key])
+            out[key] = out[key][:20]
+        out['agree'] = self.agree
+        return out
+
+
+def run_options_of_bag(bag: str) -> argparse.Namespace:
+    """The bringup options of the recorded run (from the bag's custom_data).
+
+    :raises ValueError: if the bag has no run description (not recorded by bringup --record).
+    :raises FileNotFoundError: if there is no such bag.
+    """
+    from fourwia_bringup.bag import read_metadata_yaml
+    from fourwia_bringup.runlog import RUN_INFO_KEY, opts_from_run_info
+
+    if not os.path.exists(bag):
+        raise FileNotFoundError(f'{bag}: no such bag directory or file')
+    bag_dir = bag if os.path.isdir(bag) else os.path.dirname(bag)
+    try:
+        custom = read_metadata_yaml(bag_dir).get('custom_data') or {}
+    except FileNotFoundError:
+        custom = {}
+    if RUN_INFO_KEY not in custom:
+        raise ValueError(f'{bag}: no {RUN_INFO_KEY!r} in metadata.yaml custom_data (not '
+                         'recorded by bringup --record?): give the run options')
+    return opts_from_run_info(json.loads(custom[RUN_INFO_KEY]))
+
+
+def diagnosis_command(opts: argparse.Namespace,
+                      overrides: Mapping[str, Any] | None = None) -> list[str]:
+    """Arguments of diagnosis_node for a run (as bringup starts it) plus parameter overrides."""
+    from fourwia_bringup.bringup import node_commands
+    from fourwia_bringup.graph import ros_args
+    from fourwia_plant.scenarios import load_scenario
+
+    (args,) = [a for name, _, _, a in node_commands(opts, load_scenario(opts.scenario))
+               if name == 'diagnosis_node']
+    args = list(args)
+    if overrides:
+        extra = ros_args(params=overrides)
+        args += extra if not args else extra[1:]
+    return args
+
+
+def causal_order(reader: Any, topics: Sequence[str], end_ns: int | None = None
+                 ) -> tuple[list[Any], dict[int, int], set[int]]:
+    """The bag's input messages in the order the node needs them, one sample at a time.
+
+    The recorder's receive order is not the node's: a command can reach the recorder after
+    the next sample (two writers, two paths), while the node had it in time. diagnosis_node
+    skips a sample whose command is missing when a newer sample is already there, so the
+    inputs are played per sample k: /clock at t_k, the command stamped t_{k-1}, then the
+    sensor messages stamped t_k (copies of a resent message kept, in log order); the last
+    of them is the trigger after which the answer stamped t_k is awaited.
+
+    :param reader: the BagReader.
+    :param topics: the played topics.
+    :param end_ns: only messages logged before this (None: all).
+    :return: (messages in play order, id(trigger message) -> sample stamp, stamps answered).
+    """
+    groups: dict[tuple[str, int], list[Any]] = {}
+    clocks: dict[int, list[Any]] = {}
+    other: list[Any] = []
+    for msg in reader.messages(topics=topics, end_ns=end_ns):
+        if msg.topic in SENSOR_TOPICS or msg.topic == COMMAND_TOPIC:
+            groups.setdefault((msg.topic, header_stamp_ns(msg.data)), []).append(msg)
+        elif msg.topic == CLOCK_TOPIC:
+            # rosgraph_msgs/Clock is one builtin_interfaces/Time: read like a header stamp.
+            clocks.setdefault(header_stamp_ns(msg.data), []).append(msg)
+        else:
+            other.append(msg)
+    samples = sorted({s for (t, s) in groups if t == SENSOR_TOPICS[0]
+                      and all((u, s) in groups for u in SENSOR_TOPICS)})
+    order: list[Any] = []
+    triggers: dict[int, int] = {}
+    expected: set[int] = set()
+    used: set[tuple[str, int]] = set()
+    prev = None
+    for stamp in samples:
+        order += clocks.pop(stamp, [])
+        have_command = prev is None or (COMMAND_TOPIC, prev) in groups
+        if prev is not None and have_command:
+            order += groups[(COMMAND_TOPIC, prev)]
+            used.add((COMMAND_TOPIC, prev))
+        parts = sorted((m for t in SENSOR_TOPICS for m in groups[(t, stamp)]),
+                       key=lambda m: m.log_time_ns)
+        used.update((t, stamp) for t in SENSOR_TOPICS)
+        order += parts
+        if have_command:   # else the node skips the sample, as it did when recording
+            triggers[id(parts[-1])] = stamp
+            expected.add(stamp)
+        prev = stamp
+    rest = [m for key, msgs in groups.items() if key not in used for m in msgs]
+    rest += [m for msgs in clocks.values() for m in msgs] + other
+    order += sorted(rest, key=lambda m: m.log_time_ns)
+    return order, triggers, expected
+
+
+def header_stamp_ns(data: bytes) -> int:
+    """The leading header stamp of a serialized (CDR) message, ns; 0 is a valid stamp here.
+
+    (fourwia_bringup.bag.stamp_from_cdr reads it the same way but takes 0 as "no stamp"; in
+    a sim-time run the first sample is stamped 0.)
+
+    :raises ValueError: if the data is too short to hold a stamp.
+    """
+    if len(data) < 12:
+        raise ValueError('serialized message too short for a header stamp')
+    little = data[1] & 0x01 == 1
+    sec, nanosec = struct.unpack('<iI' if little else '>iI', data[4:12])
+    return sec * 1_000_000_000 + nanosec
+
+
+def _values(msg: Any, field: str) -> list[float]:
+    value = getattr(msg, field)
+    if isinstance(value, (bool, int, float)):
+        return [float(value)]
+    return [float(v) for v in value]
+
+
+def compare(recorded: Mapping[int, Any], replayed: Mapping[int, Any],
+            atol: float = 0.0) -> tuple[list[int], dict[str, float], str | None]:
+    """Compare two stamp -> FaultDiagnosis maps on their common stamps.
+
+    NaN equals NaN; every other pair must satisfy |a - b| <= atol.
+
+    :return: (mismatching stamps, field -> max |difference|, first mismatch text).
+    """
+    mismatches: list[int] = []
+    max_diff = {f: 0.0 for f in COMPARED_FIELDS}
+    first = None
+    for stamp in sorted(set(recorded) & set(replayed)):
+        bad = []
+        for field in COMPARED_FIELDS:
+            a, b = _values(recorded[stamp], field), _values(replayed[stamp], field)
+            if len(a) != len(b):
+                bad.append(f'{field} length {len(a)} != {len(b)}')
+                max_diff[field] = math.inf
+                continue
+            for x, y in zip(a, b):
+                if math.isnan(x) and math.isnan(y):
+                    continue
+                d = abs(x - y) if not (math.isnan(x) or math.isnan(y)) else math.inf
+                max_diff[field] = max(max_diff[field], d)
+                if d > atol:
+                    bad.append(f'{field}: recorded {a} replayed {b}')
+                    break
+        if recorded[stamp].header.frame_id != replayed[stamp].header.frame_id:
+            bad.append('header.frame_id')
+        if bad:
+            mismatches.append(stamp)
+            if first is None:
+                first = f'stamp {stamp * 1e-9:.3f} s: ' + '; '.join(bad[:3])
+    return mismatches, max_diff, first
+
+
+def rediagnose(bag: str, *, opts: argparse.Namespace | None = None,
+               params: Mapping[str, Any] | None = None, atol: float = 0.0,
+               duration_s: float | None = None, domain_id: int | None = None,
+               log_dir: str | None = None, timeout_s: float = 10.0,
+               progress: Any = None) -> RediagnoseResult:
+    """Replay a bag's inputs into a fresh diagnosis_node and compare with its recording.
+
+    :param bag: bag directory (recorded by ``bringup --record``) or .mcap file.
+    :param opts: the run's bringup options (None: from the bag's custom_data).
+    :param params: diagnosis_node parameter overrides (e.g. to see a changed gain's effect).
+    :param atol: tolerance of the field comparison (0: exact).
+    :param duration_s: replay only this much of the bag (None: all); recorded answers after it
+        are not compared.
+    :param domain_id: ROS domain of the replay (None: a fresh one).
+    :param log_dir: where the node's logs go (None: a temporary folder).
+    :param timeout_s: per-sample wait for the node's answer.
+    :param progress: callable taking a status line, or None.
+    :return: the comparison.
+    :raises ValueError: the bag lacks the topics or the run description.
+    :raises fourwia_bringup.graph.GraphError: the node died or exited non-zero.
+    """
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from rclpy.serialization import deserialize_message
+
+    from fourwia_bringup.bag import BagReader
+    from fourwia_bringup.graph import GraphError, ProcessGraph, pick_domain_id
+    from fourwia_bringup.replay import Lockstep, Player, PlayOptions
+    from fourwia_msgs.msg import FaultDiagnosis
+
+    say = progress or (lambda text: None)
+    opts = opts if opts is not None else run_options_of_bag(bag)
+    reader = BagReader(bag)
+    needed = [*SENSOR_TOPICS, COMMAND_TOPIC, DIAGNOSIS_TOPIC]
+    absent = [t for t in needed if t not in reader.topics]
+    if absent:
+        raise ValueError(f'{bag}: topics {absent} not recorded')
+    sim_time = opts.clock == 'lockstep'
+    played = [*SENSOR_TOPICS, COMMAND_TOPIC]
+    if sim_time and CLOCK_TOPIC in reader.topics:
+        played.append(CLOCK_TOPIC)
+    bag_first_ns, _ = reader.time_range_ns()
+    # Durations count from the first played message (the recorder starts before the run).
+    first_ns = next(iter(reader.messages(topics=played))).log_time_ns
+    end_ns = None if duration_s is None else first_ns + int(round(duration_s * 1e9))
+
+    recorded: dict[int, Any] = {}
+    recorded_raw: dict[int, bytes] = {}
+    for msg in reader.messages(topics=[DIAGNOSIS_TOPIC]):
+        decoded = deserialize_message(msg.data, FaultDiagnosis)
+        stamp = decoded.header.stamp.sec * 1_000_000_000 + decoded.header.stamp.nanosec
+        recorded[stamp] = decoded
+        recorded_raw[stamp] = bytes(msg.data)
+    order, triggers, expected = causal_order(reader, played, end_ns)
+
+    args = diagnosis_command(opts, params)
+    domain = domain_id if domain_id is not None else pick_domain_id()
+    logs = Path(log_dir) if log_dir else Path(tempfile.mkdtemp(prefix='fourwia-rediag-'))
+    graph = ProcessGraph(logs, domain_id=domain)
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    answers: dict[int, Any] = {}
+    answers_raw: dict[int, bytes] = {}
+    player = None
+    listener = None
+    try:
+        graph.start_node('diagnosis_node', 'fourwia_diagnosis', 'diagnosis_node', args)
+        listener = rclpy.create_node('rediagnose_listener', context=ctx)
+
+        def on_answer(data: bytes) -> None:
+            msg = deserialize_message(data, FaultDiagnosis)
+            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            answers[stamp] = msg
+            answers_raw[stamp] = bytes(data)
+
+        # Latched like the node's publisher, deep: no answer is lost even if it comes before
+        # this reader has matched.
+        listener.create_subscription(
+            FaultDiagnosis, DIAGNOSIS_TOPIC, on_answer,
+            QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100_000,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL), raw=True)
+
+        def answered(msg: Any) -> bool:
+            graph.check_alive()
+            stamp = triggers.get(id(msg))
+            return stamp is None or stamp in answers
+
+        options = PlayOptions(topics=played, start_offset_s=(first_ns - bag_first_ns) / 1e9,
+                              duration_s=duration_s, wait_timeout_s=60.0,
+                              publisher_depth=1000, ack_timeout_s=10.0)
+        lockstep = Lockstep(condition=answered, match='any', timeout_s=timeout_s,
+                            on_timeout='continue')
+        player = Player(bag, options, lockstep, node_name='rediagnose_player', context=ctx)
+        player.executor.add_node(listener)
+        deadline = time.monotonic() + 60.0
+        while listener.count_publishers(DIAGNOSIS_TOPIC) < 1:
+            graph.check_alive()
+            if time.monotonic() > deadline:
+                raise GraphError('diagnosis_node: no /fault_diagnosis publisher after 60 s')
+            player.executor.spin_once(timeout_sec=0.05)
+        say(f'replaying {sum(reader.topics[t].message_count for t in played)} messages of '
+            f'{played} into diagnosis_node (domain {domain}, logs in {logs})')
+        t0 = time.monotonic()
+        result = player.play(order)
+        wall = time.monotonic() - t0
+        # Answers still in flight (the last sample's, or after a timeout).
+        deadline = time.monotonic() + timeout_s
+        while not expected <= set(answers) and time.monotonic() < deadline:
+            player.executor.spin_once(timeout_sec=0.05)
+        player.executor.remove_node(listener)
+    finally:
+        if player is not None:
+            player.destroy_node()
+        if listener is not None:
+            listener.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+        codes = graph.stop()
+    if codes.get('diagnosis_node') != 0:
+        raise GraphError(f'diagnosis_node exited with {codes.get("diagnosis_node")}: '
+                         f'{graph.processes["diagnosis_node"].tail(5)}')
+    if graph.tracebacks():
+        raise GraphError(f'traceback on stderr of diagnosis_node (logs in {logs})')
+
+    if end_ns is not None:
+        # Compare what was played: the samples up to the last one played.
+        last = max(expected | {0})
+        recorded = {s: m for s, m in recorded.items() if s <= last}
+    mismatches, max_diff, first = compare(recorded, answers, atol)
+    common = sorted(set(recorded) & set(answers))
+    return RediagnoseResult(
+        recorded=len(recorded), replayed=len(answers), compared=len(common),
+        identical_bytes=sum(recorded_raw[s] == answers_raw[s] for s in common),
+        mismatches=mismatches, missing=sorted(set(recorded) - set(answers)),
+        extra=sorted(set(answers) - set(recorded)), max_abs_diff=max_diff,
+        first_mismatch=first, atol=atol, published=result.published,
+        lockstep_timeouts=result.lockstep_timeouts, wall_time_s=wall,
+        diagnosis_params=[a for a in args if a not in ('--ros-args', '-p')])
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog='rediagnose.py',
+        description="Replay a recorded run's sensor and command topics into a fresh "
+        'diagnosis_node (lockstep) and compare its /fault_diagnosis with the recorded one.')
+    ap.add_argument('bag', help='bag directory written by bringup.py --record')
+    ap.add_argument('--atol', type=float, default=0.0,
+                    help='tolerance of the comparison (default 0: bit-exact values)')
+    ap.add_argument('--param', action='append', default=[], metavar='NAME=VALUE',
+                    help='override a diagnosis_node parameter (repeatable; YAML value)')
+    ap.add_argument('--duration', type=float, default=None, metavar='S',
+                    help='replay only the first S seconds of the bag')
+    ap.add_argument('--timeout', type=float, default=10.0, metavar='S',
+                    help='per-sample wait for the answer')
+    ap.add_argument('--domain-id', type=int, default=None, metavar='N')
+    ap.add_argument('--log-dir', default=None, metavar='DIR')
+    ap.add_argument('--json', default=None, metavar='FILE', help='write the result as JSON')
+    ap.add_argument('--quiet', action='store_true')
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command line: exit 0 if the diagnoses agree, 1 if not, 2 on bad input."""
+    import yaml
+
+    from fourwia_bringup.graph import GraphError
+
+    args = build_parser().parse_args(argv)
+    params = {}
+    for item in args.param:
+        name, sep, value = item.partition('=')
+        if not sep or not name:
+            print(f'rediagnose.py: error: --param expects NAME=VALUE, got {item!r}',
+                  file=sys.stderr)
+            return 2
+        params[name] = yaml.safe_load(value)
+
+    def say(text: str) -> None:
+        if not args.quiet:
+            print(f'[rediagnose] {text}', file=sys.stderr, flush=True)
+
+    try:
+        result = rediagnose(args.bag, params=params, atol=args.atol,
+                            duration_s=args.duration, domain_id=args.domain_id,
+                            log_dir=args.log_dir, timeout_s=args.timeout, progress=say)
+    except (ValueError, FileNotFoundError) as err:
+        print(f'rediagnose.py: error: {err}', file=sys.stderr)
+        return 2
+    except GraphError as err:
+        print(f'rediagnose.py: FAILED: {err}', file=sys.stderr)
+        return 1
+    out = result.to_dict()
+    text = json.dumps(out, indent=2, default=float)
+    if args.json:
+        Path(args.json).write_text(text + '\n')
+    say(f'{result.compared} stamps compared in {result.wall_time_s:.1f} s: '
+        f'{len(result.mismatches)} differ (atol {result.atol:g}), {len(result.missing)} missing, '
+        f'{len(result.extra)} extra, {result.identical_bytes} byte-identical; '
+        + ('AGREE' if result.agree else f'DISAGREE ({result.first_mismatch})'))
+    if not args.json:
+        print(text)
+    return 0 if result.agree else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())

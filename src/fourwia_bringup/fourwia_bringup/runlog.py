@@ -1,0 +1,141 @@
+"""Build a run's log (fourwia_ftc.closed_loop's column names) from the graph's messages.
+
+Shared by the live bringup monitor (``bringup.Monitor.log``) and the bag report
+(``fourwia_bringup.report``): both collect the messages of the run keyed by header stamp and
+turn them into the same arrays, so a run scored live and the same run scored from its bag give
+the same numbers. No rclpy import: the messages only need the attributes of their types
+(rclpy classes, or any object with the same fields).
+
+Rows are the plant truth samples in sim-time order; every other topic is joined by stamp (a
+missing answer gives NaN, or False for flags).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping
+
+import numpy as np
+
+# Topic -> which store of :class:`RunRecords` keeps its messages.
+LOG_TOPICS = {
+    '/truth/plant': 'truth',
+    '/fault_diagnosis': 'diag',
+    '/wheel_torque_cmd': 'cmd',
+    '/controller/status': 'status',
+    '/driver/reference': 'ref',
+}
+
+
+def stamp_ns(msg: Any) -> int:
+    """Header stamp of a message in nanoseconds."""
+    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+
+
+def build_log(truth: Mapping[int, Any], diag: Mapping[int, Any], cmd: Mapping[int, Any],
+              status: Mapping[int, Any], ref: Mapping[int, Any]) -> dict[str, Any]:
+    """Arrays in the layout of fourwia_ftc.closed_loop's log (rows: truth samples).
+
+    :param truth: stamp (ns) -> fourwia_msgs/PlantTruth.
+    :param diag: stamp -> fourwia_msgs/FaultDiagnosis.
+    :param cmd: stamp -> sensor_msgs/JointState (the /wheel_torque_cmd answering the sample).
+    :param status: stamp -> fourwia_msgs/ControllerStatus.
+    :param ref: stamp -> fourwia_msgs/DriverReference.
+    :return: column name -> numpy array (plus 'stamps_ns', the row stamps).
+    """
+    stamps = sorted(truth, key=lambda s: truth[s].sim_time)
+    # A resent sample has the same stamp: dict keys already merged them.
+    n = len(stamps)
+    log: dict[str, Any] = {}
+
+    def col(name, values):
+        log[name] = np.array(values, dtype=float)
+
+    tr = [truth[s] for s in stamps]
+    col('t_s', [m.sim_time for m in tr])
+    col('x_m', [m.x for m in tr])
+    col('y_m', [m.y for m in tr])
+    col('psi_rad', [m.yaw for m in tr])
+    col('vx_mps', [m.vx for m in tr])
+    col('vy_mps', [m.vy for m in tr])
+    col('yaw_rate_radps', [m.yaw_rate for m in tr])
+    col('delta_rad', [m.road_wheel_angle for m in tr])
+    log['k_true'] = np.array([list(m.k) for m in tr], dtype=float).reshape(n, 4)
+    log['torque_nm'] = np.array([list(m.torque) for m in tr], dtype=float).reshape(n, 4)
+    log['omega_radps'] = np.array([list(m.omega) for m in tr], dtype=float).reshape(n, 4)
+    col('mu_true', [m.mu for m in tr])
+    nan4 = [math.nan] * 4
+    col('v_des_mps', [ref[s].desired_speed if s in ref else math.nan for s in stamps])
+    for key, field in (('mu_hat', 'mu_hat'), ('k_hat', 'k_hat'), ('phi_nm', 'phi'),
+                       ('e_k', 'e_k'), ('e_k_threshold', 'threshold')):
+        log[key] = np.array([list(getattr(diag[s], field)) if s in diag else nan4
+                             for s in stamps], dtype=float).reshape(n, 4)
+    log['faulty'] = np.array([list(diag[s].faulty) if s in diag else [False] * 4
+                              for s in stamps], dtype=bool).reshape(n, 4)
+    log['excited'] = np.array([list(diag[s].excited) if s in diag else [False] * 4
+                               for s in stamps], dtype=bool).reshape(n, 4)
+    log['torque_cmd_nm'] = np.array([list(cmd[s].effort) if s in cmd else nan4
+                                     for s in stamps], dtype=float).reshape(n, 4)
+    log['gains_used'] = np.array([list(status[s].gains_used) if s in status else nan4
+                                  for s in stamps], dtype=float).reshape(n, 4)
+    col('iterations', [status[s].solver_iterations if s in status else math.nan
+                       for s in stamps])
+    col('solve_time_s', [status[s].solve_time if s in status else math.nan for s in stamps])
+    log['fallback'] = np.array([bool(status[s].fallback) if s in status else False
+                                for s in stamps], dtype=bool)
+    log['stamps_ns'] = stamps
+    return log
+
+
+class RunRecords:
+    """Messages of a run keyed by header stamp, per :data:`LOG_TOPICS` store.
+
+    A later message with the same stamp replaces the earlier one (as the live monitor does).
+    """
+
+    def __init__(self) -> None:
+        self.truth: dict[int, Any] = {}
+        self.diag: dict[int, Any] = {}
+        self.cmd: dict[int, Any] = {}
+        self.status: dict[int, Any] = {}
+        self.ref: dict[int, Any] = {}
+
+    def add(self, topic: str, msg: Any) -> None:
+        """Keep a message of one of :data:`LOG_TOPICS`.
+
+        :raises KeyError: for another topic.
+        """
+        getattr(self, LOG_TOPICS[topic])[stamp_ns(msg)] = msg
+
+    def log(self) -> dict[str, Any]:
+        """The log of the messages kept so far (see :func:`build_log`)."""
+        return build_log(self.truth, self.diag, self.cmd, self.status, self.ref)
+
+
+# ------------------------------------------------------------------ run description in a bag
+# bringup --record stores its options in the bag's metadata.yaml custom_data under this key
+# (a JSON object), so a bag can be scored and re-diagnosed with the run's own settings.
+RUN_INFO_KEY = 'fourwia_run'
+RUN_INFO_FIELDS = ('scenario', 'mu', 'fault', 'controller', 'driver_lag', 'duration', 'clock',
+                   'rate', 'seed')
+
+
+def run_info_from_opts(opts: Any) -> dict[str, Any]:
+    """The bringup options that define a run (bringup.build_parser's dest names)."""
+    return {name: getattr(opts, name) for name in RUN_INFO_FIELDS}
+
+
+def opts_from_run_info(info: Mapping[str, Any]) -> Any:
+    """bringup options (argparse.Namespace with every default) for a stored run description.
+
+    :raises ValueError: on a key bringup does not know.
+    """
+    from fourwia_bringup.bringup import build_parser
+
+    opts = build_parser().parse_args([])
+    unknown = sorted(set(info) - set(vars(opts)))
+    if unknown:
+        raise ValueError(f'run info has unknown keys {unknown}')
+    for key, value in info.items():
+        setattr(opts, key, value)
+    return opts

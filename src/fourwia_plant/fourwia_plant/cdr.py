@@ -1,0 +1,326 @@
+"""CDR (XCDR1) encoding and decoding of ROS 2 messages in Python, for the nodes' hot path.
+
+What rclpy does per message in C, a typed subscription pays for in Python: every nested message
+of the received type is built through its generated ``__init__`` (an Odometry is 11 objects) and
+a typed publish converts the Python object field by field. For the few message types the nodes
+exchange every control period, this module compiles, once per type, a decoder from the
+serialized bytes (a raw subscription's ``bytes``) to a light *view* object with the same
+attribute names as the message (``view.header.stamp.sec``, ``view.pose.pose.position.x``,
+``view.name``), and an encoder from any object with those attributes (a view, or the generated
+message itself) to the bytes a raw ``publish`` accepts. The wire format is unchanged: the same
+standard messages, serialized as rmw_fastrtps serializes them (plain CDR, little-endian
+encapsulation 0x0001; big-endian input is decoded too); tests compare both directions with
+rclpy.serialization on every type used.
+
+Layout rules implemented (OMG CDR, XCDR1 as used by ROS 2): after the 4-byte encapsulation
+header, every primitive is aligned to its size (8 for float64) relative to the start of the data;
+a string is a uint32 length including the terminating NUL, then its bytes; a sequence is a
+uint32 count, then its elements; a fixed array has no count; nested messages are their fields
+in order. Supported field types: bool, int8..int64, uint8..uint64, float32/64, string, fixed
+arrays and (bounded or unbounded) sequences of those, nested messages (not inside arrays or
+sequences). Views hold fixed arrays and sequences as tuples/lists.
+
+Fields are read from the generated message class (``get_fields_and_field_types``); this module
+imports message packages but not rclpy.
+"""
+
+from __future__ import annotations
+
+import importlib
+import re
+import struct
+from typing import Any
+
+__all__ = ['CdrError', 'Codec', 'codec_for']
+
+_PRIM = {
+    'boolean': '?', 'bool': '?', 'int8': 'b', 'uint8': 'B', 'int16': 'h', 'uint16': 'H',
+    'int32': 'i', 'uint32': 'I', 'int64': 'q', 'uint64': 'Q', 'float': 'f', 'double': 'd',
+    'float32': 'f', 'float64': 'd',
+}
+_ARRAY = re.compile(r'^(.+)\[(\d+)\]$')
+_SEQ = re.compile(r'^sequence<([^,>]+)(?:, *\d+)?>$')
+_HEADER_LE = b'\x00\x01\x00\x00'
+
+
+class CdrError(ValueError):
+    """Bytes that are not a valid serialization of the type, or a value that cannot be encoded."""
+
+
+def _message_class(type_name: str) -> type:
+    pkg, _, name = type_name.partition('/')
+    return getattr(importlib.import_module(f'{pkg}.msg'), name)
+
+
+class _View:
+    """Base of the generated view classes: attribute access, equality, a readable repr."""
+
+    __slots__ = ()
+
+    def __eq__(self, other: object) -> bool:
+        return type(other) is type(self) and all(
+            getattr(self, f) == getattr(other, f) for f in self.__slots__)
+
+    def __repr__(self) -> str:
+        inner = ', '.join(f'{f}={getattr(self, f)!r}' for f in self.__slots__)
+        return f'{type(self).__name__}({inner})'
+
+
+_VIEWS: dict[type, type] = {}
+"""View class of each message class (shared by the codecs of both byte orders)."""
+
+
+class _Gen:
+    """Emits the decoder and encoder source of one message type (all nested types inlined).
+
+    Position bookkeeping: the generated code keeps a runtime offset ``o`` (absolute, into the
+    buffer) and this generator a static offset ``off`` on top of it, plus ``known``: the
+    alignment that (o - 4) is known to have. A primitive of size n with n <= known gets its
+    padding statically; otherwise ``o`` is brought up to date and aligned at run time.
+    """
+
+    def __init__(self, endian: str) -> None:
+        self.endian = endian
+        self.dec: list[str] = []
+        self.enc: list[str] = []
+        self.consts: dict[str, Any] = {}
+        self.views = _VIEWS
+        self.off = 0
+        self.known = 8              # o = 4 at the start: the data start is aligned to anything
+        self.run: list[tuple[str, str, int]] = []   # (target/value expr, fmt char, offset)
+        self.tmp = 0
+
+    # ---------------------------------------------------------------- helpers
+    def _name(self, prefix: str) -> str:
+        self.tmp += 1
+        return f'{prefix}{self.tmp}'
+
+    def _struct(self, fmt: str) -> str:
+        name = self._name('S')
+        self.consts[name] = struct.Struct(self.endian + fmt)
+        return name
+
+    def _place(self, size: int) -> int:
+        """Static offset where a primitive of this size goes (materialising o if needed)."""
+        if size > self.known:
+            self._runtime_step()
+            self.dec.append(f'o += -(o - 4) % {size}')
+            self.enc.append(f'out += ZERO[:-(len(out) - 4) % {size}]')
+            self.known = size
+        self.off += -self.off % size
+        return self.off
+
+    def _materialise(self) -> None:
+        if self.off:
+            self.dec.append(f'o += {self.off}')
+            self.enc.append(f'# o += {self.off} (already in out)')
+            self.off = 0
+
+    def _flush(self) -> None:
+        """Emit the pending run of primitives as one struct call each way."""
+        if not self.run:
+            return
+        start = self.run[0][2]
+        fmt, pos = '', start
+        for _, ch, at in self.run:
+            fmt += 'x' * (at - pos) + ch
+            pos = at + struct.calcsize(ch)
+        s = self._struct(fmt)
+        targets = ', '.join(t for t, _, _ in self.run)
+        self.dec.append(f'{targets}, = {s}.unpack_from(b, o + {start})')
+        lead = start - self._emitted
+        pad = f'ZERO[:{lead}] + ' if lead else ''
+        self.enc.append(f'out += {pad}{s}.pack({targets})')
+        self._emitted = pos
+        self.run = []
+
+    # the encoder writes sequentially: _emitted is the static offset written so far
+    _emitted = 0
+
+    def _sync_encoder(self) -> None:
+        """Before a run-time step the encoder must have written up to ``off``."""
+        if self.off > self._emitted:
+            self.enc.append(f'out += ZERO[:{self.off - self._emitted}]')
+        self._emitted = 0
+
+    def _runtime_step(self) -> None:
+        """Flush, bring o up to date: the next field starts at a run-time offset."""
+        self._flush()
+        self._sync_encoder()
+        self._materialise()
+
+    # ---------------------------------------------------------------- fields
+    def message(self, cls: type, target: str) -> None:
+        """Decode into the view expression `target`; encode from the object expression `target`
+        (the same text names the view being built and the object being encoded)."""
+        fields = cls.get_fields_and_field_types()
+        view = self.views.get(cls)
+        if view is None:
+            view = type(f'{cls.__name__}View', (_View,), {'__slots__': tuple(fields)})
+            self.views[cls] = view
+        vname = self._name('V')
+        self.consts[vname] = view
+        self.dec.append(f'{target} = {vname}.__new__({vname})')
+        for fname, ftype in fields.items():
+            self.field(f'{target}.{fname}', ftype)
+
+    def field(self, target: str, ftype: str) -> None:
+        if ftype in _PRIM:
+            ch = _PRIM[ftype]
+            at = self._place(struct.calcsize(ch))
+            self.run.append((target, ch, at))
+            self.off = at + struct.calcsize(ch)
+            return
+        if ftype == 'string' or ftype.startswith('string<'):
+            self._string(target)
+            return
+        m = _ARRAY.match(ftype)
+        if m:
+            elem, n = m.group(1), int(m.group(2))
+            if elem not in _PRIM:
+                raise NotImplementedError(f'array of {elem}')
+            ch = _PRIM[elem]
+            at = self._place(struct.calcsize(ch))
+            self._flush()
+            s = self._struct(f'{n}{ch}')
+            self.dec.append(f'{target} = {s}.unpack_from(b, o + {at})')
+            lead = at - self._emitted
+            pad = f'ZERO[:{lead}] + ' if lead else ''
+            self.enc.append(f'out += {pad}{s}.pack(*{target})')
+            self.off = at + n * struct.calcsize(ch)
+            self._emitted = self.off
+            return
+        m = _SEQ.match(ftype)
+        if m:
+            self._sequence(target, m.group(1))
+            return
+        if '/' in ftype:
+            self.message(_message_class(ftype), target)
+            return
+        raise NotImplementedError(f'field type {ftype!r}')
+
+    def _string(self, target: str) -> None:
+        self._place(4)
+        self._runtime_step()
+        e = self.endian
+        self.dec += [f"n, = unpack_from('{e}I', b, o)",
+                     'if n == 0 or o + 4 + n > len(b) or b[o + 3 + n] != 0:',
+                     "    raise CdrError(f'bad string at {o}')",
+                     f"{target} = b[o + 4:o + 3 + n].decode('utf-8')",
+                     'o += 4 + n']
+        self.enc += [f"s_ = {target}.encode('utf-8') + b'\\x00'",
+                     f"out += pack('{e}I', len(s_)) + s_"]
+        self.known = 1
+
+    def _sequence(self, target: str, elem: str) -> None:
+        e = self.endian
+        self._place(4)
+        self._runtime_step()
+        self.dec += [f"n, = unpack_from('{e}I', b, o)", 'o += 4']
+        self.enc.append(f"out += pack('{e}I', len({target}))")
+        if elem in _PRIM:
+            ch = _PRIM[elem]
+            size = struct.calcsize(ch)
+            if size > 1:
+                self.dec.append(f'if n: o += -(o - 4) % {size}')
+                self.enc.append(f'if len({target}): out += ZERO[:-(len(out) - 4) % {size}]')
+            self.dec += [f'if o + n * {size} > len(b):',
+                         "    raise CdrError(f'sequence of {n} past the end')",
+                         f"{target} = list(unpack_from(f'{e}{{n}}{ch}', b, o))",
+                         f'o += n * {size}']
+            self.enc.append(f"out += pack(f'{e}{{len({target})}}{ch}', *{target})")
+        elif elem == 'string':
+            self.dec += ['items = []', 'for _ in range(n):',
+                         '    o += -(o - 4) % 4',
+                         f"    k, = unpack_from('{e}I', b, o)",
+                         '    if k == 0 or o + 4 + k > len(b) or b[o + 3 + k] != 0:',
+                         "        raise CdrError(f'bad string at {o}')",
+                         "    items.append(b[o + 4:o + 3 + k].decode('utf-8'))",
+                         '    o += 4 + k',
+                         f'{target} = items']
+            self.enc += [f'for s_ in {target}:',
+                         '    out += ZERO[:-(len(out) - 4) % 4]',
+                         "    s_ = s_.encode('utf-8') + b'\\x00'",
+                         f"    out += pack('{e}I', len(s_)) + s_"]
+        else:
+            raise NotImplementedError(f'sequence of {elem}')
+        self.known = 1
+
+    def finish(self) -> None:
+        self._flush()
+        self._sync_encoder()
+
+
+class Codec:
+    """Decoder and encoder of one message type (see the module doc).
+
+    :param msg_class: a generated ROS message class, e.g. nav_msgs.msg.Odometry
+    """
+
+    def __init__(self, msg_class: type) -> None:
+        self.msg_class = msg_class
+        self._decoders: dict[str, Any] = {}
+        self._encoders: dict[str, Any] = {}
+        self.source: dict[str, str] = {}
+        for tag, endian in (('le', '<'), ('be', '>')):
+            gen = _Gen(endian)
+            gen.message(msg_class, 'm')
+            gen.finish()
+            dec_src = 'def decode(b):\n    o = 4\n' + ''.join(
+                f'    {line}\n' for line in gen.dec) + '    return m\n'
+            ns: dict[str, Any] = {'unpack_from': struct.unpack_from, 'pack': struct.pack,
+                                  'CdrError': CdrError, 'ZERO': bytes(8), **gen.consts}
+            exec(compile(dec_src, f'<cdr decode {msg_class.__name__} {tag}>', 'exec'), ns)
+            self._decoders[tag] = ns['decode']
+            self.source[f'decode_{tag}'] = dec_src
+            enc_src = ('def encode(m):\n    out = bytearray(HEADER)\n' + ''.join(
+                f'    {line}\n' for line in gen.enc if not line.startswith('#'))
+                + '    return bytes(out)\n')
+            ns['HEADER'] = _HEADER_LE if tag == 'le' else b'\x00\x00\x00\x00'
+            exec(compile(enc_src, f'<cdr encode {msg_class.__name__} {tag}>', 'exec'), ns)
+            self._encoders[tag] = ns['encode']
+            self.source[f'encode_{tag}'] = enc_src
+        self.view = _VIEWS[msg_class]
+        self._encode = self._encoders['le']
+
+    def decode(self, data: bytes) -> Any:
+        """Serialized message (a raw subscription's bytes) -> view with the message's fields.
+
+        :raises CdrError: not a serialization of this type (too short, bad strings, unknown
+            encapsulation)
+        """
+        if len(data) < 4 or data[0] != 0 or data[1] not in (0, 1):
+            raise CdrError(f'{self.msg_class.__name__}: not a plain CDR encapsulation')
+        try:
+            return self._decoders['le' if data[1] == 1 else 'be'](data)
+        except (struct.error, IndexError, UnicodeDecodeError) as err:
+            raise CdrError(f'{self.msg_class.__name__}: {err}') from None
+
+    def encode(self, msg: Any, big_endian: bool = False) -> bytes:
+        """Object with the message's fields (a view or the message) -> serialized bytes.
+
+        :param big_endian: big-endian encapsulation (what rmw sends is little-endian)
+        :raises CdrError: a field of the wrong type or a fixed array of the wrong length
+        """
+        try:
+            return self._encoders['be'](msg) if big_endian else self._encode(msg)
+        except (struct.error, TypeError, AttributeError) as err:
+            raise CdrError(f'{self.msg_class.__name__}: cannot encode: {err}') from None
+
+    def new(self) -> Any:
+        """A view with every field at the message's default (to fill in and encode)."""
+        default = getattr(self, '_default', None)
+        if default is None:
+            default = self._default = self.encode(self.msg_class())
+        return self.decode(default)
+
+
+_CODECS: dict[type, Codec] = {}
+
+
+def codec_for(msg_class: type) -> Codec:
+    """The (cached) Codec of a message class."""
+    codec = _CODECS.get(msg_class)
+    if codec is None:
+        codec = _CODECS[msg_class] = Codec(msg_class)
+    return codec
