@@ -2,31 +2,42 @@
 """Benchmarks of the fourwia project: speed of the loop and the graph, command latency, allocation.
 
     source scripts/env.sh
-    scripts/bench.py [--quick] [--json FILE]
+    scripts/bench.py [--quick] [--json FILE] [--only PART,...]
 
 Parts (each timing beside its baseline from the same run: this 2-core machine is shared):
 
-1. in-process closed loop (fourwia_ftc.closed_loop.run_scenario, the loop of scripts/simulate.py,
-   j-turn at 200 Hz): simulated s per wall s, and the same loop replicated here with
-   perf_counter around each call: plant (PlantSim.step + driver reference), diagnosis
-   (FaultDiagnoser.update), controller (FaultTolerantController.update without allocation) and
-   allocation (ControlAllocator.allocate, its own solve_time_s);
-2. graph in lockstep at 100/200/500/1000 Hz (fourwia_bringup.bringup.run), beside (1);
-3. graph in realtime at 200/500/1000 Hz (the three node processes started here with
-   fourwia_bringup.graph.ProcessGraph): for every sample, header stamp of the command that
-   answers it (= wall-clock stamp of the sample) to the time this process receives that command;
-   p50/p99/max, and missed deadlines (no command received before the next sample's stamp);
-4. bare rclpy ping-pong between this process and a child process (std_msgs/Float64MultiArray,
-   16 doubles, 2,000 rounds, spin_once loop): the round trip that (3) is divided by;
-5. allocation: us per solve for ControlAllocator.allocate as used, OSQP alone as configured, OSQP
-   tuned, and fourwia_ftc.active_set (warm and cold), on the problems of a closed-loop j-turn and
-   on 10,000 random feasible problems (largest solution differences against the exact solver);
-6. diagnosis update (four wheels) and controller update: us p50 / p99 (from the loop of 1);
-7. resident memory (VmRSS) of each node process during the realtime runs, beside a bare rclpy
-   process (the ping-pong child), and start-up time of the graph to ready.
+1. inprocess: the in-process closed loop (fourwia_ftc.closed_loop.run_scenario, the loop of
+   scripts/simulate.py, j-turn at 200 Hz): simulated s per wall s; and the same loop replicated
+   here with perf_counter around each call: plant (PlantSim.step + driver reference), diagnosis
+   (FaultDiagnoser.update), controller (FaultTolerantController.update; inside it the SMC law,
+   the reference model + equivalent-control terms) and allocation (its own solve_time_s);
+2. allocation: us per solve for ControlAllocator.allocate as used (active-set) and with OSQP,
+   OSQP alone as configured, tuned and polished, and fourwia_ftc.active_set (warm, cold, numpy),
+   on the problems of a closed-loop j-turn and on 10,000 random feasible problems, with the
+   largest solution differences against OSQP at eps 1e-9 and the active-set KKT residual;
+3. lockstep: the graph (the three node processes with scripts/bringup.py's command lines, and
+   bringup's Monitor subscriptions in this process: the load of scripts/bringup.py) at 100, 200,
+   500 and 1000 Hz, beside (1); CPU per step of each process (/proc); at 200 Hz the run is as
+   long as (1)'s and its summary is compared with (1)'s (detections, tracking figures); then
+   A/B at 200 Hz, interleaved: executor (FOURWIA_EXECUTOR single / events) x wire
+   (FOURWIA_WIRE rclpy / cdr), and bringup's Monitor on decoded raw subscriptions;
+4. pingpong: bare rclpy round trip between this process and a child process
+   (std_msgs/Float64MultiArray, 16 doubles, 2,000 rounds, spin_once loop), with each executor:
+   what (5)'s latency is divided by;
+5. realtime: the graph on the wall clock at 200, 500 and 1000 Hz (30 s each; 5 s with --quick):
+   for every sample, its header stamp (the plant's wall clock when it was sent) to the time this
+   process receives the command that answers it: p50/p99/max; missed deadlines (no command
+   received before the next sample's stamp);
+6. memory and start-up: resident memory (VmRSS, max) of each node process over the graph runs,
+   beside the bare rclpy ping-pong child; start-up of the graph to ready (processes started to
+   every endpoint matched).
 
---quick: shorter runs (about 1.5 minutes); the full run takes about 4 minutes.
-Progress goes to stderr; the table to stdout; --json FILE writes every figure.
+Node processes can be profiled: FOURWIA_PROFILE=DIR makes each write DIR/<node>.prof (cProfile
+of the spinning thread's CPU time; FOURWIA_PROFILE_CLOCK=wall for wall time).
+
+Full run about 4 minutes on an idle machine (under 5 minutes), --quick about 1.5 minutes.
+Progress goes to stderr; the table (markdown) to stdout; --json FILE writes every figure, with
+the headline keys of issue 8 at the top level.
 """
 
 from __future__ import annotations
@@ -279,12 +290,15 @@ def _vmrss_kb(pid: int) -> int:
 
 
 class Probe:
-    """This process's ROS node: sample and command stamps with receive times, raw (no decode)."""
+    """This process's ROS node: sample and command stamps with receive times, raw (no decode).
 
-    def __init__(self, domain_id: int, listen: bool) -> None:
+    :param executor: 'events' (least load of the measuring process on the machine) or
+        'single' (as scripts/bringup.py's monitor spins)
+    """
+
+    def __init__(self, domain_id: int, listen: bool, executor: str = 'events') -> None:
         import rclpy
         from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import JointState
@@ -293,7 +307,7 @@ class Probe:
         self.ctx = Context()
         rclpy.init(context=self.ctx, domain_id=domain_id)
         self.node = Node('bench_probe', context=self.ctx)
-        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor = _executor(executor, self.ctx)
         self.executor.add_node(self.node)
         self.samples: list[tuple[int, int]] = []
         self.commands: list[tuple[int, int]] = []
@@ -339,8 +353,25 @@ def _cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
+def _decoded_subscriptions(node: Any) -> None:
+    """Make `node.create_subscription` subscribe raw and hand callbacks fourwia_plant.cdr views
+    (what FourwiaNode.create_decoded_subscription does in the nodes), for types it encodes."""
+    from fourwia_plant.cdr import codec_for
+
+    orig = node.create_subscription
+
+    def create(msg_type, topic, callback, qos, **kwargs):
+        try:
+            decode = codec_for(msg_type).decode
+        except NotImplementedError:
+            return orig(msg_type, topic, callback, qos, **kwargs)
+        return orig(msg_type, topic, lambda data: callback(decode(data)), qos, raw=True,
+                    **kwargs)
+    node.create_subscription = create
+
+
 def run_graph(rate_hz: int, clock: str, duration_s: float, listen: bool, monitor: bool = False,
-              env: dict[str, str] | None = None) -> dict[str, Any]:
+              env: dict[str, str] | None = None, monitor_wire: str = 'rclpy') -> dict[str, Any]:
     """Start the three nodes (bringup's command lines), run to plant/done, stop; measure.
 
     :param listen: record raw stamps of /wheel_states and /wheel_torque_cmd (latency figures)
@@ -348,6 +379,8 @@ def run_graph(rate_hz: int, clock: str, duration_s: float, listen: bool, monitor
         Monitor: truth, diagnosis, commands, status, reference, deserialised), so the load is
         that of `scripts/bringup.py`; its log gives the run's summary (``summary``)
     :param env: extra environment of the node processes (e.g. FOURWIA_EXECUTOR)
+    :param monitor_wire: 'rclpy' (bringup's Monitor as it is: typed subscriptions) or 'cdr'
+        (the same Monitor on raw subscriptions decoded by fourwia_plant.cdr)
     """
     from std_srvs.srv import Trigger
 
@@ -362,10 +395,13 @@ def run_graph(rate_hz: int, clock: str, duration_s: float, listen: bool, monitor
     domain = bench_domain_id()
     log_dir = Path(tempfile.mkdtemp(prefix='fourwia-bench-'))
     graph = ProcessGraph(log_dir, domain_id=domain, env=env)
-    probe = Probe(domain, listen)
+    probe = Probe(domain, listen, executor='single' if monitor else 'events')
+    if monitor and monitor_wire == 'cdr':
+        _decoded_subscriptions(probe.node)
     mon = Monitor(probe.node) if monitor else None
     res: dict[str, Any] = {'rate_hz': rate_hz, 'clock': clock, 'duration_s': duration_s,
-                           'env': dict(env or {}), 'monitor': monitor}
+                           'env': dict(env or {}), 'monitor': monitor,
+                           'monitor_wire': monitor_wire if monitor else None}
     rss: dict[str, int] = {}
     ok = False
     try:
@@ -443,6 +479,9 @@ def run_graph(rate_hz: int, clock: str, duration_s: float, listen: bool, monitor
 
             res['messages'] = read_counts(graph)
             res['summary'] = score(mon.log(), opts, scenario, duration_s, res['wall_s'])
+            res['monitor_lost'] = {t: res['messages'].get(t, 0) - n
+                                   for t, n in mon.received.items()
+                                   if res['messages'].get(t, 0) != n}
         ok = not res['tracebacks'] and all(c == 0 for c in codes.values())
     finally:
         graph.stop()
@@ -643,7 +682,7 @@ def node_executor() -> str:
 def _graph_entry(g: dict[str, Any]) -> dict[str, Any]:
     keep = ('rate_hz', 'duration_s', 'env', 'wall_s', 'ready_s', 'realtime_factor',
             'cpu_us_per_step', 'cpu_share_of_wall', 'vmrss_max_kb', 'warnings', 'exit_codes',
-            'tracebacks', 'messages')
+            'tracebacks', 'messages', 'monitor_lost', 'monitor_wire')
     return {k: g[k] for k in keep if k in g}
 
 
@@ -671,13 +710,12 @@ def part_lockstep(quick: bool, reference: dict[str, Any] | None) -> dict[str, An
     short = 1.0 if quick else 3.0
     ref_duration = reference['duration_s'] if reference else (5.0 if quick else 10.0)
     kind = node_executor()
-    other = 'events' if kind == 'single' else 'single'
     out: dict[str, Any] = {'duration_s': short, 'executor': kind, 'rates': {},
                            'source': 'bench harness: bringup node command lines + bringup.Monitor'
                            ' subscriptions in this process (the load of scripts/bringup.py)'}
     for rate in LOCKSTEP_RATES:
         dur = ref_duration if rate == 200 else short
-        say(f'2: graph in lockstep at {rate} Hz, {dur:g} s simulated ({kind} executor)')
+        say(f'3: graph in lockstep at {rate} Hz, {dur:g} s simulated ({kind} executor)')
         g = run_graph(rate, 'lockstep', dur, listen=False, monitor=True,
                       env={'FOURWIA_EXECUTOR': kind})
         entry = _graph_entry(g)
@@ -690,18 +728,29 @@ def part_lockstep(quick: bool, reference: dict[str, Any] | None) -> dict[str, An
         cpu = ', '.join(f'{k} {v:.0f}' for k, v in g['cpu_us_per_step'].items())
         say(f'   {g["realtime_factor"]:.2f}x real time, ready in {g["ready_s"]:.1f} s; CPU us '
             f'per step: {cpu}')
+    # side by side, interleaved: what the nodes spin on (executor) x how they (de)serialize
+    # (wire); 'single' + 'rclpy' is the graph before issue 8, 'events' + 'cdr' the default now.
+    # Last, the same default graph with bringup's monitor on decoded raw subscriptions.
     rounds = 1 if quick else 2
-    ab: dict[str, list] = {kind: [], other: []}
+    combos = [('single', 'rclpy', 'rclpy'), ('events', 'rclpy', 'rclpy'),
+              ('single', 'cdr', 'rclpy'), ('events', 'cdr', 'rclpy'), ('events', 'cdr', 'cdr')]
+    ab: dict[str, list] = {f'{e}+{w}' + ('+cdr_monitor' if m == 'cdr' else ''): []
+                           for e, w, m in combos}
     for r in range(rounds):
-        for k in (other, kind):
-            say(f'2: executor A/B, round {r + 1}: lockstep 200 Hz {short:g} s with {k}')
+        for (ex, wire, mon_wire), key in zip(combos, ab):
+            say(f'3: A/B round {r + 1}: lockstep 200 Hz {short:g} s, {key}')
             g = run_graph(200, 'lockstep', short, listen=False, monitor=True,
-                          env={'FOURWIA_EXECUTOR': k})
-            ab[k].append(_graph_entry(g))
-            say(f'   {g["realtime_factor"]:.2f}x real time')
-    out['executor_ab_200hz'] = {
+                          env={'FOURWIA_EXECUTOR': ex, 'FOURWIA_WIRE': wire},
+                          monitor_wire=mon_wire)
+            ab[key].append(_graph_entry(g))
+            say(f'   {g["realtime_factor"]:.2f}x real time, CPU us/step '
+                f'{sum(g["cpu_us_per_step"].values()):.0f}')
+    out['ab_200hz'] = {
         k: {'realtime_factor': [e['realtime_factor'] for e in v],
             'realtime_factor_median': statistics.median(e['realtime_factor'] for e in v),
+            'cpu_us_per_step_median': {
+                name: statistics.median(e['cpu_us_per_step'][name] for e in v)
+                for name in v[0]['cpu_us_per_step']},
             'cpu_us_per_step_total_median': statistics.median(
                 sum(e['cpu_us_per_step'].values()) for e in v),
             'runs': v} for k, v in ab.items()}
@@ -711,11 +760,16 @@ def part_lockstep(quick: bool, reference: dict[str, Any] | None) -> dict[str, An
 def part_realtime(quick: bool) -> dict[str, Any]:
     duration = 5.0 if quick else 30.0
     kind = node_executor()
-    out: dict[str, Any] = {'duration_s': duration, 'executor': kind, 'rates': {}}
-    for rate in REALTIME_RATES:
-        say(f'3: graph in realtime at {rate} Hz for {duration:g} s ({kind} executor)')
-        g = run_graph(rate, 'realtime', duration, listen=True, env={'FOURWIA_EXECUTOR': kind})
-        out['rates'][str(rate)] = g
+    other = 'events' if kind == 'single' else 'single'
+    out: dict[str, Any] = {'duration_s': duration, 'executor': kind, 'rates': {},
+                           'other_executor': {}}
+    runs = [(rate, kind, duration) for rate in REALTIME_RATES]
+    runs.append((1000, other, 5.0 if quick else 10.0))     # the target rate, other executor
+    for rate, ex, dur in runs:
+        say(f'5: graph in realtime at {rate} Hz for {dur:g} s ({ex} executor)')
+        g = run_graph(rate, 'realtime', dur, listen=True, env={'FOURWIA_EXECUTOR': ex})
+        g['executor'] = ex
+        (out['rates'] if ex == kind else out['other_executor'])[str(rate)] = g
         lat = g['latency_ms']
         say(f'   latency p50 {lat["p50"]:.3f} ms, p99 {lat["p99"]:.3f} ms, max '
             f'{lat["max"]:.2f} ms; missed {g["missed"]} of {g["samples"]}')
@@ -865,7 +919,7 @@ def part_allocation(quick: bool) -> dict[str, Any]:
     from fourwia_plant.params import load_vehicle_params
 
     duration = 5.0 if quick else 10.0
-    say(f'5: allocation: recording the problems of a closed-loop {SCENARIO} ({duration:g} s)')
+    say(f'2: allocation: recording the problems of a closed-loop {SCENARIO} ({duration:g} s)')
     problems: list = []
     run_loop(duration, record=problems)
     cfg = load_controller_config()
@@ -1056,34 +1110,56 @@ def table(res: dict[str, Any]) -> str:
             row('  CPU per step at 200 Hz, us: ' + ' / '.join(cpu),
                 ' / '.join(f'{v:.0f}' for v in cpu.values()),
                 f'total {sum(cpu.values()):.0f}', '')
+        if e.get('monitor_lost'):
+            row(f'  lockstep {rate} Hz: messages the monitor did not get', str(e['monitor_lost']),
+                '', '')
         eq = e.get('equivalence')
         if eq:
             row('  lockstep 200 Hz = in-process: detections; max tracking difference',
                 f'{eq["detected_graph"]}; {eq["tracking_max_abs_diff"]:.1e}',
                 f'in-process {eq["detected_inprocess"]}',
                 'equal' if eq['equivalent'] else 'DIFFERENT')
-    ab = ls.get('executor_ab_200hz', {})
+    ab = ls.get('ab_200hz', {})
     if ab:
         items = list(ab.items())
-        base_k, base_v = items[-1]
+        base_k, base_v = items[0]
         for k, v in items:
-            row(f'  executor {k}: lockstep 200 Hz x real time (median of '
-                f'{len(v["realtime_factor"])}); CPU us/step all processes',
-                f'{v["realtime_factor_median"]:.2f}x; {v["cpu_us_per_step_total_median"]:.0f}',
-                f'{base_k} {base_v["realtime_factor_median"]:.2f}x',
-                f'{v["realtime_factor_median"] / base_v["realtime_factor_median"]:.2f}')
+            cpu = v['cpu_us_per_step_median']
+            row(f'  A/B lockstep 200 Hz, {k}: x real time (median of '
+                f'{len(v["realtime_factor"])}); CPU us/step plant / diagnosis / controller / '
+                'monitor', f'{v["realtime_factor_median"]:.2f}x; '
+                + ' / '.join(f'{x:.0f}' for x in cpu.values()),
+                f'{base_k} {base_v["realtime_factor_median"]:.2f}x; '
+                f'{base_v["cpu_us_per_step_total_median"]:.0f} total',
+                f'{v["realtime_factor_median"] / base_v["realtime_factor_median"]:.2f}x; '
+                f'{v["cpu_us_per_step_total_median"] / base_v["cpu_us_per_step_total_median"]:.2f}'
+                )
+            lost = [r.get('monitor_lost') for r in v['runs'] if r.get('monitor_lost')]
+            if lost:
+                row(f'    {k}: messages the monitor did not get', str(lost), '', '')
     pp = res.get('pingpong', {})
     rtt = pp.get('rtt_ms', {})
     for k, other in res.get('pingpong_by_executor', {}).items():
         row(f'bare rclpy ping-pong RTT ({k} executor) p50 / p99 / max, ms',
             f3(other.get('rtt_ms', {})), f'{other.get("rounds")} rounds', '')
     rt = res.get('realtime', {})
-    for rate, g in rt.get('rates', {}).items():
+    pp_by = res.get('pingpong_by_executor', {})
+    graphs = list(rt.get('rates', {}).items()) + list(rt.get('other_executor', {}).items())
+    for rate, g in graphs:
         lat = g['latency_ms']
-        row(f'realtime {rate} Hz ({g["duration_s"]:g} s): sample stamp to command received '
-            'p50 / p99 / max, ms', f3(lat),
-            f'ping-pong RTT ({pp.get("executor")}) {f3(rtt)}',
-            ' / '.join(f'{lat[q] / rtt.get(q, nan):.2f}' for q in ('p50', 'p99', 'max')))
+        ex = g.get('executor', '')
+        base = pp_by.get(ex, pp).get('rtt_ms', rtt)
+        row(f'realtime {rate} Hz ({g["duration_s"]:g} s, {ex} executor): sample stamp to '
+            'command received p50 / p99 / max, ms', f3(lat),
+            f'ping-pong RTT ({ex}) {f3(base)}',
+            ' / '.join(f'{lat[q] / base.get(q, nan):.2f}' for q in ('p50', 'p99', 'max')))
+        cpu = g.get('cpu_us_per_step', {})
+        if cpu:
+            period_us = 1e6 / float(rate)
+            row(f'realtime {rate} Hz: CPU per period, us: ' + ' / '.join(cpu),
+                ' / '.join(f'{v:.0f}' for v in cpu.values()),
+                f'period {period_us:.0f} us x {res["machine"]["cores"]} cores',
+                f'{sum(cpu.values()) / (period_us * res["machine"]["cores"]):.2f} of the machine')
         row(f'realtime {rate} Hz missed deadlines (no command before the next sample)',
             f'{g["missed"]} of {g["samples"]} ({100 * g["missed_fraction"]:.2f} %)',
             'target 0.1 %', f'{g["missed_fraction"] / 0.001:.1f}')
@@ -1221,6 +1297,7 @@ def main(argv=None) -> int:
     # memory and start-up from the graph runs
     mem: dict[str, Any] = {'vmrss_max_kb': {}, 'ready_s': []}
     graphs = list(res.get('realtime', {}).get('rates', {}).values())
+    graphs += list(res.get('realtime', {}).get('other_executor', {}).values())
     graphs += list(res.get('lockstep', {}).get('rates', {}).values())
     for g in graphs:
         for name, kb in g.get('vmrss_max_kb', {}).items():
@@ -1252,6 +1329,13 @@ def main(argv=None) -> int:
         res[f'realtime_{rate}hz_latency_p99_ms'] = get(base + ['latency_ms', 'p99'])
         res[f'realtime_{rate}hz_latency_max_ms'] = get(base + ['latency_ms', 'max'])
         res[f'realtime_{rate}hz_missed_fraction'] = get(base + ['missed_fraction'])
+    for key, val in get(['lockstep', 'ab_200hz'], {}).items():
+        res[f'lockstep_realtime_factor_200hz_{key.replace("+", "_")}'] = val[
+            'realtime_factor_median']
+    for rate, g in get(['realtime', 'other_executor'], {}).items():
+        ex = g.get('executor')
+        res[f'realtime_{rate}hz_{ex}_latency_p99_ms'] = g['latency_ms']['p99']
+        res[f'realtime_{rate}hz_{ex}_missed_fraction'] = g['missed_fraction']
     res['pingpong_rtt_p50_ms'] = get(['pingpong', 'rtt_ms', 'p50'])
     res['pingpong_rtt_p99_ms'] = get(['pingpong', 'rtt_ms', 'p99'])
     res['realtime_1000hz_latency_p99_over_pingpong_p99'] = (

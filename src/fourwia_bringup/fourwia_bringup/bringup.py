@@ -347,11 +347,13 @@ def run(opts: argparse.Namespace, progress: Any = None,
         # many stamps as the truth, or nothing arrived for 1 s (at most 15 s).
         settle_end = time.monotonic() + 15.0
         quiet_since, last_total = time.monotonic(), -1
+        stamps_expected = int(round(duration * opts.rate)) + 1
         while time.monotonic() < settle_end:
             spin_once(node, 0.02)
             want = len(monitor.truth)
-            if all(len(store) >= want for store in (monitor.diag, monitor.cmd,
-                                                      monitor.status, monitor.ref)):
+            if want >= stamps_expected and all(
+                    len(store) >= want for store in (monitor.diag, monitor.cmd,
+                                                     monitor.status, monitor.ref)):
                 break
             total = sum(monitor.received.values())
             if total != last_total:

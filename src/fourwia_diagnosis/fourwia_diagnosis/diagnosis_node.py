@@ -262,7 +262,7 @@ class DiagnosisNode(FourwiaNode):
         self.input_ok()
         self.samples += 1
         self.last_out = out
-        msg = FaultDiagnosis()
+        msg = self.new_message(FaultDiagnosis)
         msg.header.stamp = ns_to_stamp(t_ns)
         msg.header.frame_id = 'base_link'
         msg.mu_hat = [float(v) for v in out.mu_hat]

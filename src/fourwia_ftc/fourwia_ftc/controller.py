@@ -1,4 +1,4 @@
-"""FaultTolerantController: reference model + sliding-mode control + OSQP allocation (Sec. 4).
+"""FaultTolerantController: reference model + sliding-mode control + allocation (Sec. 4).
 
 One update per control period (200 Hz by default). The controller sees only the sensor sample,
 the driver's desired speed and road-wheel angle, the diagnosis output and nominal parameters /
@@ -52,7 +52,8 @@ class ControlOutput:
     :ivar u_lo: lower bounds used; u_hi: upper bounds used (friction-aware)
     :ivar axis_weights: allocation weights actually used [ax, ay, yaw]
     :ivar mu_used: friction the controller used
-    :ivar iterations: OSQP iterations (0 when no solver ran)
+    :ivar iterations: allocation solver iterations: the active-set solver's linear solves or
+        OSQP's iterations (0 when no solver ran)
     :ivar solve_time_s: allocation wall time, s
     :ivar update_time_s: whole update wall time, s
     :ivar fallback: None, or why the fallback command was sent
@@ -107,7 +108,8 @@ class FaultTolerantController:
     :param config: ControllerConfig (default: load_controller_config())
     :param dt_s: control period, s
     :param mode: 'ftc', 'no-reconfig' or 'open-loop' (default: config.mode)
-    :param setup_once: OSQP set up once (True) or per call (False, benchmark only)
+    :param setup_once: allocation solver set up once and warm-started (True) or per call
+        (False, benchmark only)
     """
 
     def __init__(self, params, tire, config: ControllerConfig | None = None,

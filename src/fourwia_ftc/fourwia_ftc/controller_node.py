@@ -1,4 +1,4 @@
-"""controller_node: sliding-mode control and OSQP allocation (paper Sec. 4) on the ROS graph.
+"""controller_node: sliding-mode control and allocation (paper Sec. 4) on the ROS graph.
 
 Inputs: ``wheel_states``, ``odom``, ``imu``, ``driver/reference`` (paired by header.stamp) and
 ``fault_diagnosis``. For the sample stamped t_k the controller uses the diagnosis of the previous
@@ -28,7 +28,8 @@ and the plant's own command timeout applies (plant_node: safe ramp to zero).
 Diagnosis: a ``fault_diagnosis`` that is non-finite, implausible (mu_hat outside [0, 2], k_hat
 beyond 10 k0, isolated wheel outside -1..3) or from the future is dropped. When the newest
 diagnosis is older than ``diagnosis_timeout_s`` the controller keeps controlling on the last
-estimates (a fault flagged before stays compensated) and says so: the log (once),
+estimates (a fault flagged before stays compensated; see ``fault_memory_clear_s`` for a
+restarted diagnosis node) and says so: the log (once),
 ``/diagnostics`` (WARN) and ``ControllerStatus.diagnosis_age``; a restarted diagnosis node's
 fresh estimates are used as soon as they come. Every command is finite and within
 [k0 u_min, k0 u_max] (clipped as a last guard).
@@ -53,6 +54,7 @@ from fourwia_msgs.msg import ControllerStatus, DriverReference, FaultDiagnosis
 from fourwia_plant.base_node import (
     DIAGNOSIS_QOS,
     DIAGNOSTICS_QOS,
+    LATCHED_QOS,
     OUTPUT_QOS,
     SENSOR_QOS,
     FourwiaNode,
@@ -144,6 +146,9 @@ class ControllerNode(FourwiaNode):
                            'ramps to zero at this rate, N m/s', lo=1.0, hi=1e6)
         future_tol = p('future_tolerance_s', 0.5, "a message stamped further ahead of this "
                        "node's clock is refused, s", lo=0.001, hi=60.0, read_only=True)
+        self.memory_clear_s = p('fault_memory_clear_s', 0.5, 'a wheel flagged faulty once '
+                                'stays flagged until the diagnosis calls it healthy while '
+                                'excited for this long, s', lo=0.0, hi=60.0)
         self.diag_timeout_s = p('diagnosis_timeout_s', 0.1, 'diagnosis age beyond which the '
                                 'controller says it runs on its last estimates, s', lo=0.001,
                                 hi=60.0)
@@ -199,8 +204,13 @@ class ControllerNode(FourwiaNode):
                                          lambda m: self.on_part('reference', m), SENSOR_QOS)
         self.create_decoded_subscription(FaultDiagnosis, 'fault_diagnosis', self.on_diagnosis,
                                          DIAGNOSIS_QOS)
+        # A late joiner gets the diagnosis history (up to 100) oldest first, one message per
+        # executor round: a one-shot depth-1 transient-local reader hands it the newest at once.
+        self.latest_sub = self.create_subscription(FaultDiagnosis, 'fault_diagnosis',
+                                                   self.on_latest_diagnosis, LATCHED_QOS)
         self.diagnoses: OrderedDict[int, DiagnosisOutput] = OrderedDict()
         self.latest_diag: DiagnosisOutput | None = None
+        self.latest_done = False
         self.waiting: tuple | None = None      # (t_ns, sample, ref, prev_ns, since_wall_s)
         self.prev_ns: int | None = None
         self.last_cmd: tuple[int, object] | None = None   # (t_ns, JointState) for resends
@@ -215,6 +225,10 @@ class ControllerNode(FourwiaNode):
         self.in_safe = False
         self.safe_reason = ''
         self.newest_diag_ns: int | None = None
+        self.fault_memory: dict[int, float] = {}          # wheel -> last k_hat while flagged
+        self.forgotten = False     # the diagnosis does not flag a remembered fault
+        self.reprobe = False       # restart the core so that the remembered wheel is probed
+        self.healthy_since: list[float | None] = [None] * 4
         self.wall_clock = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.05, self.watchdog, clock=self.wall_clock)
         self.create_timer(1.0, self.publish_health, clock=self.wall_clock)
@@ -251,6 +265,7 @@ class ControllerNode(FourwiaNode):
             self.input_error(err.kind, f'fault_diagnosis: {err.detail}')
             return
         diag = diagnosis_from_msg(msg)
+        self.remember_faults(diag)
         if self.newest_diag_ns is None or t_ns > self.newest_diag_ns:
             self.newest_diag_ns = t_ns
         self.diagnoses[t_ns] = diag
@@ -261,6 +276,56 @@ class ControllerNode(FourwiaNode):
         if self.waiting is not None and self.waiting[3] == t_ns:
             self.run_waiting()
 
+    def remember_faults(self, diag: DiagnosisOutput) -> None:
+        """Fault memory: a wheel once flagged stays flagged (with its last k_hat) until the
+        diagnosis gives it a healthy verdict (excited, |e_k| within the threshold) for
+        ``fault_memory_clear_s``.
+
+        A restarted diagnosis node starts with no flags and says "cannot tell" while it warms
+        up; without this the controller would drive a failed motor again until the fault is
+        found anew. While the diagnosis has not found a remembered fault again, a fault it
+        declares on another wheel is not used (its single-fault isolation does not know of
+        the first one), and the remembered wheel is probed again (the core restarts, so that
+        the wheel gets the probe torque and the diagnosis can see it). With the diagnosis'
+        latched flags nothing of this happens in a normal run.
+        """
+        if not self.fault_memory and not diag.faulty.any():
+            return
+        own = int(diag.isolated_wheel)
+        forgot = [i for i in self.fault_memory if not diag.faulty[i]]
+        for i in range(4):
+            if diag.faulty[i] and not (forgot and i not in self.fault_memory):
+                self.fault_memory[i] = float(diag.k_hat[i])
+                self.healthy_since[i] = None
+            elif i in self.fault_memory:
+                healthy = bool(diag.excited[i]) and abs(diag.e_k[i]) <= diag.threshold[i]
+                if healthy:
+                    if self.healthy_since[i] is None:
+                        self.healthy_since[i] = diag.t_s
+                    if diag.t_s - self.healthy_since[i] >= self.memory_clear_s:
+                        del self.fault_memory[i]
+                        self.healthy_since[i] = None
+                        self.log_event(f'cleared{i}', f'wheel {i}: healthy per the diagnosis '
+                                       f'for {self.memory_clear_s:g} s; fault memory cleared',
+                                       'info')
+                        continue
+                else:
+                    self.healthy_since[i] = None
+                diag.faulty[i] = True
+                diag.k_hat[i] = self.fault_memory[i]
+        if forgot and own >= 0 and own not in self.fault_memory:
+            diag.faulty[own] = False           # not used: see the docstring
+            self.log_event('ignored', f'diagnosis flags wheel {own} but has not found the '
+                           f'remembered fault of wheel {forgot[0]} again: not used')
+        if forgot and not self.forgotten:
+            self.reprobe = True
+            self.log_event('forgot', f'diagnosis no longer flags wheel {forgot[0]} (restarted?): '
+                           'kept from memory, probed again')
+        self.forgotten = bool(forgot)
+        if self.fault_memory and (diag.isolated_wheel < 0
+                                  or diag.isolated_wheel not in self.fault_memory):
+            diag.isolated_wheel = min(self.fault_memory)
+
     def on_part(self, part: str, msg) -> None:
         try:
             t_ns = check_stamp(msg.header.stamp)
@@ -270,7 +335,12 @@ class ControllerNode(FourwiaNode):
         if self.last_cmd is not None and t_ns == self.last_cmd[0]:
             if part == 'wheel_states':
                 # The plant published this sample again (it did not get our answer): answer
-                # again. The other parts of a re-sent sample are ignored.
+                # again. The other parts of a re-sent sample are ignored, and so is a bad copy.
+                try:
+                    decode_part(part, msg)
+                except InvalidInputError as err:
+                    self.input_error(err.kind, f'{part} at {t_ns * 1e-9:.3f} s: {err.detail}')
+                    return
                 self.resends_answered += 1
                 self.publish(self.pub_cmd, self.last_cmd[1])
             return
@@ -309,7 +379,16 @@ class ControllerNode(FourwiaNode):
                 or sample is None):
             self.run_waiting()
 
+    def on_latest_diagnosis(self, msg: FaultDiagnosis) -> None:
+        if self.latest_sub is None:
+            return
+        self.on_diagnosis(msg)
+        self.latest_done = True
+
     def watchdog(self) -> None:
+        if self.latest_done and self.latest_sub is not None:
+            self.destroy_subscription(self.latest_sub)
+            self.latest_sub = None
         if self.waiting is not None and self.wall_s() - self.waiting[4] > self.wait_diag_s:
             self.input_error('diagnosis_missing', f'no diagnosis for '
                              f'{(self.waiting[3] or 0) * 1e-9:.3f} s after {self.wait_diag_s:g} '
@@ -365,6 +444,9 @@ class ControllerNode(FourwiaNode):
                                             f'{state_age * 1e3:.0f} ms old')
             out = self.safe_command(sample.t_s, f'state {state_age * 1e3:.0f} ms old')
         else:
+            if self.reprobe:
+                self.reprobe = False
+                self.ctrl.reset()
             if self.in_safe and self.last_good is not None and \
                     sample.t_s - self.last_good[0] > self.state_timeout_s:
                 self.ctrl.reset()
@@ -400,7 +482,7 @@ class ControllerNode(FourwiaNode):
         torque = np.clip(torque, self.t_min, self.t_max)
         if not out.safe_mode:
             self.last_good = (t_ns * 1e-9, torque)
-        cmd = encode_command(torque, t_ns)
+        cmd = encode_command(torque, t_ns, new=self.new_message)
         self.publish(self.pub_cmd, cmd)
         self.last_cmd = (t_ns, cmd)
         self.cycles += 1
@@ -409,7 +491,7 @@ class ControllerNode(FourwiaNode):
         self.publish(self.pub_status, self.status_msg(cmd.header.stamp, out, diag_age))
 
     def status_msg(self, stamp, out, diag_age: float) -> ControllerStatus:
-        msg = ControllerStatus()
+        msg = self.new_message(ControllerStatus)
         msg.header.stamp = stamp
         msg.header.frame_id = 'base_link'
         msg.mode = out.mode

@@ -211,3 +211,62 @@ def test_bad_diagnosis_is_refused_and_a_stale_one_is_said(lockstep, samples):
     assert status.diagnosis_age == pytest.approx(0.3, abs=1e-6)
     assert n.diag_stale_said and n.diag_stale_entries == 1
     assert np.all(np.array(commands(n)[-1].effort) > 1.0)
+
+
+def diagnosis(t_ns: int, faulty=(False,) * 4, excited=(True,) * 4, k_hat=(30.0,) * 4,
+              e_k=(0.0,) * 4, isolated=-1) -> FaultDiagnosis:
+    d = healthy_diagnosis(t_ns)
+    d.faulty, d.excited, d.k_hat, d.e_k = list(faulty), list(excited), list(k_hat), list(e_k)
+    d.threshold = [0.2] * 4
+    d.isolated_wheel = isolated
+    return d
+
+
+def test_fault_memory_survives_a_restarted_diagnosis(lockstep, samples):
+    n = lockstep
+    t0 = 3_000_000_000
+    rr = (False, False, False, True)
+    n.on_diagnosis(diagnosis(t0, faulty=rr, k_hat=(30.0, 30.0, 30.0, 2.0), isolated=3))
+    assert n.latest_diag.faulty[3] and n.fault_memory == {3: 2.0}
+    # The diagnosis node restarted: no flags, "cannot tell" while it warms up, then a false
+    # flag on fr (its single-fault isolation does not know rr is out).
+    n.on_diagnosis(diagnosis(t0 + DT_NS, excited=(False,) * 4))
+    d = n.latest_diag
+    assert list(d.faulty) == list(rr) and d.k_hat[3] == 2.0 and d.isolated_wheel == 3
+    assert n.reprobe
+    n.on_diagnosis(diagnosis(t0 + 2 * DT_NS, faulty=(False, True, False, False), isolated=1,
+                             e_k=(0.0, -0.5, 0.0, -0.9)))
+    d = n.latest_diag
+    assert list(d.faulty) == list(rr) and d.isolated_wheel == 3      # fr not used
+    # It finds rr again: its own flag and estimate are used from then on.
+    n.on_diagnosis(diagnosis(t0 + 3 * DT_NS, faulty=rr, k_hat=(30.0, 30.0, 30.0, 0.5),
+                             isolated=3, e_k=(0.0, 0.0, 0.0, -0.98)))
+    assert n.fault_memory == {3: 0.5} and not n.forgotten
+    # The core is restarted once on the next cycle, so that rr gets the probe torque again.
+    resets = []
+    n.ctrl.reset = (lambda orig=n.ctrl.reset: (resets.append(1), orig())[1])
+    feed(n, samples[0], t0 + 4 * DT_NS)
+    feed(n, samples[1], t0 + 5 * DT_NS)
+    assert resets == [1] and not n.reprobe
+    assert statuses(n)[-1].gains_used[3] == pytest.approx(0.5)
+
+
+def test_fault_memory_clears_on_a_healthy_verdict_only(lockstep):
+    n = lockstep
+    t0 = 4_000_000_000
+    n.on_diagnosis(diagnosis(t0, faulty=(True, False, False, False), k_hat=(9.0,) + (30.0,) * 3,
+                             isolated=0))
+    # not excited, or excited but beyond the threshold: still remembered
+    k = 1
+    for _ in range(200):
+        n.on_diagnosis(diagnosis(t0 + k * DT_NS, excited=(False, True, True, True)))
+        k += 1
+    for _ in range(200):
+        n.on_diagnosis(diagnosis(t0 + k * DT_NS, e_k=(-0.6, 0.0, 0.0, 0.0)))
+        k += 1
+    assert 0 in n.fault_memory and n.latest_diag.faulty[0]
+    # healthy and excited for fault_memory_clear_s (0.5 s): cleared
+    for _ in range(101):
+        n.on_diagnosis(diagnosis(t0 + k * DT_NS))
+        k += 1
+    assert n.fault_memory == {} and not n.latest_diag.faulty[0]

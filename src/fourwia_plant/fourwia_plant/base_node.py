@@ -53,6 +53,8 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
+from fourwia_plant import cdr
+
 SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
@@ -88,19 +90,33 @@ DEFAULT_EXECUTOR = 'single'
 """What the nodes spin on without `FOURWIA_EXECUTOR` (scripts/bench.py measures both)."""
 
 
-def make_executor(kind: str | None = None) -> Any:
+def make_executor(kind: str | None = None, context: Any = None) -> Any:
     """The executor the nodes spin on: `FOURWIA_EXECUTOR` = 'single' (default) or 'events'.
 
-    'single' is rclpy's SingleThreadedExecutor. 'events' is rclpy's EventsExecutor
-    (rclpy.experimental), which dispatches in C++ and costs less per callback.
+    'single' is rclpy's SingleThreadedExecutor, which rebuilds a wait set in Python for every
+    callback. 'events' is rclpy's EventsExecutor (rclpy.experimental): rmw's listeners queue
+    events and the executor dispatches them from C++, one callback per event, timers from a C++
+    timer thread (spin_once serves it as it serves 'single'). Measured side by side by
+    scripts/bench.py (lockstep 200 Hz, same run): 'events' costs ~40 % less CPU per step over
+    the three nodes and the graph runs correspondingly faster, with identical results (the
+    nodes pair by stamp, never by arrival order). It is not the default yet because the
+    graph's consumers in fourwia_bringup (the bringup monitor, the recorder) spin on
+    SingleThreadedExecutor with KEEP_LAST readers: against the faster graph they fell more
+    than their depth behind on a loaded machine and lost messages (graph tests failed that
+    pass with 'single'); they need the same executor (and decoded raw subscriptions) first.
+
+    Callback groups: each node keeps rclpy's default (one mutually exclusive group) and a
+    single thread. Every callback touches the node's state (the stamp pairing, the estimator,
+    the controller), so parallel callbacks would need locks and, under the GIL, would not run
+    faster; the three processes are the parallelism.
     """
     kind = kind or os.environ.get('FOURWIA_EXECUTOR', DEFAULT_EXECUTOR)
     if kind not in EXECUTORS:
         raise ParameterError(f'FOURWIA_EXECUTOR={kind!r}: use one of {EXECUTORS}')
     if kind == 'events':
         from rclpy.experimental import EventsExecutor
-        return EventsExecutor()
-    return SingleThreadedExecutor()
+        return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
 
 
 def _start_profiler() -> Any:
@@ -192,6 +208,7 @@ class FourwiaNode(Node):
         self._read_only: set[str] = set()
         self.published: dict[str, int] = {}
         self._topic_names: dict[Any, str] = {}
+        self._wire_cdr = os.environ.get('FOURWIA_WIRE', 'cdr') != 'rclpy'
         self._episodes: dict[str, bool] = {}
         self.input_errors: dict[str, int] = {}
         self._refused: str | None = None      # reason of the last refused parameter value
@@ -307,13 +324,28 @@ class FourwiaNode(Node):
     def publish(self, publisher: Any, msg: Any) -> None:
         """Publish and count per topic (the counts are reported at exit).
 
-        :param msg: the message, or its serialization (bytes, e.g. from fourwia_plant.cdr)
+        The message is serialized here with fourwia_plant.cdr and published as bytes (the same
+        CDR rclpy would send; it costs less than rclpy's conversion) unless
+        `FOURWIA_WIRE=rclpy`.
+
+        :param msg: the message, a view from :meth:`new_message`, or serialized bytes
         """
+        if self._wire_cdr and not isinstance(msg, bytes):
+            msg = cdr.try_encode(msg) or msg
         publisher.publish(msg)
         topic = self._topic_names.get(publisher)
         if topic is None:
             topic = self._topic_names[publisher] = publisher.topic_name
         self.published[topic] = self.published.get(topic, 0) + 1
+
+    def new_message(self, msg_type: Any) -> Any:
+        """An empty message to fill in and :meth:`publish`: a fourwia_plant.cdr view (plain
+        attributes, the message's field names; no per-field checks, cheap to build), or the
+        generated message with `FOURWIA_WIRE=rclpy`. Fixed arrays and sequences are set whole
+        (``msg.k = [...]``), not item by item."""
+        if self._wire_cdr:
+            return cdr.codec_for(msg_type).new()
+        return msg_type()
 
     # ------------------------------------------------------------ decoded raw subscriptions
     def create_decoded_subscription(self, msg_type: Any, topic: str,
@@ -327,16 +359,14 @@ class FourwiaNode(Node):
         per episode); the callback is not called. `FOURWIA_WIRE=rclpy` subscribes typed
         instead (same callback), for comparison.
         """
-        if os.environ.get('FOURWIA_WIRE', 'cdr') == 'rclpy':
+        if not self._wire_cdr:
             return self.create_subscription(msg_type, topic, callback, qos)
-        from fourwia_plant.cdr import CdrError, codec_for
-
-        decode = codec_for(msg_type).decode
+        decode = cdr.codec_for(msg_type).decode
 
         def on_bytes(data: bytes) -> None:
             try:
                 msg = decode(data)
-            except CdrError as err:
+            except cdr.CdrError as err:
                 self.input_error('malformed', f'{topic}: {err}')
                 return
             callback(msg)

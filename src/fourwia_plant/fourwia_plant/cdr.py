@@ -31,7 +31,7 @@ import re
 import struct
 from typing import Any
 
-__all__ = ['CdrError', 'Codec', 'codec_for']
+__all__ = ['CdrError', 'Codec', 'View', 'codec_for', 'try_encode']
 
 _PRIM = {
     'boolean': '?', 'bool': '?', 'int8': 'b', 'uint8': 'B', 'int16': 'h', 'uint16': 'H',
@@ -52,10 +52,14 @@ def _message_class(type_name: str) -> type:
     return getattr(importlib.import_module(f'{pkg}.msg'), name)
 
 
-class _View:
-    """Base of the generated view classes: attribute access, equality, a readable repr."""
+class View:
+    """Base of the generated view classes: attribute access, equality, a readable repr.
+
+    :cvar msg_class: the message class the view stands for
+    """
 
     __slots__ = ()
+    msg_class: type = type(None)
 
     def __eq__(self, other: object) -> bool:
         return type(other) is type(self) and all(
@@ -156,7 +160,8 @@ class _Gen:
         fields = cls.get_fields_and_field_types()
         view = self.views.get(cls)
         if view is None:
-            view = type(f'{cls.__name__}View', (_View,), {'__slots__': tuple(fields)})
+            view = type(f'{cls.__name__}View', (View,), {'__slots__': tuple(fields),
+                                                          'msg_class': cls})
             self.views[cls] = view
         vname = self._name('V')
         self.consts[vname] = view
@@ -324,3 +329,26 @@ def codec_for(msg_class: type) -> Codec:
     if codec is None:
         codec = _CODECS[msg_class] = Codec(msg_class)
     return codec
+
+
+_UNSUPPORTED: set[type] = set()
+
+
+def try_encode(msg: Any) -> bytes | None:
+    """Serialize a view or a generated message object with its type's codec; None for a type
+    with a field kind this module does not handle (e.g. diagnostic_msgs' sequences of
+    messages): publish the message object itself then.
+
+    :raises CdrError: as Codec.encode
+    """
+    cls = msg.msg_class if isinstance(msg, View) else type(msg)
+    codec = _CODECS.get(cls)
+    if codec is None:
+        if cls in _UNSUPPORTED:
+            return None
+        try:
+            codec = codec_for(cls)
+        except NotImplementedError:
+            _UNSUPPORTED.add(cls)
+            return None
+    return codec.encode(msg)

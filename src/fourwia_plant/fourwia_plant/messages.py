@@ -32,7 +32,7 @@ Input rules (each refuses the whole message or sample; the kind is in brackets):
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from typing import Any, Callable, Sequence
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Quaternion
@@ -43,6 +43,7 @@ from sensor_msgs.msg import Imu, JointState
 from fourwia_plant import WHEELS
 from fourwia_plant.sensors import SensorSample
 
+_NO_ORIENTATION = (-1.0,) + (0.0,) * 8    # Imu.orientation_covariance[0] = -1: not provided
 WHEEL_JOINTS = tuple(f'wheel_{w}' for w in WHEELS)
 STEER_JOINT = 'front_steer'
 SENSOR_JOINTS = WHEEL_JOINTS + (STEER_JOINT,)
@@ -163,17 +164,23 @@ def check_stamp(stamp: Time) -> int:
 # ---------------------------------------------------------------- sensor sample <-> messages
 
 def encode_sensors(sample: SensorSample, t_ns: int, wheel_angle_rad: Sequence[float],
-                   frame_id: str = 'base_link') -> tuple[JointState, Odometry, Imu]:
-    """Build the three sensor messages of one sample, all stamped ``t_ns``."""
+                   frame_id: str = 'base_link',
+                   new: Callable[[type], Any] | None = None) -> tuple[JointState, Odometry, Imu]:
+    """Build the three sensor messages of one sample, all stamped ``t_ns``.
+
+    :param new: makes an empty message of a type (default: the type itself); a node passes
+        FourwiaNode.new_message to get fourwia_plant.cdr views (same fields, cheaper)
+    """
+    new = new or (lambda cls: cls())
     stamp = ns_to_stamp(t_ns)
-    js = JointState()
+    js = new(JointState)
     js.header.stamp = stamp
     js.header.frame_id = frame_id
     js.name = list(SENSOR_JOINTS)
     js.position = [float(a) for a in wheel_angle_rad] + [float(sample.delta_rad)]
     js.velocity = [float(w) for w in sample.omega_radps] + [0.0]
 
-    odom = Odometry()
+    odom = new(Odometry)
     odom.header.stamp = stamp
     odom.header.frame_id = 'odom'
     odom.child_frame_id = frame_id
@@ -184,10 +191,10 @@ def encode_sensors(sample: SensorSample, t_ns: int, wheel_angle_rad: Sequence[fl
     odom.twist.twist.linear.y = float(sample.vy_mps)
     odom.twist.twist.angular.z = float(sample.yaw_rate_radps)
 
-    imu = Imu()
+    imu = new(Imu)
     imu.header.stamp = stamp
     imu.header.frame_id = frame_id
-    imu.orientation_covariance[0] = -1.0  # orientation not provided
+    imu.orientation_covariance = _NO_ORIENTATION  # orientation not provided
     imu.angular_velocity.z = float(sample.yaw_rate_radps)
     imu.linear_acceleration.x = float(sample.ax_mps2)
     imu.linear_acceleration.y = float(sample.ay_mps2)
@@ -368,9 +375,13 @@ class SampleGate:
 
 # ---------------------------------------------------------------- torque command
 
-def encode_command(torque_nm: Sequence[float], t_ns: int) -> JointState:
-    """Four commanded motor torques (N m) -> JointState stamped with the sample they answer."""
-    msg = JointState()
+def encode_command(torque_nm: Sequence[float], t_ns: int,
+                   new: Callable[[type], Any] | None = None) -> JointState:
+    """Four commanded motor torques (N m) -> JointState stamped with the sample they answer.
+
+    :param new: as encode_sensors'
+    """
+    msg = new(JointState) if new else JointState()
     msg.header.stamp = ns_to_stamp(t_ns)
     msg.header.frame_id = 'base_link'
     msg.name = list(WHEEL_JOINTS)

@@ -232,20 +232,27 @@ class PlantNode(FourwiaNode):
             self.recent.append(t_ns)
             self.recent_set.add(t_ns)
         stamp = ns_to_stamp(t_ns)
+        new = self.new_message         # cdr views: cheap to build, published as bytes
         if self.clock_mode == 'lockstep':
-            self.publish(self.pub_clock, ClockMsg(clock=stamp))
-        wheels, odom, imu = encode_sensors(self.sample, t_ns, self.wheel_angle)
+            clock = new(ClockMsg)
+            clock.clock = stamp
+            self.publish(self.pub_clock, clock)
+        wheels, odom, imu = encode_sensors(self.sample, t_ns, self.wheel_angle, new=new)
         truth = self.sim.truth()
         v_des, delta = self.sim.driver_reference()
-        ref = DriverReference(desired_speed=float(v_des), road_wheel_angle=float(delta),
-                              corrective_angle=float(truth['delta_correction_rad']))
+        ref = new(DriverReference)
+        ref.desired_speed = float(v_des)
+        ref.road_wheel_angle = float(delta)
+        ref.corrective_angle = float(truth['delta_correction_rad'])
         ref.header.stamp = stamp
         ref.header.frame_id = 'base_link'
         self.publish(self.pub_ref, ref)
         self.publish(self.pub_imu, imu)
         self.publish(self.pub_odom, odom)
         self.publish(self.pub_wheels, wheels)
-        msg = PlantTruth(sim_time=float(truth['t_s']), mu=float(truth['mu']))
+        msg = new(PlantTruth)
+        msg.sim_time = float(truth['t_s'])
+        msg.mu = float(truth['mu'])
         msg.header.stamp = stamp
         msg.header.frame_id = 'base_link'
         msg.k = [float(v) for v in truth['k']]

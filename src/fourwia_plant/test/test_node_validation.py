@@ -123,3 +123,16 @@ def test_realtime_safe_command_ramps_to_zero_and_is_reported(realtime):
     n.on_command(m.encode_command([60.0] * 4, sample_stamps(n)[-1]))
     n.realtime_tick()
     assert not n.safe_mode and list(n.last_u) == [2.0] * 4
+
+
+def test_vehicle_parameters_reach_the_plant():
+    n = make_node('faults:=none', 'vehicle.m_sprung_kg:=700.0', 'vehicle.u_max:=8.0')
+    try:
+        assert n.sim.params.m_sprung_kg == 700.0 and n.sim.params.u_max == 8.0
+        assert n.sim.params.mass_kg == pytest.approx(700.0 + 4 * 45.0)
+        n.start()
+        n.on_command(m.encode_command([1000.0] * 4, 0))
+        assert list(n.last_u) == [8.0] * 4               # clipped to the new u_max
+    finally:
+        n.destroy_node()
+        rclpy.try_shutdown()
