@@ -3,6 +3,9 @@
 # Works from bash and zsh; safe to source twice.
 _fw_root="$(cd "$(dirname "${BASH_SOURCE[0]:-${(%):-%x}}")/.." && pwd)"
 _fw_venv="$_fw_root/.venv"
+# The ROS and colcon setup scripts read unset variables: source them with nounset off, then
+# restore the caller's setting (scripts/test.sh and run.sh use `set -u`).
+case $- in *u*) _fw_nounset=1; set +u;; *) _fw_nounset=;; esac
 
 if [ -z "${FOURWIA_USE_PIP_ROS:-}" ] && [ -f /opt/ros/jazzy/setup.bash ]; then
     # shellcheck disable=SC1091
@@ -35,4 +38,5 @@ fi
 # Keep this workspace's graph on loopback unless the caller chose otherwise.
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 export PYTHONUNBUFFERED=1
-unset _fw_root _fw_venv
+[ -n "$_fw_nounset" ] && set -u
+unset _fw_root _fw_venv _fw_nounset
