@@ -146,16 +146,10 @@ class DiagnosisNode(FourwiaNode):
                                f'{config.known_mu}, d0 {config.d0_n:g} N')
 
     def _check_config(self, params: list) -> SetParametersResult:
-        changed = {q.name: q.value for q in params if q.name in self._config_keys}
-        if not changed:
-            return SetParametersResult(successful=True)
-        try:
-            config_from_parameters({**self.values, **changed})
-        except ValueError as err:
-            return SetParametersResult(successful=False, reason=str(err))
-        return SetParametersResult(successful=False, reason='diagnosis gains are fixed while '
-                                   'running (the estimates depend on them): restart the node '
-                                   'with the new value')
+        return self.refuse_fixed_config(
+            params, self._config_keys, config_from_parameters,
+            'diagnosis gains are fixed while running (the estimates depend on them): restart '
+            'the node with the new value')
 
     def now_ns(self) -> int:
         return self.get_clock().now().nanoseconds

@@ -236,15 +236,9 @@ class ControllerNode(FourwiaNode):
                                f'{"lockstep" if self.lockstep else "realtime"}')
 
     def _check_config(self, params: list) -> SetParametersResult:
-        changed = {q.name: q.value for q in params if q.name in self.values}
-        if not changed:
-            return SetParametersResult(successful=True)
-        try:
-            config_from_dict({**self.values, **changed})
-        except (ValueError, TypeError) as err:
-            return SetParametersResult(successful=False, reason=str(err))
-        return SetParametersResult(successful=False, reason='controller gains are fixed while '
-                                   'running: restart the node with the new value')
+        return self.refuse_fixed_config(
+            params, self.values, config_from_dict,
+            'controller gains are fixed while running: restart the node with the new value')
 
     def wall_s(self) -> float:
         return self.wall_clock.now().nanoseconds * 1e-9

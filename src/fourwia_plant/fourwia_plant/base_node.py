@@ -321,6 +321,23 @@ class FourwiaNode(Node):
         return params
 
     # ------------------------------------------------------------ publishing
+    def refuse_fixed_config(self, params: list, keys: Any, validate: Callable[[dict], Any],
+                            why: str) -> SetParametersResult:
+        """Parameter callback body for configuration that is fixed while running.
+
+        Changes of parameters not in ``keys`` pass; a change of one in ``keys`` is refused, with
+        the validation error of the new configuration (``validate(values)`` raising ValueError or
+        TypeError) when it is invalid, else with ``why`` (e.g. 'gains are fixed while running').
+        """
+        changed = {q.name: q.value for q in params if q.name in keys}
+        if not changed:
+            return SetParametersResult(successful=True)
+        try:
+            validate({**self.values, **changed})
+        except (ValueError, TypeError) as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        return SetParametersResult(successful=False, reason=why)
+
     def publish(self, publisher: Any, msg: Any) -> None:
         """Publish and count per topic (the counts are reported at exit).
 
