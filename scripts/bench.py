@@ -427,12 +427,25 @@ def run_graph(rate_hz: int, clock: str, duration_s: float, listen: bool, monitor
         pids = {name: proc.popen.pid for name, proc in graph.processes.items()}
         cpu0 = {name: _cpu_s(pid) for name, pid in pids.items()}
         cpu0_self = time.process_time()
+        # rmw drops a service response whose client reader is not matched yet ("failed to
+        # send response (timeout)" on the plant's stderr): ask again after 5 s; a plant that
+        # did start says 'already started'
+        deadline = time.monotonic() + 30.0
         future = client.call_async(Trigger.Request())
+        asked = time.monotonic()
         while not future.done():
             probe.spin_once(0.01)
             graph.check_alive()
-        if not future.result().success:
-            raise RuntimeError(f'plant refused to start: {future.result().message}')
+            now = time.monotonic()
+            if now > deadline:
+                raise RuntimeError('plant_node did not answer ~/start within 30 s')
+            if now - asked > 5.0:
+                future = client.call_async(Trigger.Request())
+                asked = now
+                res['start_retries'] = res.get('start_retries', 0) + 1
+        reply = future.result()
+        if not (reply.success or reply.message == 'already started'):
+            raise RuntimeError(f'plant refused to start: {reply.message}')
         t_run = time.monotonic()
         next_rss = t_run + 0.5
         limit = t_run + 30.0 + 20.0 * duration_s
@@ -1156,14 +1169,14 @@ def table(res: dict[str, Any]) -> str:
         cpu = g.get('cpu_us_per_step', {})
         if cpu:
             period_us = 1e6 / float(rate)
-            row(f'realtime {rate} Hz: CPU per period, us: ' + ' / '.join(cpu),
+            row(f'realtime {rate} Hz ({ex}): CPU per period, us: ' + ' / '.join(cpu),
                 ' / '.join(f'{v:.0f}' for v in cpu.values()),
                 f'period {period_us:.0f} us x {res["machine"]["cores"]} cores',
                 f'{sum(cpu.values()) / (period_us * res["machine"]["cores"]):.2f} of the machine')
-        row(f'realtime {rate} Hz missed deadlines (no command before the next sample)',
+        row(f'realtime {rate} Hz ({ex}) missed deadlines (no command before the next sample)',
             f'{g["missed"]} of {g["samples"]} ({100 * g["missed_fraction"]:.2f} %)',
             'target 0.1 %', f'{g["missed_fraction"] / 0.001:.1f}')
-        row(f'realtime {rate} Hz: sample period p50 / p99 / max, ms; sim s per wall s',
+        row(f'realtime {rate} Hz ({ex}): sample period p50 / p99 / max, ms; sim s per wall s',
             f'{f3(g["sample_period_ms"], ".2f")}; {g["realtime_factor"]:.2f}',
             f'nominal {g["sample_period_ms"]["nominal"]:.2f}', '')
     al = res.get('allocation', {})
@@ -1188,13 +1201,13 @@ def table(res: dict[str, Any]) -> str:
             'as configured / OSQP tuned', f'{rd["active_set_cold_us"]["p50"]:.1f} / '
             f'{rd["osqp_as_configured_us"]["p50"]:.1f} / {rd["osqp_tuned_us"]["p50"]:.1f}',
             f'enumeration of 3^4 patterns {rd["enumeration_us"]["p50"]:.0f}', '')
-        row(f'max |u| difference over {rd["cases"]} random cases: active-set vs OSQP eps 1e-9 '
+        row(f'max abs u difference over {rd["cases"]} random cases: active-set vs OSQP eps 1e-9 '
             f'+ polish ({rd["osqp_reference_not_solved"]} not solved by OSQP)',
             f'{rd["max_diff_active_set_vs_osqp_reference"]:.2e}', '', '')
-        row('max |u| difference, random: OSQP as configured / tuned vs active-set',
+        row('max abs u difference, random: OSQP as configured / tuned vs active-set',
             f'{rd["max_diff_osqp_as_configured_vs_active_set"]:.2e} / '
             f'{rd["max_diff_osqp_tuned_vs_active_set"]:.2e}', '', '')
-        row('max |u| difference, closed loop: allocate (OSQP) / OSQP tuned / OSQP eps 1e-9 vs '
+        row('max abs u difference, closed loop: allocate (OSQP) / OSQP tuned / OSQP eps 1e-9 vs '
             'active-set', f'{cl["max_diff_allocate_osqp_vs_active_set"]:.2e} / '
             f'{cl["max_diff_osqp_tuned_vs_active_set"]:.2e} / '
             f'{cl["max_diff_active_set_vs_osqp_reference"]:.2e}', '', '')

@@ -190,7 +190,7 @@ def test_report_writes_plots_and_scores_like_bringup(recorded, tmp_path):
                 'diagnosis', 'tracking'):
         assert got[key] == want[key], key
     assert got['diagnosis']['detected'][0]['wheel'] == 'rr'
-    for key in ('osqp_iterations_mean', 'osqp_iterations_max', 'fallbacks'):
+    for key in ('allocation_iterations_mean', 'allocation_iterations_max', 'fallbacks'):
         assert got['performance'][key] == want['performance'][key], key
     assert got['messages_in_bag']['/truth/plant'] == want['messages']['/truth/plant']
     stems = ('motion', 'path', 'torques', 'diagnosis', 'gains', 'gain_error')

@@ -317,14 +317,24 @@ def run(opts: argparse.Namespace, progress: Any = None,
         client = node.create_client(Trigger, '/plant_node/start')
         if not client.wait_for_service(timeout_sec=30.0):
             raise GraphError('plant_node/start service not available after 30 s')
+        # A service reply can be lost right after discovery (seen once): the plant has started
+        # when its first truth sample arrives, answered or not; unanswered, ask again (the plant
+        # says 'already started' when the first request did reach it).
         future = client.call_async(Trigger.Request())
         deadline = time.monotonic() + 30.0
-        while not future.done():
+        retry_at = time.monotonic() + 5.0
+        while not future.done() and not monitor.truth:
             spin_once(node, 0.05)
             graph.check_alive()
-            if time.monotonic() > deadline:
+            now = time.monotonic()
+            if now > deadline:
                 raise GraphError('plant_node did not answer ~/start within 30 s')
-        if not future.result().success:
+            if now > retry_at:
+                say('no answer to ~/start after 5 s: asking again')
+                future = client.call_async(Trigger.Request())
+                retry_at = now + 5.0
+        if future.done() and not future.result().success and \
+                future.result().message != 'already started':
             raise GraphError(f'plant_node refused to start: {future.result().message}')
         say(f'graph ready in {t_ready:.1f} s; running {scenario.name} for {duration:g} s '
             f'({opts.clock}, {opts.rate:g} Hz, {opts.controller})')

@@ -431,9 +431,9 @@ def summarize(log: dict, scenario: Scenario | str, *, controller: str = 'ftc', f
                 perf['controller_update_us_p99'] = float(np.percentile(upd[ok], 99) * 1e6)
         ok = np.isfinite(iters)
         if ok.any():
-            perf['osqp_iterations_mean'] = float(np.mean(iters[ok]))
-            perf['osqp_iterations_max'] = int(np.max(iters[ok]))
-            perf['osqp_solve_us_mean'] = float(np.mean(solve[np.isfinite(solve)]) * 1e6)
+            perf['allocation_iterations_mean'] = float(np.mean(iters[ok]))
+            perf['allocation_iterations_max'] = int(np.max(iters[ok]))
+            perf['allocation_solve_us_mean'] = float(np.mean(solve[np.isfinite(solve)]) * 1e6)
         perf['fallbacks'] = int(np.sum(log['fallback']))
         perf['fallback_reasons'] = fallback_reasons
     return summary
