@@ -791,29 +791,11 @@ def part_realtime(quick: bool) -> dict[str, Any]:
 
 # ---------------------------------------------------------------------------------- part 5
 def _random_case(rng):
-    """Random feasible allocation QP (see src/fourwia_ftc/test/test_active_set.py)."""
-    import numpy as np
+    """Random feasible allocation QP (fourwia_ftc.active_set.random_case), in the halves
+    fourwia_ftc.allocation hands to OSQP (same minimiser)."""
+    from fourwia_ftc.active_set import random_case
 
-    from fourwia_ftc.active_set import wls_problem
-
-    if rng.random() < 0.5:
-        d = rng.uniform(-0.5, 0.5)
-        c, s = math.cos(d), math.sin(d)
-        geom = np.array([[c, c, 1.0, 1.0], [s, s, 0.0, 0.0],
-                         [0.8 * s - 0.7 * c, 0.8 * s + 0.7 * c, -0.7, 0.7]])
-        b_mat = geom * rng.uniform(0.0, 1.5, 4)
-    else:
-        b_mat = rng.normal(size=(3, 4))
-    if rng.random() < 0.2:
-        b_mat[:, rng.integers(4)] = 0.0
-    q = rng.uniform(0.0, 5.0, 3) * (rng.random(3) > 0.15)
-    if not q.any():
-        q[0] = 1.0
-    v = rng.normal(size=3) * rng.choice([0.3, 1.0, 5.0])
-    lo = rng.choice([0.0, -1.0, 0.3]) + rng.uniform(-0.5, 0.5, 4) * (rng.random(4) < 0.6)
-    hi = lo + rng.uniform(0.0, 2.0, 4) * (rng.random(4) > 0.125)
-    h, f = wls_problem(b_mat, q, 10.0 ** rng.uniform(-4.0, 0.0), v)
-    # the halves, as fourwia_ftc.allocation hands them to OSQP (same minimiser)
+    h, f, lo, hi = random_case(rng)
     return 0.5 * h, 0.5 * f, lo, hi
 
 

@@ -545,3 +545,33 @@ class ActiveSetSolver:
         res = solve_wls(b_mat, w, b_reg, v, lo, hi, active=active, max_iter=self.max_iter)
         self.active = res.active
         return res
+
+
+def random_case(rng: np.random.Generator) -> tuple:
+    """One random feasible allocation QP (eq. 46) of the shape the controller builds, as
+    (h, f, lo, hi) of wls_problem: the test and benchmark set of the solver cross-check.
+
+    B: half the cases the effectiveness geometry of eq. 3/6 in the allocator's normalised units
+    (steering up to 0.5 rad, per-wheel gain factor 0..1.5, one wheel dead in 1 case of 5), half
+    a dense Gaussian 3x4; Q diagonal with zero weights sometimes (an axis given up); b from 1e-4
+    to 1; boxes with random position and width, zero-width in 1 of 8 bounds.
+    """
+    if rng.random() < 0.5:
+        d = rng.uniform(-0.5, 0.5)
+        c, s = math.cos(d), math.sin(d)
+        geom = np.array([[c, c, 1.0, 1.0], [s, s, 0.0, 0.0],
+                         [0.8 * s - 0.7 * c, 0.8 * s + 0.7 * c, -0.7, 0.7]])
+        b_mat = geom * rng.uniform(0.0, 1.5, 4)
+    else:
+        b_mat = rng.normal(size=(3, 4))
+    if rng.random() < 0.2:
+        b_mat[:, rng.integers(4)] = 0.0          # dead wheel
+    q = rng.uniform(0.0, 5.0, 3) * (rng.random(3) > 0.15)
+    if not q.any():
+        q[0] = 1.0
+    b_reg = 10.0 ** rng.uniform(-4.0, 0.0)
+    v = rng.normal(size=3) * rng.choice([0.3, 1.0, 5.0])
+    lo = rng.choice([0.0, -1.0, 0.3]) + rng.uniform(-0.5, 0.5, 4) * (rng.random(4) < 0.6)
+    hi = lo + rng.uniform(0.0, 2.0, 4) * (rng.random(4) > 0.125)
+    h, f = wls_problem(b_mat, q, b_reg, v)
+    return h, f, lo, hi
