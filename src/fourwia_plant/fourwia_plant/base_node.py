@@ -25,7 +25,9 @@ QoS of the graph (one place, so every node agrees):
 * ``/diagnostics``: RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 10. The standard aggregators subscribe
   volatile, which matches; a recorder subscribing transient local also gets the 1 Hz reports a
   node sent before discovery matched it (seen: 1.4-2.4 s with LOCALHOST discovery).
-* ``/clock``: RELIABLE, KEEP_LAST 1 publisher (rclpy's time source subscribes best effort).
+* ``/clock``: RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 100, as OUTPUT_QOS: rclpy's time source
+  subscribes best effort, volatile, depth 1 (matches, takes the newest); a recorder subscribes
+  reliable transient local and gets every tick (with depth 1 a recorder lost 17 of 801 ticks).
 """
 
 from __future__ import annotations
@@ -73,9 +75,9 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                              reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                        reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 COUNTS_MARKER = 'FOURWIA_PUBLISHED'
 """Prefix of the stdout line in which each node reports its per-topic publish counts at exit."""
