@@ -470,8 +470,9 @@ def test_realtime_kill_and_restart_controller_and_diagnosis(probe, graph):
     # 100 Hz: on this shared 2-core machine a 200 Hz realtime graph fell behind (848 of 1000
     # samples answered in a 5 s straight-line run, rr not found); at 100 Hz every sample was
     # answered and rr found at 2.18 s (2.155 s in-process at 200 Hz). A node process takes
-    # 2-4 s here to start, hence the 14 s run.
-    duration = 14.0
+    # 2-4 s here to start, and two restarts must fit in the run (about 12 s of it here): 20 s
+    # leaves room for a slower machine.
+    duration = 20.0
     rate = 100.0
     common = {'rate_hz': rate}
     # The driver corrects the path (eq. 47, 1 s lag): the controller alone holds the yaw rate,
