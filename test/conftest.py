@@ -4,8 +4,9 @@
 * `probe`: an rclpy node in the test process, in that domain, on its own context and executor
   (spin it with `fourwia_bringup.ready.spin_once`).
 * `graph`: a ProcessGraph in that domain; after the test (post-shutdown) every process it
-  started must have exited 0 with no traceback on stderr, unless the test killed it on purpose
-  and said so with `graph.expect_exit(name, code)`.
+  started must have exited 0, unless the test said it would not with
+  `graph.expect_exit(name, code)` (a node it killed, a node refusing bad parameters), and none
+  may have left a traceback on stderr.
 """
 
 from __future__ import annotations
@@ -65,5 +66,5 @@ def graph(tmp_path, domain_id: int):
     bad = {n: c for n, c in codes.items() if c != 0 and c not in g.expected_exit.get(n, set())}
     assert not bad, 'processes exited non-zero: ' + ', '.join(
         f'{n}={c}\n{g.processes[n].tail()}' for n, c in bad.items())
-    tracebacks = {n: t for n, t in g.tracebacks().items() if n not in g.expected_exit}
+    tracebacks = g.tracebacks()   # a process killed or refused on purpose leaves none either
     assert not tracebacks, f'traceback on stderr: {tracebacks}'
