@@ -58,19 +58,14 @@ import tempfile
 import time
 from typing import Any, Callable
 
+from _srcpath import add_source_paths
+
 HERE = Path(__file__).resolve().parent
 SCENARIO = 'j-turn'
 PINGPONG_ROUNDS = 2000
 RANDOM_CASES = 10_000
 LOCKSTEP_RATES = (100, 200, 500, 1000)
 REALTIME_RATES = (200, 500, 1000)
-
-
-def _add_source_paths() -> None:
-    for pkg in ('fourwia_plant', 'fourwia_diagnosis', 'fourwia_ftc', 'fourwia_bringup'):
-        path = HERE.parent / 'src' / pkg
-        if path.is_dir() and str(path) not in sys.path:
-            sys.path.insert(0, str(path))
 
 
 def say(text: str) -> None:
@@ -315,9 +310,7 @@ class Probe:
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
-        latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                             reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        from fourwia_plant.base_node import LATCHED_QOS
         if listen:
             now = time.time_ns
             stamp = _stamp_ns_from_cdr
@@ -331,7 +324,7 @@ class Probe:
 
         def on_done(msg):
             self.done = self.done or bool(msg.data)
-        self.node.create_subscription(Bool, '/plant/done', on_done, latched)
+        self.node.create_subscription(Bool, '/plant/done', on_done, LATCHED_QOS)
 
     def spin_once(self, timeout_s: float) -> None:
         self.executor.spin_once(timeout_sec=timeout_s)
@@ -1257,7 +1250,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.pong_server is not None:
         return pong_server(args.pong_server, args.pong_executor)
-    _add_source_paths()
+    add_source_paths('fourwia_plant', 'fourwia_diagnosis', 'fourwia_ftc', 'fourwia_bringup',
+                     prefer_source=True)
     if args.profile:
         profile_loop(10.0, 40)
         return 0

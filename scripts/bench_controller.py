@@ -16,18 +16,12 @@ Prints mean / median / p99 microseconds per FaultTolerantController.update() and
 """
 
 import argparse
+import dataclasses
 import json
-import os
 import sys
 import time
 
-
-def _add_source_paths() -> None:
-    here = os.path.dirname(os.path.abspath(__file__))
-    for pkg in ('fourwia_plant', 'fourwia_diagnosis', 'fourwia_ftc'):
-        path = os.path.join(here, '..', 'src', pkg)
-        if os.path.isdir(path) and path not in sys.path:
-            sys.path.insert(0, os.path.abspath(path))
+from _srcpath import add_source_paths
 
 
 def record(scenario_name: str):
@@ -66,8 +60,9 @@ def replay(params, tire, dt, inputs, setup_once: bool, mode: str = 'ftc') -> dic
     """Feed the recorded inputs to a fresh controller; time each update."""
     from fourwia_ftc import FaultTolerantController, load_controller_config
 
-    ctrl = FaultTolerantController(params, tire, load_controller_config(), dt, mode=mode,
-                                   setup_once=setup_once)
+    # this benchmark is about OSQP's set-up cost: solve with OSQP whatever the default solver
+    cfg = dataclasses.replace(load_controller_config(), alloc_solver='osqp')
+    ctrl = FaultTolerantController(params, tire, cfg, dt, mode=mode, setup_once=setup_once)
     upd, alloc, iters, fallbacks = [], [], [], 0
     cpu0 = time.process_time()
     for sample, v_des, delta, diag in inputs:
@@ -97,7 +92,8 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.repeat < 1:
         parser.error('--repeat must be >= 1')
-    _add_source_paths()
+    add_source_paths('fourwia_plant', 'fourwia_diagnosis', 'fourwia_ftc',
+                     prefer_source=True)
     try:
         params, tire, dt, inputs = record(args.scenario)
     except ValueError as exc:

@@ -9,17 +9,13 @@ Usage: python3 scripts/bench_diagnosis.py [--samples 1200] [--repeats 5]
 """
 
 import argparse
-import os
 import statistics
 import sys
 import time
 
-_HERE = os.path.dirname(os.path.abspath(__file__))
-for _pkg in ('fourwia_plant', 'fourwia_diagnosis'):
-    try:
-        __import__(_pkg)
-    except ImportError:  # run from a source checkout without the workspace overlay
-        sys.path.insert(0, os.path.join(_HERE, '..', 'src', _pkg))
+from _srcpath import add_source_paths
+
+add_source_paths('fourwia_plant', 'fourwia_diagnosis')
 
 import numpy as np  # noqa: E402
 

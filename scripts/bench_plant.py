@@ -9,15 +9,12 @@ Usage: python3 scripts/bench_plant.py [--scenario j-turn] [--duration 10] [--int
 """
 
 import argparse
-import os
 import sys
 import time
 
-try:
-    import fourwia_plant  # noqa: F401
-except ImportError:  # run from a source checkout without the workspace overlay
-    sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', 'src',
-                                    'fourwia_plant'))
+from _srcpath import add_source_paths
+
+add_source_paths('fourwia_plant')
 
 from fourwia_plant.scenarios import load_scenario  # noqa: E402
 from fourwia_plant.sim import PlantSim, speed_following_torques  # noqa: E402

@@ -14,11 +14,9 @@ import argparse
 import os
 import sys
 
-try:
-    import fourwia_plant  # noqa: F401
-except ImportError:  # run from a source checkout without the workspace overlay
-    sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', 'src',
-                                    'fourwia_plant'))
+from _srcpath import add_source_paths
+
+add_source_paths('fourwia_plant')
 
 import matplotlib  # noqa: E402
 

@@ -17,16 +17,9 @@ fourwia_ftc/closed_loop.py. Progress goes to stderr. Bad options: one-line error
 
 import argparse
 import json
-import os
 import sys
 
-
-def _add_source_paths() -> None:
-    here = os.path.dirname(os.path.abspath(__file__))
-    for pkg in ('fourwia_plant', 'fourwia_diagnosis', 'fourwia_ftc'):
-        path = os.path.join(here, '..', 'src', pkg)
-        if os.path.isdir(path) and path not in sys.path:
-            sys.path.insert(0, os.path.abspath(path))
+from _srcpath import add_source_paths
 
 
 class _Parser(argparse.ArgumentParser):
@@ -74,7 +67,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    _add_source_paths()
+    add_source_paths('fourwia_plant', 'fourwia_diagnosis', 'fourwia_ftc',
+                     prefer_source=True)
     from fourwia_ftc.closed_loop import run_scenario
     from fourwia_plant.scenarios import load_scenario
 

@@ -48,44 +48,27 @@ def plot_runs(runs: dict, out_dir: str, scenario: str, onsets: list[float],
 
     first = next(iter(runs.values()))
     t = first['t_s']
-    # road-wheel angle (Figs. 6, 11)
-    fig, ax = plt.subplots(figsize=(6, 3))
-    for name, log in runs.items():
-        c, ls = _STYLE.get(name, ('k', '-'))
-        ax.plot(log['t_s'], np.degrees(log['delta_rad']), color=c, ls=ls, label=name)
-    _fault_lines(ax, onsets)
-    ax.set(xlabel='t (s)', ylabel='road-wheel angle (deg)', title=f'{scenario}: steering')
-    ax.legend()
-    save(fig, 'steering')
-    # longitudinal speed (Figs. 8, 13)
-    fig, ax = plt.subplots(figsize=(6, 3.5))
-    ax.plot(t, first['v_des_mps'] * 3.6, color='k', lw=1, label='desired')
-    for name, log in runs.items():
-        c, ls = _STYLE.get(name, ('k', '-'))
-        ax.plot(log['t_s'], log['vx_mps'] * 3.6, color=c, ls=ls, label=name)
-    _fault_lines(ax, onsets)
-    ax.set(xlabel='t (s)', ylabel='vx (km/h)', title=f'{scenario}: longitudinal speed')
-    ax.legend()
-    save(fig, 'speed')
-    # yaw rate (Figs. 9, 14)
-    fig, ax = plt.subplots(figsize=(6, 3.5))
-    ax.plot(t, first['yaw_rate_score_ref_radps'], color='k', lw=1, label='reference')
-    for name, log in runs.items():
-        c, ls = _STYLE.get(name, ('k', '-'))
-        ax.plot(log['t_s'], log['yaw_rate_radps'], color=c, ls=ls, label=name)
-    _fault_lines(ax, onsets)
-    ax.set(xlabel='t (s)', ylabel='yaw rate (rad/s)', title=f'{scenario}: yaw rate')
-    ax.legend()
-    save(fig, 'yaw_rate')
-    # lateral velocity (Fig. 15)
-    fig, ax = plt.subplots(figsize=(6, 3.5))
-    for name, log in runs.items():
-        c, ls = _STYLE.get(name, ('k', '-'))
-        ax.plot(log['t_s'], log['vy_mps'], color=c, ls=ls, label=name)
-    _fault_lines(ax, onsets)
-    ax.set(xlabel='t (s)', ylabel='vy (m/s)', title=f'{scenario}: lateral velocity')
-    ax.legend()
-    save(fig, 'lateral_velocity')
+    # (file, column, scale, y label, title, reference column or None, figure height)
+    panels = (
+        ('steering', 'delta_rad', 180.0 / np.pi, 'road-wheel angle (deg)', 'steering', None,
+         3.0),                                                        # Figs. 6, 11
+        ('speed', 'vx_mps', 3.6, 'vx (km/h)', 'longitudinal speed', ('v_des_mps', 'desired'),
+         3.5),                                                        # Figs. 8, 13
+        ('yaw_rate', 'yaw_rate_radps', 1.0, 'yaw rate (rad/s)', 'yaw rate',
+         ('yaw_rate_score_ref_radps', 'reference'), 3.5),             # Figs. 9, 14
+        ('lateral_velocity', 'vy_mps', 1.0, 'vy (m/s)', 'lateral velocity', None, 3.5),  # Fig. 15
+    )
+    for stem, col, scale, ylabel, title, ref, height in panels:
+        fig, ax = plt.subplots(figsize=(6, height))
+        if ref is not None:
+            ax.plot(t, first[ref[0]] * scale, color='k', lw=1, label=ref[1])
+        for name, log in runs.items():
+            c, ls = _STYLE.get(name, ('k', '-'))
+            ax.plot(log['t_s'], log[col] * scale, color=c, ls=ls, label=name)
+        _fault_lines(ax, onsets)
+        ax.set(xlabel='t (s)', ylabel=ylabel, title=f'{scenario}: {title}')
+        ax.legend()
+        save(fig, stem)
     # path (Figs. 10, 16, 17)
     fig, ax = plt.subplots(figsize=(7, 4))
     if reference is not None:
