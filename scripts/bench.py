@@ -6,7 +6,7 @@
 
 Parts (each timing beside its baseline from the same run: this 2-core machine is shared):
 
-1. inprocess: the in-process closed loop (fourwia_ftc.closed_loop.run_scenario, the loop of
+1. inprocess: the in-process closed loop (fourwia_eval.closed_loop.run_scenario, the loop of
    scripts/simulate.py, j-turn at 200 Hz): simulated s per wall s; and the same loop replicated
    here with perf_counter around each call: plant (PlantSim.step + driver reference), diagnosis
    (FaultDiagnoser.update), controller (FaultTolerantController.update; inside it the SMC law,
@@ -126,16 +126,16 @@ def machine() -> dict[str, Any]:
 
 # ---------------------------------------------------------------------------------- part 1, 6
 def _closed_loop_parts(scn_name: str, duration_s: float, control_dt: float = 0.005):
-    """Objects of fourwia_ftc.closed_loop.run_scenario's loop, set up the same way."""
+    """Objects of fourwia_eval.closed_loop.run_scenario's loop, set up the same way."""
     import dataclasses
 
     from fourwia_diagnosis.estimator import FaultDiagnoser
     from fourwia_ftc.config import load_controller_config
     from fourwia_ftc.controller import FaultTolerantController
-    from fourwia_plant.params import load_vehicle_params, with_overrides
+    from fourwia_model.params import load_vehicle_params, with_overrides
+    from fourwia_model.tire import load_tire_model
     from fourwia_plant.scenarios import load_scenario
     from fourwia_plant.sim import PlantSim
-    from fourwia_plant.tire import load_tire_model
 
     scn = load_scenario(scn_name)
     scn_run = dataclasses.replace(scn, driver=None)
@@ -214,7 +214,7 @@ def run_loop(duration_s: float, record: list | None = None, parts=None) -> dict[
 
 
 def part_inprocess(quick: bool) -> dict[str, Any]:
-    from fourwia_ftc.closed_loop import run_scenario
+    from fourwia_eval.closed_loop import run_scenario
 
     duration = 5.0 if quick else 10.0
     say(f'1: in-process closed loop, {SCENARIO} {duration:g} s at 200 Hz')
@@ -310,7 +310,7 @@ class Probe:
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
-        from fourwia_plant.base_node import LATCHED_QOS
+        from fourwia_ros.base_node import LATCHED_QOS
         if listen:
             now = time.time_ns
             stamp = _stamp_ns_from_cdr
@@ -347,9 +347,9 @@ def _cpu_s(pid: int) -> float:
 
 
 def _decoded_subscriptions(node: Any) -> None:
-    """Make `node.create_subscription` subscribe raw and hand callbacks fourwia_plant.cdr views
+    """Make `node.create_subscription` subscribe raw and hand callbacks fourwia_ros.cdr views
     (what FourwiaNode.create_decoded_subscription does in the nodes), for types it encodes."""
-    from fourwia_plant.cdr import codec_for
+    from fourwia_ros.cdr import codec_for
 
     orig = node.create_subscription
 
@@ -373,7 +373,7 @@ def run_graph(rate_hz: int, clock: str, duration_s: float, listen: bool, monitor
         that of `scripts/bringup.py`; its log gives the run's summary (``summary``)
     :param env: extra environment of the node processes (e.g. FOURWIA_EXECUTOR)
     :param monitor_wire: 'rclpy' (bringup's Monitor as it is: typed subscriptions) or 'cdr'
-        (the same Monitor on raw subscriptions decoded by fourwia_plant.cdr)
+        (the same Monitor on raw subscriptions decoded by fourwia_ros.cdr)
     """
     from std_srvs.srv import Trigger
 
@@ -679,8 +679,8 @@ def part_pingpong(rounds: int, kind: str = 'single') -> dict[str, Any]:
 
 # ---------------------------------------------------------------------------------- part 2, 3, 7
 def node_executor() -> str:
-    """The executor the node processes use by default (fourwia_plant.base_node)."""
-    from fourwia_plant.base_node import DEFAULT_EXECUTOR
+    """The executor the node processes use by default (fourwia_ros.base_node)."""
+    from fourwia_ros.base_node import DEFAULT_EXECUTOR
 
     return os.environ.get('FOURWIA_EXECUTOR', DEFAULT_EXECUTOR)
 
@@ -904,7 +904,7 @@ def part_allocation(quick: bool) -> dict[str, Any]:
     )
     from fourwia_ftc.allocation import ControlAllocator
     from fourwia_ftc.config import load_controller_config
-    from fourwia_plant.params import load_vehicle_params
+    from fourwia_model.params import load_vehicle_params
 
     duration = 5.0 if quick else 10.0
     say(f'2: allocation: recording the problems of a closed-loop {SCENARIO} ({duration:g} s)')
@@ -1250,8 +1250,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.pong_server is not None:
         return pong_server(args.pong_server, args.pong_executor)
-    add_source_paths('fourwia_plant', 'fourwia_diagnosis', 'fourwia_ftc', 'fourwia_bringup',
-                     prefer_source=True)
+    add_source_paths(prefer_source=True)
     if args.profile:
         profile_loop(10.0, 40)
         return 0

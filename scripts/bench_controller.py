@@ -28,10 +28,10 @@ def record(scenario_name: str):
     """Closed-loop run of the ftc controller; returns the controller inputs per cycle."""
     from fourwia_diagnosis.estimator import FaultDiagnoser
     from fourwia_ftc import FaultTolerantController, load_controller_config
-    from fourwia_plant.params import load_vehicle_params
+    from fourwia_model.params import load_vehicle_params
+    from fourwia_model.tire import load_tire_model
     from fourwia_plant.scenarios import load_scenario
     from fourwia_plant.sim import PlantSim
-    from fourwia_plant.tire import load_tire_model
 
     try:
         from fourwia_diagnosis.config import load_diagnosis_config
@@ -92,8 +92,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.repeat < 1:
         parser.error('--repeat must be >= 1')
-    add_source_paths('fourwia_plant', 'fourwia_diagnosis', 'fourwia_ftc',
-                     prefer_source=True)
+    add_source_paths(prefer_source=True)
     try:
         params, tire, dt, inputs = record(args.scenario)
     except ValueError as exc:

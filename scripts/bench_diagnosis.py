@@ -15,16 +15,16 @@ import time
 
 from _srcpath import add_source_paths
 
-add_source_paths('fourwia_plant', 'fourwia_diagnosis')
+add_source_paths()
 
 import numpy as np  # noqa: E402
 
 from fourwia_diagnosis.config import load_diagnosis_config  # noqa: E402
 from fourwia_diagnosis.estimator import FaultDiagnoser  # noqa: E402
+from fourwia_model.tire import load_tire_model  # noqa: E402
 from fourwia_plant.scenarios import load_scenario  # noqa: E402
 from fourwia_plant.sensors import load_sensor_model  # noqa: E402
 from fourwia_plant.sim import PlantSim  # noqa: E402
-from fourwia_plant.tire import load_tire_model  # noqa: E402
 
 
 def main(argv=None) -> int:

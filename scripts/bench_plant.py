@@ -14,7 +14,7 @@ import time
 
 from _srcpath import add_source_paths
 
-add_source_paths('fourwia_plant')
+add_source_paths()
 
 from fourwia_plant.scenarios import load_scenario  # noqa: E402
 from fourwia_plant.sim import PlantSim, speed_following_torques  # noqa: E402

@@ -23,7 +23,7 @@ import time
 
 from _srcpath import add_source_paths
 
-add_source_paths('fourwia_plant', 'fourwia_diagnosis')
+add_source_paths()
 
 import matplotlib  # noqa: E402
 
@@ -31,7 +31,7 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from fourwia_diagnosis.runner import (  # noqa: E402
+from fourwia_eval.runner import (  # noqa: E402
     WHEELS,
     detection_grid,
     detection_markdown,

@@ -16,7 +16,7 @@ import sys
 
 from _srcpath import add_source_paths
 
-add_source_paths('fourwia_plant')
+add_source_paths()
 
 import matplotlib  # noqa: E402
 
@@ -24,13 +24,13 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from fourwia_plant.kinematics import static_normal_loads  # noqa: E402
+from fourwia_model.kinematics import static_normal_loads  # noqa: E402
+from fourwia_model.params import load_vehicle_params  # noqa: E402
+from fourwia_model.tire import load_tire_model  # noqa: E402
 from fourwia_plant.motors import FaultSchedule  # noqa: E402
-from fourwia_plant.params import load_vehicle_params  # noqa: E402
 from fourwia_plant.scenarios import load_scenario  # noqa: E402
 from fourwia_plant.sensors import SensorModel  # noqa: E402
 from fourwia_plant.sim import run_open_loop  # noqa: E402
-from fourwia_plant.tire import load_tire_model  # noqa: E402
 
 
 def plot_fig2(path: str) -> None:

@@ -5,7 +5,7 @@
     scripts/bringup.py --scenario j-turn --record bags/jturn
     scripts/report.py bags/jturn --out report/
 
-Scored with the same code as scripts/bringup.py (fourwia_ftc.closed_loop.summarize) and the
+Scored with the same code as scripts/bringup.py (fourwia_eval.closed_loop.summarize) and the
 options recorded in the bag. See --help.
 """
 

@@ -67,9 +67,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    add_source_paths('fourwia_plant', 'fourwia_diagnosis', 'fourwia_ftc',
-                     prefer_source=True)
-    from fourwia_ftc.closed_loop import run_scenario
+    add_source_paths(prefer_source=True)
+    from fourwia_eval.closed_loop import run_scenario
     from fourwia_plant.scenarios import load_scenario
 
     faults = None
@@ -104,8 +103,8 @@ def main(argv=None) -> int:
         json.dump(summary, sys.stdout, indent=2)
         sys.stdout.write('\n')
     if args.plot:
-        from fourwia_ftc.closed_loop import _REFERENCE_CACHE
-        from fourwia_ftc.plots import plot_runs
+        from fourwia_eval.closed_loop import _REFERENCE_CACHE
+        from fourwia_eval.plots import plot_runs
         runs = {summary['controller']: log}
         lag_runs = {}
         if scn.constant_torque_nm is None:

@@ -28,7 +28,7 @@ import pytest
 
 from fourwia_bringup import bringup
 from fourwia_bringup.graph import pick_domain_id
-from fourwia_ftc.closed_loop import run_scenario
+from fourwia_eval.closed_loop import run_scenario
 
 pytestmark = pytest.mark.graph
 

@@ -28,7 +28,7 @@ from fourwia_bringup.ready import spin_once
 from fourwia_bringup.rediagnose import header_stamp_ns, rediagnose
 from fourwia_bringup.report import report
 from fourwia_bringup.rosutil import message_class
-from fourwia_plant.base_node import COUNTS_MARKER
+from fourwia_ros.base_node import COUNTS_MARKER
 
 pytestmark = pytest.mark.graph
 

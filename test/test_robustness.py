@@ -33,8 +33,8 @@ from fourwia_bringup.graph import ros_args
 from fourwia_bringup.ready import spin_once, wait_for_endpoints
 from fourwia_msgs.msg import ControllerStatus, DriverReference, FaultDiagnosis, PlantTruth
 from fourwia_msgs.srv import InjectFault
-from fourwia_plant import messages as m
-from fourwia_plant.base_node import (
+from fourwia_ros import messages as m
+from fourwia_ros.base_node import (
     COUNTS_MARKER,
     DIAGNOSIS_QOS,
     DIAGNOSTICS_QOS,
@@ -259,7 +259,7 @@ class Probe:
 
 
 def _sensors(t_ns, truth):
-    from fourwia_plant.sensors import SensorSample
+    from fourwia_model.contracts import SensorSample
 
     omega = np.array(truth.omega) if truth is not None else np.full(4, 40.0)
     s = SensorSample(t_s=t_ns * 1e-9, omega_radps=omega, vx_mps=truth.vx if truth else 13.0,

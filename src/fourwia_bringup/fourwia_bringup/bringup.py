@@ -26,7 +26,7 @@ from typing import Any, Sequence
 
 from fourwia_bringup.graph import GraphError, ProcessGraph, pick_domain_id, ros_args
 from fourwia_bringup.ready import spin_once, wait_for_endpoints, wait_for_matched
-from fourwia_plant.base_node import COUNTS_MARKER
+from fourwia_ros.base_node import COUNTS_MARKER
 
 # topic -> (publishers, subscribers) of the three nodes; the monitor (and recorder) add one
 # subscriber to the topics they listen to.
@@ -128,7 +128,7 @@ class Monitor:
         from std_msgs.msg import Bool
 
         from fourwia_msgs.msg import ControllerStatus, DriverReference, FaultDiagnosis, PlantTruth
-        from fourwia_plant.base_node import DIAGNOSIS_QOS, LATCHED_QOS, RECORD_QOS
+        from fourwia_ros.base_node import DIAGNOSIS_QOS, LATCHED_QOS, RECORD_QOS
 
         self.node = node
         self.truth: dict[int, Any] = {}
@@ -178,7 +178,7 @@ class Monitor:
         return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
     def log(self) -> dict[str, Any]:
-        """Arrays in the layout of fourwia_ftc.closed_loop's log (rows: truth samples)."""
+        """Arrays in the layout of fourwia_eval.closed_loop's log (rows: truth samples)."""
         from fourwia_bringup.runlog import build_log
 
         return build_log(self.truth, self.diag, self.cmd, self.status, self.ref)
@@ -411,7 +411,7 @@ def run(opts: argparse.Namespace, progress: Any = None,
 def score(log: dict[str, Any], opts: argparse.Namespace, scenario: Any, duration: float,
           wall_s: float) -> dict[str, Any]:
     """Summary of a graph run with the keys and definitions of scripts/simulate.py."""
-    from fourwia_ftc.closed_loop import summarize
+    from fourwia_eval.closed_loop import summarize
 
     return summarize(log, scenario, controller=opts.controller,
                      faults=opts.fault, mu=opts.mu, driver_lag_s=opts.driver_lag,
@@ -420,7 +420,7 @@ def score(log: dict[str, Any], opts: argparse.Namespace, scenario: Any, duration
 
 
 def plot_run(log: dict[str, Any], summary: dict[str, Any], out_dir: str) -> None:
-    from fourwia_ftc.plots import plot_log
+    from fourwia_eval.plots import plot_log
 
     plot_log(log, summary, out_dir)
 

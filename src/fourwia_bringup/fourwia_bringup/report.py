@@ -6,12 +6,12 @@
    listens to (``/truth/plant``, ``/fault_diagnosis``, ``/wheel_torque_cmd``,
    ``/controller/status``, ``/driver/reference``), keyed by header stamp.
 2. Build the log with the same function as the monitor (fourwia_bringup.runlog.build_log):
-   fourwia_ftc.closed_loop's column names, one row per truth sample.
+   fourwia_eval.closed_loop's column names, one row per truth sample.
 3. Score it with the same function as the bringup (bringup.score ->
-   fourwia_ftc.closed_loop.summarize) and the run's own options, which bringup --record
+   fourwia_eval.closed_loop.summarize) and the run's own options, which bringup --record
    stores in the bag's metadata.yaml ``custom_data`` (key ``fourwia_run``); options given on
    the command line override them (and are needed for a bag recorded otherwise).
-4. Write PNGs (fourwia_ftc.plots.plot_log: speeds, yaw rate, steering, path, torques per
+4. Write PNGs (fourwia_eval.plots.plot_log: speeds, yaw rate, steering, path, torques per
    wheel, phi, mu_hat, k_hat, e_k with thresholds, fault onsets and detections marked),
    ``summary.json`` and ``summary.md``.
 
@@ -112,7 +112,7 @@ def report(bag: str, out_dir: str, overrides: dict[str, Any] | None = None,
     os.makedirs(out_dir, exist_ok=True)
     files = []
     if plots:
-        from fourwia_ftc.plots import plot_log
+        from fourwia_eval.plots import plot_log
 
         files = plot_log(log, summary, out_dir)
     summary['files'] = [os.path.basename(f) for f in files]

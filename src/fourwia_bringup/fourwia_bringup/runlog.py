@@ -1,4 +1,4 @@
-"""Build a run's log (fourwia_ftc.closed_loop's column names) from the graph's messages.
+"""Build a run's log (fourwia_eval.closed_loop's column names) from the graph's messages.
 
 Shared by the live bringup monitor (``bringup.Monitor.log``) and the bag report
 (``fourwia_bringup.report``): both collect the messages of the run keyed by header stamp and
@@ -34,7 +34,7 @@ def stamp_ns(msg: Any) -> int:
 
 def build_log(truth: Mapping[int, Any], diag: Mapping[int, Any], cmd: Mapping[int, Any],
               status: Mapping[int, Any], ref: Mapping[int, Any]) -> dict[str, Any]:
-    """Arrays in the layout of fourwia_ftc.closed_loop's log (rows: truth samples).
+    """Arrays in the layout of fourwia_eval.closed_loop's log (rows: truth samples).
 
     :param truth: stamp (ns) -> fourwia_msgs/PlantTruth.
     :param diag: stamp -> fourwia_msgs/FaultDiagnosis.

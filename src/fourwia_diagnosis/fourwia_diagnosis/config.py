@@ -165,7 +165,7 @@ class DiagnosisConfig:
 def default_config_path() -> str:
     """Path of diagnosis.yaml: the installed share dir if available, else the source tree."""
     try:
-        from fourwia_plant.params import config_dir  # shared lookup, when the plant provides it
+        from fourwia_model.params import config_dir  # shared lookup, when the plant provides it
         return os.path.join(config_dir('fourwia_diagnosis'), 'diagnosis.yaml')
     except (ImportError, AttributeError, LookupError, OSError, ValueError):
         here = os.path.dirname(os.path.abspath(__file__))

@@ -10,7 +10,7 @@ change. Each fault onset is logged once.
 
 The gains and rules are the keys of config/diagnosis.yaml, declared as parameters of this node.
 
-Bad and stale input (rules of fourwia_plant.messages; each refusal counted per kind, logged once
+Bad and stale input (rules of fourwia_ros.messages; each refusal counted per kind, logged once
 per episode, shown on ``/diagnostics``):
 
 * a message failing its checks (non-finite, lengths, joint names, implausible, bad stamp) or
@@ -40,9 +40,10 @@ from sensor_msgs.msg import Imu, JointState
 
 from fourwia_diagnosis.config import _KEY_TO_FIELD, config_from_parameters, load_diagnosis_config
 from fourwia_diagnosis.estimator import FaultDiagnoser
+from fourwia_model import WHEELS
+from fourwia_model.tire import load_tire_model
 from fourwia_msgs.msg import FaultDiagnosis
-from fourwia_plant import WHEELS
-from fourwia_plant.base_node import (
+from fourwia_ros.base_node import (
     DIAGNOSIS_QOS,
     DIAGNOSTICS_QOS,
     OUTPUT_QOS,
@@ -53,7 +54,7 @@ from fourwia_plant.base_node import (
     diagnostic_status,
     run_node,
 )
-from fourwia_plant.messages import (
+from fourwia_ros.messages import (
     InvalidInputError,
     SampleGate,
     check_stamp,
@@ -62,8 +63,7 @@ from fourwia_plant.messages import (
     ns_to_stamp,
     sample_from_parts,
 )
-from fourwia_plant.sync import StampSync
-from fourwia_plant.tire import load_tire_model
+from fourwia_ros.sync import StampSync
 
 
 class DiagnosisNode(FourwiaNode):

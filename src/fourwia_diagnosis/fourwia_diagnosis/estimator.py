@@ -3,7 +3,7 @@
 What runs for each wheel i at every sample (wheel order fl, fr, rl, rr):
 
 1. Wheel quantities from the sensor sample and nominal parameters only: wheel-centre speeds,
-   slip ratio, slip angle (the eq. 7-9 formulas of ``fourwia_plant.kinematics``, written out in
+   slip ratio, slip angle (the eq. 7-9 formulas of ``fourwia_model.kinematics``, written out in
    floats for speed; a test checks they agree) and the normal load from static load plus the
    transfer due to the measured ax, ay (``kinematics.normal_loads_scalar``). The body speed vx
    used there is the measured vx fused with the integrated ax + vy r (complementary filter,
@@ -72,13 +72,14 @@ What runs for each wheel i at every sample (wheel order fl, fr, rl, rr):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 import math
 from typing import Any, Sequence
 
 import numpy as np
 
 from fourwia_diagnosis.config import DiagnosisConfig, load_diagnosis_config
+from fourwia_model import kinematics
+from fourwia_model.contracts import DiagnosisOutput
 
 __all__ = [
     'DiagnosisConfig', 'DiagnosisOutput', 'FaultDiagnoser', 'discretise_observer',
@@ -94,38 +95,9 @@ _K_RAW_MAX = 3.0       # less than -k0 or more than 3 k0 (well outside any real 
 
 def _plant_kinematics() -> tuple[Any, float]:
     """The shared normal-load function (float version) and slip regularisation floor (m/s)."""
-    from fourwia_plant import kinematics
+    from fourwia_model import kinematics
     return (getattr(kinematics, 'normal_loads_scalar', kinematics.normal_loads),
             float(kinematics.V_MIN_MPS))
-
-
-@dataclass
-class DiagnosisOutput:
-    """One diagnosis sample; arrays are shape (4,) in wheel order fl, fr, rl, rr.
-
-    Contract fields first, then extras (this package's additions).
-    """
-
-    t_s: float
-    mu_hat: np.ndarray            # friction estimate per wheel, eq. 24 (-)
-    k_hat: np.ndarray             # motor gain estimate, eq. 33, low-passed (N m per unit u)
-    phi_nm: np.ndarray            # adaptive term of eq. 13/17 (N m)
-    e_k: np.ndarray               # normalised gain error, eq. 34 (-)
-    threshold: np.ndarray         # 2 R d0 / |T0|, eq. 36 (-); inf when T0 = 0
-    faulty: np.ndarray            # bool: fault flag (debounced, latched)
-    excited: np.ndarray           # bool: False = 'cannot tell'
-    omega_hat_radps: np.ndarray   # observer wheel speed, eq. 13 (rad/s)
-    isolated_wheel: int           # index 0..3 of the isolated wheel, -1 if none
-    detection_time_s: float       # time the isolated wheel's flag was raised, nan if none
-    # extras
-    mu_bar: float = math.nan      # friction used in eq. 33 (-)
-    reference_wheel: int = -1     # wheel that gave mu_bar
-    exceeding: np.ndarray | None = None      # bool: passed the debounce (flagged or not)
-    detectability: np.ndarray | None = None  # 4 R d0 / |T0|, eq. 39 (-)
-    omega_dot_hat_radps2: np.ndarray | None = None  # observer angular acceleration (rad/s^2)
-    slip: np.ndarray | None = None           # filtered slip ratio fed to the tire model (-)
-    residual_nm: np.ndarray | None = None    # decision residual (k_hat - k0) u after rejection
-    decision_ratio: np.ndarray | None = None  # |residual| / (2 R d0): > 1 exceeds eq. 36
 
 
 def _expm(a: np.ndarray) -> np.ndarray:
@@ -255,7 +227,7 @@ class FaultDiagnoser:
             raise ValueError('params: i_w_kgm2, r_eff_m and k0 must be > 0')
         self._wx = [float(x) for x in getattr(params, 'wheel_x_m', (0.0,) * _N)]
         self._wy = [float(y) for y in getattr(params, 'wheel_y_m', (0.0,) * _N)]
-        self._normal_loads, self._v_min = _plant_kinematics()
+        self._normal_loads, self._v_min = kinematics.normal_loads_scalar, kinematics.V_MIN_MPS
         ks = getattr(tire, 'slip_stiffness_per_fz', None)
         if ks is None:   # a tire model without the attribute: slope at s = 0 for unit load
             ks = float(tire.forces(1e-5, 0.0, 1.0, 1.0)[0]) / 1e-5
@@ -352,7 +324,7 @@ class FaultDiagnoser:
             return self._last
         vx_hat = self._fuse_speed(t, vx, vy * yaw_rate + ax)
         # Wheel-centre velocities (eq. 8 generalised), slip (eq. 9), slip angle (eq. 7 from
-        # geometry): the formulas of fourwia_plant.kinematics in plain floats (equality tested).
+        # geometry): the formulas of fourwia_model.kinematics in plain floats (equality tested).
         cd, sd = math.cos(delta), math.sin(delta)
         r = self._r
         v_min = self._v_min

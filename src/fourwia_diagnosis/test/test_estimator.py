@@ -115,8 +115,8 @@ def sample(**changes):
 
 
 def test_bad_samples_raise_value_error():
-    from fourwia_plant.params import load_vehicle_params
-    from fourwia_plant.tire import load_tire_model
+    from fourwia_model.params import load_vehicle_params
+    from fourwia_model.tire import load_tire_model
     diag = FaultDiagnoser(load_vehicle_params(), load_tire_model(), DiagnosisConfig(), 0.005)
     u = [3.0] * 4
     with pytest.raises(ValueError, match='omega_radps.*non-finite'):
@@ -138,9 +138,9 @@ def test_bad_samples_raise_value_error():
 
 
 def test_float_kinematics_match_the_shared_kinematics_module():
-    from fourwia_plant import kinematics
-    from fourwia_plant.params import load_vehicle_params
-    from fourwia_plant.tire import load_tire_model
+    from fourwia_model import kinematics
+    from fourwia_model.params import load_vehicle_params
+    from fourwia_model.tire import load_tire_model
     p = load_vehicle_params()
     cfg = DiagnosisConfig(input_filter_tau_s=0.0, speed_fusion_tau_s=0.0)
     diag = FaultDiagnoser(p, load_tire_model(), cfg, 0.005)
@@ -167,7 +167,7 @@ def test_known_mu_phi_converges_to_the_lost_torque():
 
 
 def test_unknown_mu_converges_on_healthy_wheels_and_departs_on_the_faulty_one():
-    from fourwia_plant.tire import load_tire_model
+    from fourwia_model.tire import load_tire_model
     tire = load_tire_model()
     diag = FaultDiagnoser(nominal_params(), tire, DiagnosisConfig(), 0.005)
     log = run_bench(diag, mu=0.4, fault_factor=0.6, fz_n=[1743, 1743, 2083, 2083], tire=tire)
@@ -183,7 +183,7 @@ def test_unknown_mu_converges_on_healthy_wheels_and_departs_on_the_faulty_one():
 
 
 def test_friction_law_sign_is_right_when_braking():
-    from fourwia_plant.tire import load_tire_model
+    from fourwia_model.tire import load_tire_model
     tire = load_tire_model()
     diag = FaultDiagnoser(nominal_params(), tire, DiagnosisConfig(mu_init=0.3), 0.005)
     log = run_bench(diag, mu=0.5, u=-6.0, v_mps=10.0, fz_n=1900.0, tire=tire, duration_s=3.0)
@@ -192,7 +192,7 @@ def test_friction_law_sign_is_right_when_braking():
 
 
 def test_mu_hat_stays_in_bounds():
-    from fourwia_plant.tire import load_tire_model
+    from fourwia_model.tire import load_tire_model
     tire = load_tire_model()
     diag = FaultDiagnoser(nominal_params(), tire, DiagnosisConfig(mu_max=0.9), 0.005)
     log = run_bench(diag, mu=0.4, fault_factor=0.6, duration_s=4.5, tire=tire)
@@ -263,7 +263,7 @@ def test_single_fault_isolates_the_largest_and_reports_the_other():
 
 
 def test_common_slip_offset_is_rejected_but_a_single_fault_is_not():
-    from fourwia_plant.tire import load_tire_model
+    from fourwia_model.tire import load_tire_model
     tire = load_tire_model()
     runs = {}
     for reject in (False, True):

@@ -13,9 +13,9 @@ import pytest
 
 from fourwia_diagnosis.config import load_diagnosis_config
 from fourwia_diagnosis.estimator import FaultDiagnoser
-from fourwia_plant.params import load_vehicle_params
-from fourwia_plant.sensors import SensorSample
-from fourwia_plant.tire import load_tire_model
+from fourwia_model.contracts import SensorSample
+from fourwia_model.params import load_vehicle_params
+from fourwia_model.tire import load_tire_model
 
 FUZZ = settings(max_examples=100, deadline=None, database=None,
                 suppress_health_check=[HealthCheck.too_slow])

@@ -15,10 +15,10 @@ import pytest
 import rclpy
 from rclpy.time import Time
 
-from fourwia_plant import messages as m
 from fourwia_plant.motors import parse_faults
 from fourwia_plant.scenarios import load_scenario
 from fourwia_plant.sim import PlantSim
+from fourwia_ros import messages as m
 
 K0 = 30.0
 
@@ -55,8 +55,8 @@ def stream(scenario: str, faults: str, duration_s: float):
     """(sample messages, command torque) per step of a closed loop with the controller core."""
     from fourwia_ftc.config import load_controller_config
     from fourwia_ftc.controller import FaultTolerantController
-    from fourwia_plant.params import load_vehicle_params
-    from fourwia_plant.tire import load_tire_model
+    from fourwia_model.params import load_vehicle_params
+    from fourwia_model.tire import load_tire_model
 
     scn = dataclasses.replace(load_scenario(scenario), driver=None)
     sim = PlantSim(scn, faults=parse_faults(faults))

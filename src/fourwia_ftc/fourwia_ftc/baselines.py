@@ -13,12 +13,9 @@ from __future__ import annotations
 
 import math
 
-from .config import ControllerConfig
+from fourwia_model.actuators import speed_following_torques
 
-try:  # the plant package's own speed-following driver, so both baselines are the same car
-    from fourwia_plant.sim import speed_following_torques as _plant_driver
-except ImportError:  # pragma: no cover - fourwia_plant is a dependency; keep a local fallback
-    _plant_driver = None
+from .config import ControllerConfig
 
 MODE_DESCRIPTIONS = {
     'ftc': 'sliding-mode control + OSQP allocation, B from the diagnosis gain estimates',
@@ -33,8 +30,8 @@ class SpeedFollowingDriver:
     Total longitudinal force = M (dv_d/dt + K_p (v_d - v_x)) + drag + rolling resistance, all from
     nominal parameters; each wheel gets a quarter of the torque R_eff * F / 4 as the control signal
     u = T / k0 (the driver neither knows about nor compensates a fault other than through the
-    speed error). Uses fourwia_plant.sim.speed_following_torques (with K_p * M as its gain in
-    N per m/s) when that exists, the same formula locally otherwise.
+    speed error). The formula is fourwia_model.actuators.speed_following_torques (K_p * M as its
+    gain in N per m/s), the same one the simulator's uncontrolled runs use.
 
     :param params: nominal VehicleParams
     :param config: ControllerConfig (driver_speed_gain_1ps)
@@ -61,10 +58,5 @@ class SpeedFollowingDriver:
         :param desired_speed_mps: desired speed, m/s
         :param desired_accel_mps2: derivative of the desired speed, m/s^2
         """
-        if _plant_driver is not None:
-            return float(_plant_driver(desired_speed_mps, vx_mps, self.params,
-                                       desired_accel_mps2, self.kp * self.m)[0])
-        f_res = (self.c_drag * vx_mps * abs(vx_mps)
-                 + self.m * self.g * (self.roll_a + self.roll_b * vx_mps * vx_mps))
-        f_total = self.m * (desired_accel_mps2 + self.kp * (desired_speed_mps - vx_mps)) + f_res
-        return f_total * self.r / (4.0 * self.k0)
+        return float(speed_following_torques(desired_speed_mps, vx_mps, self.params,
+                                             desired_accel_mps2, self.kp * self.m)[0])

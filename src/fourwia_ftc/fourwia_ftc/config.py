@@ -17,7 +17,7 @@ NODE_NAME = 'controller_node'
 def _config_dir() -> str:
     """Return the fourwia_ftc config directory (installed share dir or source tree)."""
     try:
-        from fourwia_plant.params import config_dir
+        from fourwia_model.params import config_dir
         return config_dir('fourwia_ftc')
     except (ImportError, AttributeError, LookupError, OSError, ValueError):
         pass

@@ -9,7 +9,7 @@ realtime it takes the newest one it has and never waits.
 Outputs: ``wheel_torque_cmd`` (JointState, effort = k0 u per wheel, N m, stamped t_k) and
 ``controller/status`` (fourwia_msgs/ControllerStatus).
 
-Bad input (rules of fourwia_plant.messages, counted per kind, logged once per episode, on
+Bad input (rules of fourwia_ros.messages, counted per kind, logged once per episode, on
 ``/diagnostics``): a message failing its checks, or stamped at or before the newest sample taken,
 or more than ``future_tolerance_s`` ahead of the node's clock, is dropped (in lockstep a bad part
 stamped with the current sim time completes its sample as invalid, so the sample is answered).
@@ -47,11 +47,12 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import Imu, JointState
 
-from fourwia_diagnosis.estimator import DiagnosisOutput
 from fourwia_ftc.config import MODES, config_from_dict, load_controller_config
 from fourwia_ftc.controller import FaultTolerantController
+from fourwia_model.contracts import DiagnosisOutput
+from fourwia_model.tire import load_tire_model
 from fourwia_msgs.msg import ControllerStatus, DriverReference, FaultDiagnosis
-from fourwia_plant.base_node import (
+from fourwia_ros.base_node import (
     DIAGNOSIS_QOS,
     DIAGNOSTICS_QOS,
     LATCHED_QOS,
@@ -63,7 +64,7 @@ from fourwia_plant.base_node import (
     diagnostic_status,
     run_node,
 )
-from fourwia_plant.messages import (
+from fourwia_ros.messages import (
     LIMITS,
     InvalidInputError,
     SampleGate,
@@ -73,8 +74,7 @@ from fourwia_plant.messages import (
     sample_from_parts,
     stamp_to_ns,
 )
-from fourwia_plant.sync import StampSync
-from fourwia_plant.tire import load_tire_model
+from fourwia_ros.sync import StampSync
 
 
 def diagnosis_from_msg(msg: FaultDiagnosis) -> DiagnosisOutput:

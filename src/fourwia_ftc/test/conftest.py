@@ -3,8 +3,8 @@
 import pytest
 
 from fourwia_ftc import load_controller_config
-from fourwia_plant.params import load_vehicle_params
-from fourwia_plant.tire import load_tire_model
+from fourwia_model.params import load_vehicle_params
+from fourwia_model.tire import load_tire_model
 
 
 @pytest.fixture(scope='session')

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from fourwia_ftc.allocation import ControlAllocator
-from fourwia_plant import kinematics
+from fourwia_model import kinematics
 
 K0 = 30.0
 

@@ -150,7 +150,7 @@ def test_config_types_are_checked():
 
 
 def test_regenerative_braking_is_an_option(params, tire, config):
-    from fourwia_plant.params import with_overrides
+    from fourwia_model.params import with_overrides
     # above the desired speed: paper bounds (u >= 0) can only cut the drive torque ...
     ctrl = FaultTolerantController(params, tire, config, 0.005)
     out = _run(ctrl, make_diag(), vd=15.0)

@@ -11,13 +11,12 @@ from hypothesis import strategies as st
 import numpy as np
 import pytest
 
-from fourwia_diagnosis.estimator import DiagnosisOutput
 from fourwia_ftc.allocation import ControlAllocator
 from fourwia_ftc.config import load_controller_config
 from fourwia_ftc.controller import FaultTolerantController
-from fourwia_plant.params import load_vehicle_params
-from fourwia_plant.sensors import SensorSample
-from fourwia_plant.tire import load_tire_model
+from fourwia_model.contracts import DiagnosisOutput, SensorSample
+from fourwia_model.params import load_vehicle_params
+from fourwia_model.tire import load_tire_model
 
 FUZZ = settings(max_examples=100, deadline=None, database=None,
                 suppress_health_check=[HealthCheck.too_slow])

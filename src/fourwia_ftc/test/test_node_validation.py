@@ -17,9 +17,9 @@ import rclpy
 from rclpy.time import Time
 
 from fourwia_msgs.msg import DriverReference, FaultDiagnosis
-from fourwia_plant import messages as m
 from fourwia_plant.scenarios import load_scenario
 from fourwia_plant.sim import PlantSim
+from fourwia_ros import messages as m
 
 DT_NS = 5_000_000
 

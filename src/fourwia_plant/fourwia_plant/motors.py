@@ -18,7 +18,7 @@ from typing import List, Sequence
 
 import numpy as np
 
-from . import WHEELS
+from fourwia_model import WHEELS
 
 SHAPES = ('step', 'ramp', 'intermittent')
 

@@ -17,7 +17,7 @@ Clock modes (parameter ``clock_mode``):
   commands return.
 
 Commands (``wheel_torque_cmd``) are refused, counted per kind and reported once per episode when
-they fail the checks of fourwia_plant.messages.decode_command (joint names, lengths, non-finite,
+they fail the checks of fourwia_ros.messages.decode_command (joint names, lengths, non-finite,
 beyond 5000 N m, bad stamp); in lockstep a refused command for the waiting sample holds the last
 good command for that step. In realtime a command must answer one of the last 400 samples
 published and be newer than the last one applied [unknown_stamp / stale_command]. A good
@@ -41,10 +41,15 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
+from fourwia_model import WHEELS
+from fourwia_model.params import load_vehicle_params
 from fourwia_msgs.msg import DriverReference, PlantTruth
 from fourwia_msgs.srv import InjectFault
-from fourwia_plant import WHEELS
-from fourwia_plant.base_node import (
+from fourwia_plant.build import build_plant_sim
+from fourwia_plant.motors import Fault, parse_faults
+from fourwia_plant.scenarios import list_scenarios, load_scenario
+from fourwia_plant.sim import PlantSim
+from fourwia_ros.base_node import (
     CLOCK_QOS,
     DIAGNOSTICS_QOS,
     LATCHED_QOS,
@@ -56,8 +61,7 @@ from fourwia_plant.base_node import (
     diagnostic_status,
     run_node,
 )
-from fourwia_plant.build import build_plant_sim
-from fourwia_plant.messages import (
+from fourwia_ros.messages import (
     InvalidInputError,
     decode_command,
     encode_sensors,
@@ -65,10 +69,6 @@ from fourwia_plant.messages import (
     s_to_ns,
     stamp_to_ns,
 )
-from fourwia_plant.motors import Fault, parse_faults
-from fourwia_plant.params import load_vehicle_params
-from fourwia_plant.scenarios import list_scenarios, load_scenario
-from fourwia_plant.sim import PlantSim
 
 
 def _scenario_check(name: str) -> str | None:

@@ -16,8 +16,9 @@ from typing import Any, Dict, List, Sequence, Tuple
 
 import numpy as np
 
+from fourwia_model.params import config_dir, read_param_file
+
 from .motors import FaultSchedule, parse_faults
-from .params import config_dir, read_param_file
 
 SCENARIO_NAMES = ('diag-known-mu', 'diag-unknown-mu', 'diag-model-error', 'j-turn', 'lane-change',
                   'straight-line')
@@ -147,7 +148,7 @@ def _sub(flat: Dict[str, Any], prefix: str) -> Dict[str, Any]:
 def scenario_from_params(flat: Dict[str, Any], source: str = '') -> Scenario:
     """Build a Scenario from a flat parameter dict with keys ``scenario.*``.
 
-    :param flat: flat dict (see :func:`fourwia_plant.params.read_param_file`).
+    :param flat: flat dict (see :func:`fourwia_model.params.read_param_file`).
     :param source: where it came from, for error messages.
     :raises ValueError: missing or invalid keys.
     """

@@ -6,14 +6,15 @@ angle and the pose (x, y, psi; e.g. GPS, for path plots). Each channel gets
 (repeatable). 'perfect' = zero noise and bias.
 """
 
-from dataclasses import dataclass, field
 import math
 import os
 from typing import Dict
 
 import numpy as np
 
-from .params import config_dir, read_param_file
+from fourwia_model.contracts import SensorSample
+from fourwia_model.params import config_dir, read_param_file
+
 from .vehicle import VehicleState
 
 CHANNELS = ('omega_radps', 'vx_mps', 'vy_mps', 'yaw_rate_radps', 'ax_mps2', 'ay_mps2', 'delta_rad',
@@ -21,36 +22,6 @@ CHANNELS = ('omega_radps', 'vx_mps', 'vy_mps', 'yaw_rate_radps', 'ax_mps2', 'ay_
 DEFAULT_NOISE_STD = {'omega_radps': 0.02, 'vx_mps': 0.05, 'vy_mps': 0.02, 'yaw_rate_radps': 0.002,
                      'ax_mps2': 0.05, 'ay_mps2': 0.05, 'delta_rad': 0.0005, 'x_m': 0.02,
                      'y_m': 0.02, 'psi_rad': 0.002}
-
-
-@dataclass
-class SensorSample:
-    """One set of measurements (SI).
-
-    :param t_s: sample time, s.
-    :param omega_radps: wheel speeds [4], rad/s.
-    :param vx_mps: longitudinal speed, m/s.
-    :param vy_mps: lateral speed, m/s.
-    :param yaw_rate_radps: yaw rate, rad/s.
-    :param ax_mps2: longitudinal acceleration, m/s^2.
-    :param ay_mps2: lateral acceleration, m/s^2.
-    :param delta_rad: front road-wheel angle, rad.
-    :param x_m: global x, m.
-    :param y_m: global y, m.
-    :param psi_rad: heading, rad.
-    """
-
-    t_s: float
-    omega_radps: np.ndarray = field(default_factory=lambda: np.zeros(4))
-    vx_mps: float = 0.0
-    vy_mps: float = 0.0
-    yaw_rate_radps: float = 0.0
-    ax_mps2: float = 0.0
-    ay_mps2: float = 0.0
-    delta_rad: float = 0.0
-    x_m: float = 0.0
-    y_m: float = 0.0
-    psi_rad: float = 0.0
 
 
 class SensorModel:

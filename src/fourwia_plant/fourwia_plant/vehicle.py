@@ -35,9 +35,9 @@ from typing import Callable, List, Sequence
 
 import numpy as np
 
-from .kinematics import V_MIN_MPS
-from .params import VehicleParams
-from .tire import TireModel
+from fourwia_model.kinematics import V_MIN_MPS
+from fourwia_model.params import VehicleParams
+from fourwia_model.tire import TireModel
 
 ROLL_SIGN_EPS_MPS = 0.1
 """Wheel surface speed (m/s) over which the rolling-resistance sign is smoothed to zero."""

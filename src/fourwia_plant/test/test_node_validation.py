@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import rclpy
 
-from fourwia_plant import messages as m
+from fourwia_ros import messages as m
 
 
 def make_node(*params: str):

@@ -3,9 +3,9 @@ import math
 import numpy as np
 import pytest
 
+from fourwia_model.params import VehicleParams
 from fourwia_plant.driver import CorrectiveDriver
 from fourwia_plant.motors import FaultSchedule, parse_fault
-from fourwia_plant.params import VehicleParams
 from fourwia_plant.scenarios import load_scenario
 from fourwia_plant.sensors import SensorModel
 from fourwia_plant.sim import PlantSim, run_open_loop, speed_following_torques
@@ -150,7 +150,7 @@ def test_plant_consistent_with_eq11_from_measurements():
     """With perfect sensors the wheel balance eq. 11, evaluated with the public kinematics and the
     nominal tire model at the true mu, leaves exactly the lost torque of the faulty wheel (Fig. 3:
     36 Nm on rl) and ~0 on the healthy ones; this is what the diagnosis relies on."""
-    from fourwia_plant import kinematics as kin
+    from fourwia_model import kinematics as kin
 
     sc = load_scenario('diag-known-mu')
     sim = PlantSim(sc, sensors=SensorModel.perfect())

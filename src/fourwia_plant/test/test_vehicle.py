@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from fourwia_plant.kinematics import static_normal_loads
-from fourwia_plant.params import VehicleParams, with_overrides
+from fourwia_model.kinematics import static_normal_loads
+from fourwia_model.params import VehicleParams, with_overrides
+from fourwia_model.tire import TireModel
 from fourwia_plant.sim import speed_following_torques
-from fourwia_plant.tire import TireModel
 from fourwia_plant.vehicle import TireForceDisturbance, VehicleModel, VehicleState
 
 P = VehicleParams()

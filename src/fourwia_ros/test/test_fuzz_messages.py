@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 from sensor_msgs.msg import Imu, JointState
 
-from fourwia_plant import messages as m
-from fourwia_plant.sensors import SensorSample
-from fourwia_plant.sync import StampSync
-from fourwia_plant.tire import load_tire_model
+from fourwia_model.contracts import SensorSample
+from fourwia_model.tire import load_tire_model
+from fourwia_ros import messages as m
+from fourwia_ros.sync import StampSync
 
 FUZZ = settings(max_examples=150, deadline=None, database=None,
                 suppress_health_check=[HealthCheck.too_slow])

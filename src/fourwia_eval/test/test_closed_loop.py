@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from fourwia_ftc.closed_loop import cross_track, parse_faults, run_scenario
+from fourwia_eval.closed_loop import cross_track, parse_faults, run_scenario
 
 CONTROLLERS = ('ftc', 'no-reconfig', 'open-loop')
 

@@ -7,7 +7,7 @@ test_grids.py use the plant's default sensor noise.
 import numpy as np
 import pytest
 
-from fourwia_diagnosis.runner import run_diagnosis
+from fourwia_eval.runner import run_diagnosis
 
 HEALTHY = [0, 1, 3]
 RL = 2

@@ -63,12 +63,12 @@ class DiagnosisRun:
 
 
 def _plant():
+    from fourwia_model.params import load_vehicle_params, with_overrides
+    from fourwia_model.tire import load_tire_model
     from fourwia_plant.motors import Fault, FaultSchedule
-    from fourwia_plant.params import load_vehicle_params, with_overrides
     from fourwia_plant.scenarios import load_scenario
     from fourwia_plant.sensors import SensorModel, load_sensor_model
     from fourwia_plant.sim import PlantSim
-    from fourwia_plant.tire import load_tire_model
     return dict(Fault=Fault, FaultSchedule=FaultSchedule, load_vehicle_params=load_vehicle_params,
                 with_overrides=with_overrides, load_scenario=load_scenario,
                 load_sensor_model=load_sensor_model, SensorModel=SensorModel,

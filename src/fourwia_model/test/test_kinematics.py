@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from fourwia_plant.kinematics import (
+from fourwia_model.kinematics import (
     effectiveness_matrix,
     normal_loads,
     slip_angles,
@@ -11,7 +11,7 @@ from fourwia_plant.kinematics import (
     static_normal_loads,
     wheel_velocities,
 )
-from fourwia_plant.params import VehicleParams
+from fourwia_model.params import VehicleParams
 
 P = VehicleParams()
 

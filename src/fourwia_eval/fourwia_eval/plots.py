@@ -6,7 +6,7 @@ import os
 
 import numpy as np
 
-from fourwia_plant import WHEELS
+from fourwia_model import WHEELS
 
 _STYLE = {'ftc': ('tab:blue', '-'), 'no-reconfig': ('tab:orange', '--'),
           'open-loop': ('tab:red', ':'), 'constant-torque': ('tab:gray', '-')}

@@ -42,16 +42,15 @@ from typing import Any, Callable
 import numpy as np
 
 from fourwia_diagnosis.estimator import FaultDiagnoser
-from fourwia_plant import WHEELS
+from fourwia_ftc.config import MODES, ControllerConfig, load_controller_config
+from fourwia_ftc.controller import FaultTolerantController
+from fourwia_ftc.reference import ReferenceModel
+from fourwia_model import WHEELS
+from fourwia_model.params import load_vehicle_params, with_overrides
+from fourwia_model.tire import load_tire_model
 from fourwia_plant.motors import FaultSchedule, parse_fault
-from fourwia_plant.params import load_vehicle_params, with_overrides
 from fourwia_plant.scenarios import Scenario, load_scenario
 from fourwia_plant.sim import PlantSim
-from fourwia_plant.tire import load_tire_model
-
-from .config import MODES, ControllerConfig, load_controller_config
-from .controller import FaultTolerantController
-from .reference import ReferenceModel
 
 _REFERENCE_CACHE: dict[tuple, np.ndarray] = {}
 

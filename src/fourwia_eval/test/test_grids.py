@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from fourwia_diagnosis.runner import detection_grid, no_false_alarm_grid
+from fourwia_eval.runner import detection_grid, no_false_alarm_grid
 
 
 @pytest.fixture(scope='module')

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from fourwia_plant import messages as m
-from fourwia_plant.sensors import SensorSample
-from fourwia_plant.sync import StampSync
+from fourwia_model.contracts import SensorSample
+from fourwia_ros import messages as m
+from fourwia_ros.sync import StampSync
 
 
 def sample() -> SensorSample:

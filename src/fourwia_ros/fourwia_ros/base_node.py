@@ -55,7 +55,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from fourwia_plant import cdr
+from fourwia_ros import cdr
 
 SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                         reliability=ReliabilityPolicy.RELIABLE,
@@ -305,7 +305,7 @@ class FourwiaNode(Node):
         """
         from dataclasses import fields, replace
 
-        from fourwia_plant.params import load_vehicle_params
+        from fourwia_model.params import load_vehicle_params
 
         base = load_vehicle_params()
         values = {}
@@ -313,7 +313,7 @@ class FourwiaNode(Node):
             default = getattr(base, f.name)
             values[f.name] = self.param(f'vehicle.{f.name}', default,
                                         f'vehicle parameter {f.name} (SI, see '
-                                        'fourwia_plant config/vehicle.yaml)', read_only=True)
+                                        'fourwia_model config/vehicle.yaml)', read_only=True)
         try:
             params = replace(base, **values)
             if k0 > 0:
@@ -343,7 +343,7 @@ class FourwiaNode(Node):
     def publish(self, publisher: Any, msg: Any) -> None:
         """Publish and count per topic (the counts are reported at exit).
 
-        The message is serialized here with fourwia_plant.cdr and published as bytes (the same
+        The message is serialized here with fourwia_ros.cdr and published as bytes (the same
         CDR rclpy would send; it costs less than rclpy's conversion) unless
         `FOURWIA_WIRE=rclpy`.
 
@@ -358,7 +358,7 @@ class FourwiaNode(Node):
         self.published[topic] = self.published.get(topic, 0) + 1
 
     def new_message(self, msg_type: Any) -> Any:
-        """An empty message to fill in and :meth:`publish`: a fourwia_plant.cdr view (plain
+        """An empty message to fill in and :meth:`publish`: a fourwia_ros.cdr view (plain
         attributes, the message's field names; no per-field checks, cheap to build), or the
         generated message with `FOURWIA_WIRE=rclpy`. Fixed arrays and sequences are set whole
         (``msg.k = [...]``), not item by item."""
@@ -369,11 +369,11 @@ class FourwiaNode(Node):
     # ------------------------------------------------------------ decoded raw subscriptions
     def create_decoded_subscription(self, msg_type: Any, topic: str,
                                     callback: Callable[[Any], None], qos: Any) -> Any:
-        """Subscribe to `topic` and hand `callback` each message as a fourwia_plant.cdr view.
+        """Subscribe to `topic` and hand `callback` each message as a fourwia_ros.cdr view.
 
         The view has the message's attribute names (``msg.header.stamp``, ``msg.velocity``), so
         a callback written for the typed message reads it unchanged; it costs a fraction of
-        rclpy's conversion to message objects (see fourwia_plant.cdr, scripts/bench.py).
+        rclpy's conversion to message objects (see fourwia_ros.cdr, scripts/bench.py).
         Bytes that do not decode are refused input of kind 'malformed' (counted, logged once
         per episode); the callback is not called. `FOURWIA_WIRE=rclpy` subscribes typed
         instead (same callback), for comparison.

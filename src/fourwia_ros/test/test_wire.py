@@ -1,7 +1,7 @@
 """FourwiaNode's wire: decoded raw subscriptions, views published as CDR, FOURWIA_WIRE=rclpy.
 
 One process, one rclpy context of its own, spun by the nodes' default executor
-(fourwia_plant.base_node.make_executor); messages go through DDS as between the nodes.
+(fourwia_ros.base_node.make_executor); messages go through DDS as between the nodes.
 """
 
 from __future__ import annotations
@@ -17,8 +17,8 @@ from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 
 from fourwia_msgs.msg import PlantTruth
-from fourwia_plant import cdr
-from fourwia_plant.base_node import SENSOR_QOS, FourwiaNode, make_executor
+from fourwia_ros import cdr
+from fourwia_ros.base_node import SENSOR_QOS, FourwiaNode, make_executor
 
 
 @pytest.fixture

@@ -2,8 +2,8 @@ import math
 
 import pytest
 
-from fourwia_plant import WHEELS
-from fourwia_plant.params import (
+from fourwia_model import WHEELS
+from fourwia_model.params import (
     VehicleParams,
     config_dir,
     load_vehicle_params,
@@ -29,7 +29,9 @@ def test_yaml_matches_paper_table1():
 def test_every_yaml_value_is_commented():
     import glob
 
-    paths = glob.glob(config_dir() + '/*.yaml') + glob.glob(config_dir() + '/scenarios/*.yaml')
+    plant = config_dir('fourwia_plant')
+    paths = (glob.glob(config_dir() + '/*.yaml') + glob.glob(plant + '/*.yaml')
+             + glob.glob(plant + '/scenarios/*.yaml'))
     assert len(paths) == 9
     for path in paths:
         for line in open(path, encoding='utf-8'):

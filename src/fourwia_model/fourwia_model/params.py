@@ -13,14 +13,14 @@ from typing import Any, Dict, Iterable
 
 import yaml
 
-_PACKAGE = 'fourwia_plant'
+_PACKAGE = 'fourwia_model'
 
 
 def config_dir(package: str = _PACKAGE) -> str:
     """Return the directory holding a package's config files.
 
     Installed: ``<share>/<package>/config`` via ament_index_python; otherwise the source tree
-    ``<module dir>/../config`` (for ``fourwia_plant``) or ``src/<package>/config`` next to it.
+    ``src/<package>/config`` beside this package's source folder.
 
     :param package: ROS package name.
     :returns: absolute path of the config directory.
@@ -33,10 +33,7 @@ def config_dir(package: str = _PACKAGE) -> str:
             return path
     except Exception:  # not installed / ament_index not available: fall back to the source tree
         pass
-    here = os.path.dirname(os.path.abspath(__file__))
-    src_root = os.path.dirname(os.path.dirname(here))  # .../src
-    if package == _PACKAGE:
-        return os.path.join(os.path.dirname(here), 'config')
+    src_root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     return os.path.join(src_root, package, 'config')
 
 

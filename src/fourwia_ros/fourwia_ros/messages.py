@@ -40,8 +40,8 @@ from nav_msgs.msg import Odometry
 import numpy as np
 from sensor_msgs.msg import Imu, JointState
 
-from fourwia_plant import WHEELS
-from fourwia_plant.sensors import SensorSample
+from fourwia_model import WHEELS
+from fourwia_model.contracts import SensorSample
 
 _NO_ORIENTATION = (-1.0,) + (0.0,) * 8    # Imu.orientation_covariance[0] = -1: not provided
 WHEEL_JOINTS = tuple(f'wheel_{w}' for w in WHEELS)
@@ -169,7 +169,7 @@ def encode_sensors(sample: SensorSample, t_ns: int, wheel_angle_rad: Sequence[fl
     """Build the three sensor messages of one sample, all stamped ``t_ns``.
 
     :param new: makes an empty message of a type (default: the type itself); a node passes
-        FourwiaNode.new_message to get fourwia_plant.cdr views (same fields, cheaper)
+        FourwiaNode.new_message to get fourwia_ros.cdr views (same fields, cheaper)
     """
     new = new or (lambda cls: cls())
     stamp = ns_to_stamp(t_ns)

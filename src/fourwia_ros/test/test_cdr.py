@@ -1,4 +1,4 @@
-"""fourwia_plant.cdr against rclpy's own serialization, on each message type the nodes exchange."""
+"""fourwia_ros.cdr against rclpy's own serialization, on each message type the nodes exchange."""
 
 import math
 import random
@@ -11,7 +11,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 
 from fourwia_msgs.msg import ControllerStatus, DriverReference, FaultDiagnosis, PlantTruth
-from fourwia_plant.cdr import CdrError, codec_for
+from fourwia_ros.cdr import CdrError, codec_for
 
 TYPES = (JointState, Odometry, Imu, Clock, DriverReference, PlantTruth, FaultDiagnosis,
          ControllerStatus)

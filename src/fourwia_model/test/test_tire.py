@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from fourwia_plant.tire import TireModel, load_tire_model
+from fourwia_model.tire import TireModel, load_tire_model
 
 FZ = 1913.0
 

@@ -253,7 +253,7 @@ class TireModel:
 
 def default_tire_yaml() -> str:
     """Path of the packaged tire.yaml."""
-    return os.path.join(config_dir('fourwia_plant'), 'tire.yaml')
+    return os.path.join(config_dir('fourwia_model'), 'tire.yaml')
 
 
 def load_tire_model(path: str | None = None) -> TireModel:
