@@ -4,7 +4,8 @@
     source scripts/env.sh
     scripts/bringup.py --scenario j-turn --summary s.json [--record bags/] [--clock realtime]
 
-Options as scripts/simulate.py plus --clock, --rate, --domain-id, --record (see --help).
+Options as scripts/simulate.py plus --clock, --rate, --executor, --wire, --profile, --domain-id,
+--record (see --help).
 """
 
 import sys

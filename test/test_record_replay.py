@@ -22,10 +22,12 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 
 from fourwia_bringup import bag as baglib
-from fourwia_bringup.bringup import build_parser, run, validate
+from fourwia_bringup.bag import header_stamp_ns
+from fourwia_bringup.bringup import run
 from fourwia_bringup.graph import pick_domain_id, ros_environment
+from fourwia_bringup.options import build_parser, validate
 from fourwia_bringup.ready import spin_once
-from fourwia_bringup.rediagnose import header_stamp_ns, rediagnose
+from fourwia_bringup.rediagnose import rediagnose
 from fourwia_bringup.report import report
 from fourwia_bringup.rosutil import message_class
 from fourwia_ros.base_node import COUNTS_MARKER
@@ -152,7 +154,7 @@ def test_bag_is_decoded_whole_by_the_independent_reader(recorded):
                   for *_, m in decoded[topic]]
         pub_times = [msg.publish_time for _, _, msg, _ in decoded[topic]]
         assert stamps == [i * DT_NS for i in range(len(stamps))], topic
-        # bag.py stores a stamp of 0 (the first sample of a sim-time run) as "no stamp" and
+        # The bag writer stores a stamp of 0 (the first sample of a sim-time run) as "no stamp" and
         # writes the source time instead; every other publish time is the stamp.
         assert pub_times[1:] == stamps[1:], topic
         assert pub_times[0] > 0

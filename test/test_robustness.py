@@ -34,14 +34,8 @@ from fourwia_bringup.ready import spin_once, wait_for_endpoints
 from fourwia_msgs.msg import ControllerStatus, DriverReference, FaultDiagnosis, PlantTruth
 from fourwia_msgs.srv import InjectFault
 from fourwia_ros import messages as m
-from fourwia_ros.base_node import (
-    COUNTS_MARKER,
-    DIAGNOSIS_QOS,
-    DIAGNOSTICS_QOS,
-    LATCHED_QOS,
-    RECORD_QOS,
-    SENSOR_QOS,
-)
+from fourwia_ros.base_node import COUNTS_MARKER
+from fourwia_ros.qos import DIAGNOSIS_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, RECORD_QOS, SENSOR_QOS
 
 pytestmark = pytest.mark.graph
 
@@ -93,8 +87,8 @@ START_REFUSALS = [
     ('bad_scenario', PLANT, {'scenario': 'no-such-road'}, "unknown scenario 'no-such-road'"),
     ('neg_mass', PLANT, {'vehicle.m_sprung_kg': -600.0}, 'm_sprung_kg must be > 0'),
     ('slow_rate', PLANT, {'rate_hz': 5.0}, 'rate_hz = 5.0 is below 10'),
-    ('neg_gain', CTRL, {'smc_k': [-1.0, 0.5, 1.0]}, 'smc_k must be >= 0'),
-    ('umin_gt_umax', CTRL, {'alloc_u_min': 20.0}, 'u_min 20.0 must be below u_max 10.0'),
+    ('neg_gain', CTRL, {'smc.k': [-1.0, 0.5, 1.0]}, 'smc_k must be >= 0'),
+    ('umin_gt_umax', CTRL, {'alloc.u_min': 20.0}, 'u_min 20.0 must be below u_max 10.0'),
     ('bad_mode', CTRL, {'mode': 'turbo'}, "mode = 'turbo' is not one of"),
     ('neg_observer', DIAG, {'observer.l_nms_per_rad': -90.0}, 'l_nms_per_rad must be > 0'),
     ('zero_inertia', DIAG, {'vehicle.i_w_kgm2': 0.0}, 'i_w_kgm2 must be > 0'),
@@ -134,8 +128,8 @@ RUNTIME = [
     # node, parameter, value, accepted, part of the reason
     ('controller_node', 'state_timeout_s', -1.0, False, 'below'),
     ('controller_node', 'safe_ramp_nm_per_s', 0.0, False, 'below'),
-    ('controller_node', 'smc_k', [-1.0, 0.5, 1.0], False, 'smc_k must be >= 0'),
-    ('controller_node', 'smc_k', [2.0, 0.5, 1.0], False, 'fixed while running'),
+    ('controller_node', 'smc.k', [-1.0, 0.5, 1.0], False, 'smc_k must be >= 0'),
+    ('controller_node', 'smc.k', [2.0, 0.5, 1.0], False, 'fixed while running'),
     ('controller_node', 'mode', 'open-loop', False, 'read-only'),
     ('controller_node', 'state_timeout_s', 0.2, True, ''),
     ('diagnosis_node', 'observer.l_nms_per_rad', -1.0, False, 'must be > 0'),
@@ -159,7 +153,7 @@ def test_invalid_parameters_are_refused_at_runtime_with_the_reason(probe, graph)
         assert reason in result.reason, (node, name, result.reason)
         print(f'{node} {name} := {value}: {"accepted" if ok else "refused: " + result.reason}')
     got = call(probe, graph, GetParameters, '/controller_node/get_parameters',
-               GetParameters.Request(names=['state_timeout_s', 'smc_k', 'mode']))
+               GetParameters.Request(names=['state_timeout_s', 'smc.k', 'mode']))
     assert got.values[0].double_value == 0.2
     assert list(got.values[1].double_array_value) == [1.5, 0.5, 1.0]
     assert got.values[2].string_value == 'ftc'

@@ -8,18 +8,29 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
-  <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <!-- replay publishes /clock (rosgraph_msgs/Clock, loaded by type name) -->
   <exec_depend>rosgraph_msgs</exec_depend>
-  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>fourwia_msgs</exec_depend>
+  <exec_depend>fourwia_ros</exec_depend>
   <exec_depend>fourwia_plant</exec_depend>
+  <exec_depend>fourwia_eval</exec_depend>
+  <!-- the node executables bringup and rediagnose start -->
   <exec_depend>fourwia_diagnosis</exec_depend>
   <exec_depend>fourwia_ftc</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <!-- pip: mcap (requirements/python.txt; brings zstandard and lz4 for chunk compression) -->
+  <exec_depend>python3-mcap</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <!-- the independent reader the bag tests check against (pip: mcap-ros2-support) -->
+  <test_depend>python3-mcap-ros2-support</test_depend>
+  <test_depend>nav_msgs</test_depend>
+  <test_depend>diagnostic_msgs</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

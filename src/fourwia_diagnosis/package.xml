@@ -7,17 +7,19 @@
   <maintainer email="fourwia@example.com">fourwia maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>fourwia_model</exec_depend>
+  <exec_depend>fourwia_ros</exec_depend>
+  <exec_depend>fourwia_msgs</exec_depend>
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>fourwia_msgs</exec_depend>
-  <exec_depend>fourwia_plant</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
+  <test_depend>python3-yaml</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

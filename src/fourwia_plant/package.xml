@@ -3,7 +3,7 @@
 <package format="3">
   <name>fourwia_plant</name>
   <version>0.1.0</version>
-  <description>Simulated 4WIA electric vehicle: parameters, Pacejka tires, 3-DOF body with four wheel-spin dynamics and load transfer, motor faults, sensors, scenarios, driver model, and the plant node.</description>
+  <description>The simulated 4WIA electric vehicle (the vehicle side of the graph in simulation): 3-DOF body with four wheel-spin dynamics and load transfer, motor faults, sensors, scenarios, driver model, the in-process PlantSim and plant_node. Not installed on a car.</description>
   <maintainer email="fourwia@example.com">fourwia maintainers</maintainer>
   <license>Apache-2.0</license>
 
@@ -15,6 +15,9 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>fourwia_msgs</exec_depend>
+  <exec_depend>fourwia_model</exec_depend>
+  <exec_depend>fourwia_ros</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

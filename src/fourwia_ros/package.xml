@@ -7,19 +7,21 @@
   <maintainer email="fourwia@example.com">fourwia maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- exactly what fourwia_ros/ imports (cdr.py also loads the nested types of the messages it
+       is given, e.g. std_msgs/Header, through the message packages' own dependencies) -->
   <exec_depend>fourwia_model</exec_depend>
   <exec_depend>fourwia_msgs</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
-  <exec_depend>sensor_msgs</exec_depend>
-  <exec_depend>nav_msgs</exec_depend>
-  <exec_depend>geometry_msgs</exec_depend>
-  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
 
+  <test_depend>rosgraph_msgs</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

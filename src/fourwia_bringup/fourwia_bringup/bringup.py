@@ -19,14 +19,36 @@ import argparse
 import json
 import math
 from pathlib import Path
+import signal
+import subprocess
 import sys
 import tempfile
 import time
 from typing import Any, Sequence
 
-from fourwia_bringup.graph import GraphError, ProcessGraph, pick_domain_id, ros_args
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
+from std_srvs.srv import Trigger
+
+from fourwia_bringup.graph import GraphError, ProcessGraph, pick_domain_id
+from fourwia_bringup.options import (
+    RUN_INFO_KEY,
+    build_parser,
+    node_commands,
+    run_info_from_opts,
+    validate,
+)
 from fourwia_bringup.ready import spin_once, wait_for_endpoints, wait_for_matched
+from fourwia_bringup.runlog import RunRecords, score
+from fourwia_eval.plots import plot_log
+from fourwia_msgs.msg import ControllerStatus, DriverReference, FaultDiagnosis, PlantTruth
+from fourwia_plant.scenarios import load_scenario
 from fourwia_ros.base_node import COUNTS_MARKER
+from fourwia_ros.qos import DIAGNOSIS_QOS, LATCHED_QOS, RECORD_QOS
 
 # topic -> (publishers, subscribers) of the three nodes; the monitor (and recorder) add one
 # subscriber to the topics they listen to.
@@ -38,120 +60,32 @@ MONITORED = ('/truth/plant', '/fault_diagnosis', '/wheel_torque_cmd', '/controll
              '/plant/done', '/driver/reference')
 
 
-def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
-        prog='bringup.py', description='Run a fourwia scenario through the node graph (three '
-        'processes over DDS) and score it like scripts/simulate.py.')
-    ap.add_argument('--scenario', default='j-turn', help='scenario name (default j-turn)')
-    ap.add_argument('--mu', type=float, default=None, help='true friction override')
-    ap.add_argument('--fault', action='append', default=None, metavar='WHEEL:FACTOR@SECONDS',
-                    help="replaces the scenario's faults (repeatable); 'none' = fault-free")
-    ap.add_argument('--controller', default='ftc', choices=('ftc', 'no-reconfig', 'open-loop'))
-    ap.add_argument('--driver-lag', type=float, default=None, metavar='SECONDS',
-                    help='driver corrective steering (eq. 47) with this lag; default: none')
-    ap.add_argument('--duration', type=float, default=None, metavar='SECONDS')
-    ap.add_argument('--summary', default=None, metavar='FILE.json')
-    ap.add_argument('--plot', default=None, metavar='DIR')
-    ap.add_argument('--clock', default='lockstep', choices=('lockstep', 'realtime'))
-    ap.add_argument('--rate', type=float, default=200.0, metavar='HZ',
-                    help='sensor and control rate (default 200)')
-    ap.add_argument('--domain-id', type=int, default=None, metavar='N',
-                    help='ROS_DOMAIN_ID (default: one picked for this run)')
-    ap.add_argument('--record', default=None, metavar='DIR',
-                    help='record every topic to a rosbag2-layout MCAP bag: DIR is the bag '
-                    'directory to create (as ros2 bag record -o); it must not exist')
-    ap.add_argument('--log-dir', default=None, metavar='DIR',
-                    help='where node logs go (default: a temporary folder, kept on failure)')
-    ap.add_argument('--timeout', type=float, default=None, metavar='SECONDS',
-                    help='wall-time limit of the run (default: 30 s + 20 x duration)')
-    ap.add_argument('--seed', type=int, default=0, help='sensor-noise seed')
-    ap.add_argument('--quiet', action='store_true', help='no progress lines')
-    return ap
-
-
-def validate(opts: argparse.Namespace) -> None:
-    """Check option values the parser cannot; raise ValueError with a one-line reason."""
-    from fourwia_plant.motors import parse_faults
-    from fourwia_plant.scenarios import load_scenario
-
-    load_scenario(opts.scenario)
-    if opts.fault:
-        parse_faults([f for f in opts.fault])
-    if opts.mu is not None and not (0.05 <= opts.mu <= 1.5):
-        raise ValueError(f'--mu {opts.mu} outside [0.05, 1.5]')
-    if opts.driver_lag is not None and not (0.0 <= opts.driver_lag <= 30.0):
-        raise ValueError(f'--driver-lag {opts.driver_lag} outside [0, 30] s')
-    if opts.duration is not None and not (0.0 < opts.duration <= 3600.0):
-        raise ValueError(f'--duration {opts.duration} outside (0, 3600] s')
-    if not 10.0 <= opts.rate <= 2000.0:
-        raise ValueError(f'--rate {opts.rate} outside [10, 2000] Hz')
-    if abs(1e3 / opts.rate - round(1e3 / opts.rate)) > 1e-9:
-        raise ValueError(f'--rate {opts.rate}: the period must be a whole number of ms')
-    if opts.domain_id is not None and not 0 <= opts.domain_id <= 232:
-        raise ValueError(f'--domain-id {opts.domain_id} outside [0, 232]')
-    if opts.record is not None and Path(opts.record).exists():
-        raise ValueError(f'--record {opts.record}: exists (the bag directory is created by the '
-                         'recorder; bags are never overwritten)')
-
-
-def node_commands(opts: argparse.Namespace, scenario: Any) -> list[tuple[str, str, str, list]]:
-    """(name, package, executable, args) of each node for these options."""
-    lockstep = opts.clock == 'lockstep'
-    faults = 'scenario' if not opts.fault else ','.join(opts.fault)
-    plant = {'scenario': opts.scenario, 'clock_mode': opts.clock, 'rate_hz': opts.rate,
-             'faults': faults, 'autostart': False, 'seed': opts.seed}
-    if opts.mu is not None:
-        plant['mu'] = opts.mu
-    if opts.driver_lag is not None:
-        plant['driver_lag_s'] = opts.driver_lag
-    if opts.duration is not None:
-        plant['duration_s'] = opts.duration
-    diag = {'rate_hz': opts.rate, 'use_sim_time': lockstep}
-    ctrl = {'rate_hz': opts.rate, 'use_sim_time': lockstep, 'mode': opts.controller}
-    if scenario.k0_override is not None:
-        diag['k0'] = ctrl['k0'] = float(scenario.k0_override)
-    if scenario.known_mu:
-        diag['friction.known_mu'] = True
-        diag['friction.mu_known'] = float(opts.mu if opts.mu is not None else scenario.mu)
-    if scenario.constant_torque_nm is not None:
-        ctrl['constant_torque_nm'] = float(scenario.constant_torque_nm)
-    return [('plant_node', 'fourwia_plant', 'plant_node', ros_args(params=plant)),
-            ('diagnosis_node', 'fourwia_diagnosis', 'diagnosis_node', ros_args(params=diag)),
-            ('controller_node', 'fourwia_ftc', 'controller_node', ros_args(params=ctrl))]
-
-
 class Monitor:
-    """Collects what scoring needs, keyed by header stamp (rows in sim-time order)."""
+    """Collects what scoring needs, keyed by header stamp (rows in sim-time order).
+
+    The messages of :data:`fourwia_bringup.runlog.LOG_TOPICS` go into ``records`` (a
+    RunRecords, as the bag report collects them); ``/plant/done`` sets ``done``.
+    """
 
     def __init__(self, node: Any) -> None:
-        from sensor_msgs.msg import JointState
-        from std_msgs.msg import Bool
-
-        from fourwia_msgs.msg import ControllerStatus, DriverReference, FaultDiagnosis, PlantTruth
-        from fourwia_ros.base_node import DIAGNOSIS_QOS, LATCHED_QOS, RECORD_QOS
-
         self.node = node
-        self.truth: dict[int, Any] = {}
-        self.diag: dict[int, Any] = {}
-        self.cmd: dict[int, Any] = {}
-        self.status: dict[int, Any] = {}
-        self.ref: dict[int, Any] = {}
+        self.records = RunRecords()
         self.done = False
         self.received: dict[str, int] = {}
         self.last_sim_time = 0.0
         self.subscriptions: dict[str, Any] = {}
-        stamp = self._stamp
 
-        def keep(store: dict, topic: str):
+        def keep(topic: str):
             def cb(msg):
-                store[stamp(msg)] = msg
+                self.records.add(topic, msg)
                 self.received[topic] = self.received.get(topic, 0) + 1
             return cb
 
+        keep_truth = keep('/truth/plant')
+
         def on_truth(msg):
-            self.truth[stamp(msg)] = msg
+            keep_truth(msg)
             self.last_sim_time = msg.sim_time
-            self.received['/truth/plant'] = self.received.get('/truth/plant', 0) + 1
 
         self.subscriptions['/truth/plant'] = node.create_subscription(
             PlantTruth, '/truth/plant', on_truth, RECORD_QOS)
@@ -159,29 +93,21 @@ class Monitor:
                                  reliability=DIAGNOSIS_QOS.reliability,
                                  durability=DIAGNOSIS_QOS.durability)
         self.subscriptions['/fault_diagnosis'] = node.create_subscription(
-            FaultDiagnosis, '/fault_diagnosis', keep(self.diag, '/fault_diagnosis'), dq)
+            FaultDiagnosis, '/fault_diagnosis', keep('/fault_diagnosis'), dq)
         self.subscriptions['/wheel_torque_cmd'] = node.create_subscription(
-            JointState, '/wheel_torque_cmd', keep(self.cmd, '/wheel_torque_cmd'), RECORD_QOS)
+            JointState, '/wheel_torque_cmd', keep('/wheel_torque_cmd'), RECORD_QOS)
         self.subscriptions['/controller/status'] = node.create_subscription(
-            ControllerStatus, '/controller/status', keep(self.status, '/controller/status'),
-            RECORD_QOS)
+            ControllerStatus, '/controller/status', keep('/controller/status'), RECORD_QOS)
         self.subscriptions['/driver/reference'] = node.create_subscription(
-            DriverReference, '/driver/reference', keep(self.ref, '/driver/reference'),
-            RECORD_QOS)
+            DriverReference, '/driver/reference', keep('/driver/reference'), RECORD_QOS)
 
         def on_done(msg):
             self.done = self.done or bool(msg.data)
         node.create_subscription(Bool, '/plant/done', on_done, LATCHED_QOS)
 
-    @staticmethod
-    def _stamp(msg: Any) -> int:
-        return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-
     def log(self) -> dict[str, Any]:
         """Arrays in the layout of fourwia_eval.closed_loop's log (rows: truth samples)."""
-        from fourwia_bringup.runlog import build_log
-
-        return build_log(self.truth, self.diag, self.cmd, self.status, self.ref)
+        return self.records.log()
 
 
 def read_counts(graph: ProcessGraph) -> dict[str, int]:
@@ -215,10 +141,8 @@ def start_recorder(graph: ProcessGraph, node: Any, opts: argparse.Namespace) -> 
     the offers, deep reliable queues). The nodes publish /diagnostics on a wall timer from their
     start, before the run, transient local (depth 10): the recorder, subscribing transient local
     to match, also gets the reports sent before discovery matched it. The run's options go into
-    the bag's custom_data (fourwia_bringup.runlog.RUN_INFO_KEY) for report and re-diagnosis.
+    the bag's custom_data (fourwia_bringup.options.RUN_INFO_KEY) for report and re-diagnosis.
     """
-    from fourwia_bringup.runlog import RUN_INFO_KEY, run_info_from_opts
-
     info = json.dumps(run_info_from_opts(opts), sort_keys=True)
     graph.start_node('recorder', 'fourwia_bringup', 'recorder',
                      ['--all', '--output', str(opts.record),
@@ -232,9 +156,6 @@ def stop_graph(graph: ProcessGraph, last: Sequence[str] = ('recorder',),
     The recorder stops after every node has exited, so it has all they published; it then
     drains its queues and closes the bag. Return name -> exit code of every process.
     """
-    import signal
-    import subprocess
-
     first = [n for n, p in graph.processes.items() if n not in last and p.returncode is None]
     for name in first:
         graph.signal(name, signal.SIGINT)
@@ -273,14 +194,6 @@ def run(opts: argparse.Namespace, progress: Any = None,
 
     :raises GraphError: a node died, the graph never matched, or the run timed out.
     """
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.node import Node
-    from std_srvs.srv import Trigger
-
-    from fourwia_plant.scenarios import load_scenario
-
     scenario = load_scenario(opts.scenario)
     duration = opts.duration if opts.duration is not None else scenario.duration_s
     timeout = opts.timeout if opts.timeout is not None else 30.0 + 20.0 * duration
@@ -323,7 +236,7 @@ def run(opts: argparse.Namespace, progress: Any = None,
         future = client.call_async(Trigger.Request())
         deadline = time.monotonic() + 30.0
         retry_at = time.monotonic() + 5.0
-        while not future.done() and not monitor.truth:
+        while not future.done() and not monitor.records.truth:
             spin_once(node, 0.05)
             graph.check_alive()
             now = time.monotonic()
@@ -358,12 +271,13 @@ def run(opts: argparse.Namespace, progress: Any = None,
         settle_end = time.monotonic() + 15.0
         quiet_since, last_total = time.monotonic(), -1
         stamps_expected = int(round(duration * opts.rate)) + 1
+        records = monitor.records
         while time.monotonic() < settle_end:
             spin_once(node, 0.02)
-            want = len(monitor.truth)
+            want = len(records.truth)
             if want >= stamps_expected and all(
-                    len(store) >= want for store in (monitor.diag, monitor.cmd,
-                                                     monitor.status, monitor.ref)):
+                    len(store) >= want for store in (records.diag, records.cmd,
+                                                     records.status, records.ref)):
                 break
             total = sum(monitor.received.values())
             if total != last_total:
@@ -397,7 +311,7 @@ def run(opts: argparse.Namespace, progress: Any = None,
                 say(f'recorded counts differ from published (published, recorded): {lost}')
         ok = True
         if opts.plot:
-            plot_run(run_log, summary, opts.plot)
+            plot_log(run_log, summary, opts.plot)
         return summary
     finally:
         stop_graph(graph)
@@ -406,23 +320,6 @@ def run(opts: argparse.Namespace, progress: Any = None,
         rclpy.try_shutdown(context=ctx)
         if not ok:
             say(f'node logs kept in {log_dir}')
-
-
-def score(log: dict[str, Any], opts: argparse.Namespace, scenario: Any, duration: float,
-          wall_s: float) -> dict[str, Any]:
-    """Summary of a graph run with the keys and definitions of scripts/simulate.py."""
-    from fourwia_eval.closed_loop import summarize
-
-    return summarize(log, scenario, controller=opts.controller,
-                     faults=opts.fault, mu=opts.mu, driver_lag_s=opts.driver_lag,
-                     duration_s=duration, wall_s=wall_s, rng_seed=opts.seed,
-                     control_dt=1.0 / opts.rate)
-
-
-def plot_run(log: dict[str, Any], summary: dict[str, Any], out_dir: str) -> None:
-    from fourwia_eval.plots import plot_log
-
-    plot_log(log, summary, out_dir)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -3,7 +3,7 @@
 This is how a field diagnosis is reproduced at a desk: the bag's sensor and command topics
 (``/wheel_states``, ``/odom``, ``/imu``, ``/wheel_torque_cmd``, and ``/clock`` when the node runs
 on sim time) are played in lockstep into a new ``diagnosis_node`` process (the installed
-executable, with the parameters of the recorded run: ``bringup.node_commands`` applied to the
+executable, with the parameters of the recorded run: ``options.node_commands`` applied to the
 run description bringup stored in the bag), in a ROS domain of its own. Its
 ``/fault_diagnosis`` answers are paired with the recorded ones by header stamp and compared
 field by field.
@@ -24,13 +24,26 @@ from collections.abc import Mapping, Sequence
 import dataclasses
 import json
 import math
-import os
 from pathlib import Path
-import struct
 import sys
 import tempfile
 import time
 from typing import Any
+
+import rclpy
+from rclpy.context import Context
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+import yaml
+
+from fourwia_bringup.bag import BagReader, header_stamp_ns
+from fourwia_bringup.graph import GraphError, ProcessGraph, pick_domain_id, ros_args
+from fourwia_bringup.options import node_commands, run_options_of_bag
+from fourwia_bringup.playback import Lockstep, PlayOptions
+from fourwia_bringup.replay import Player
+from fourwia_bringup.runlog import stamp_ns
+from fourwia_msgs.msg import FaultDiagnosis
+from fourwia_plant.scenarios import load_scenario
 
 SENSOR_TOPICS = ('/wheel_states', '/odom', '/imu')
 COMMAND_TOPIC = '/wheel_torque_cmd'
@@ -93,35 +106,9 @@ class RediagnoseResult:
         return out
 
 
-def run_options_of_bag(bag: str) -> argparse.Namespace:
-    """The bringup options of the recorded run (from the bag's custom_data).
-
-    :raises ValueError: if the bag has no run description (not recorded by bringup --record).
-    :raises FileNotFoundError: if there is no such bag.
-    """
-    from fourwia_bringup.bag import read_metadata_yaml
-    from fourwia_bringup.runlog import RUN_INFO_KEY, opts_from_run_info
-
-    if not os.path.exists(bag):
-        raise FileNotFoundError(f'{bag}: no such bag directory or file')
-    bag_dir = bag if os.path.isdir(bag) else os.path.dirname(bag)
-    try:
-        custom = read_metadata_yaml(bag_dir).get('custom_data') or {}
-    except FileNotFoundError:
-        custom = {}
-    if RUN_INFO_KEY not in custom:
-        raise ValueError(f'{bag}: no {RUN_INFO_KEY!r} in metadata.yaml custom_data (not '
-                         'recorded by bringup --record?): give the run options')
-    return opts_from_run_info(json.loads(custom[RUN_INFO_KEY]))
-
-
 def diagnosis_command(opts: argparse.Namespace,
                       overrides: Mapping[str, Any] | None = None) -> list[str]:
     """Arguments of diagnosis_node for a run (as bringup starts it) plus parameter overrides."""
-    from fourwia_bringup.bringup import node_commands
-    from fourwia_bringup.graph import ros_args
-    from fourwia_plant.scenarios import load_scenario
-
     (args,) = [a for name, _, _, a in node_commands(opts, load_scenario(opts.scenario))
                if name == 'diagnosis_node']
     args = list(args)
@@ -183,21 +170,6 @@ def causal_order(reader: Any, topics: Sequence[str], end_ns: int | None = None
     rest += [m for msgs in clocks.values() for m in msgs] + other
     order += sorted(rest, key=lambda m: m.log_time_ns)
     return order, triggers, expected
-
-
-def header_stamp_ns(data: bytes) -> int:
-    """The leading header stamp of a serialized (CDR) message, ns; 0 is a valid stamp here.
-
-    (fourwia_bringup.bag.stamp_from_cdr reads it the same way but takes 0 as "no stamp"; in
-    a sim-time run the first sample is stamped 0.)
-
-    :raises ValueError: if the data is too short to hold a stamp.
-    """
-    if len(data) < 12:
-        raise ValueError('serialized message too short for a header stamp')
-    little = data[1] & 0x01 == 1
-    sec, nanosec = struct.unpack('<iI' if little else '>iI', data[4:12])
-    return sec * 1_000_000_000 + nanosec
 
 
 def _values(msg: Any, field: str) -> list[float]:
@@ -264,16 +236,6 @@ def rediagnose(bag: str, *, opts: argparse.Namespace | None = None,
     :raises ValueError: the bag lacks the topics or the run description.
     :raises fourwia_bringup.graph.GraphError: the node died or exited non-zero.
     """
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-    from rclpy.serialization import deserialize_message
-
-    from fourwia_bringup.bag import BagReader
-    from fourwia_bringup.graph import GraphError, ProcessGraph, pick_domain_id
-    from fourwia_bringup.replay import Lockstep, Player, PlayOptions
-    from fourwia_msgs.msg import FaultDiagnosis
-
     say = progress or (lambda text: None)
     opts = opts if opts is not None else run_options_of_bag(bag)
     reader = BagReader(bag)
@@ -294,7 +256,7 @@ def rediagnose(bag: str, *, opts: argparse.Namespace | None = None,
     recorded_raw: dict[int, bytes] = {}
     for msg in reader.messages(topics=[DIAGNOSIS_TOPIC]):
         decoded = deserialize_message(msg.data, FaultDiagnosis)
-        stamp = decoded.header.stamp.sec * 1_000_000_000 + decoded.header.stamp.nanosec
+        stamp = stamp_ns(decoded)
         recorded[stamp] = decoded
         recorded_raw[stamp] = bytes(msg.data)
     order, triggers, expected = causal_order(reader, played, end_ns)
@@ -315,7 +277,7 @@ def rediagnose(bag: str, *, opts: argparse.Namespace | None = None,
 
         def on_answer(data: bytes) -> None:
             msg = deserialize_message(data, FaultDiagnosis)
-            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            stamp = stamp_ns(msg)
             answers[stamp] = msg
             answers_raw[stamp] = bytes(data)
 
@@ -407,10 +369,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Command line: exit 0 if the diagnoses agree, 1 if not, 2 on bad input."""
-    import yaml
-
-    from fourwia_bringup.graph import GraphError
-
     args = build_parser().parse_args(argv)
     params = {}
     for item in args.param:

@@ -7,7 +7,7 @@
    ``/controller/status``, ``/driver/reference``), keyed by header stamp.
 2. Build the log with the same function as the monitor (fourwia_bringup.runlog.build_log):
    fourwia_eval.closed_loop's column names, one row per truth sample.
-3. Score it with the same function as the bringup (bringup.score ->
+3. Score it with the same function as the bringup (runlog.score ->
    fourwia_eval.closed_loop.summarize) and the run's own options, which bringup --record
    stores in the bag's metadata.yaml ``custom_data`` (key ``fourwia_run``); options given on
    the command line override them (and are needed for a bag recorded otherwise).
@@ -31,7 +31,14 @@ from pathlib import Path
 import sys
 from typing import Any
 
-from fourwia_bringup.runlog import LOG_TOPICS, RunRecords
+from rclpy.serialization import deserialize_message
+
+from fourwia_bringup.bag import BagReader
+from fourwia_bringup.options import opts_from_run_info, run_info_from_opts, run_options_of_bag
+from fourwia_bringup.rosutil import message_class
+from fourwia_bringup.runlog import LOG_TOPICS, RunRecords, score
+from fourwia_eval.plots import plot_log
+from fourwia_plant.scenarios import load_scenario
 
 OVERRIDABLE = ('scenario', 'mu', 'fault', 'controller', 'driver_lag', 'duration', 'rate',
                'seed')
@@ -44,11 +51,6 @@ def read_bag_log(bag: str) -> tuple[dict[str, Any], dict[str, Any]]:
     :return: (log as runlog.build_log gives it, facts: counts per topic, truth receive span).
     :raises ValueError: if the bag has no /truth/plant messages.
     """
-    from rclpy.serialization import deserialize_message
-
-    from fourwia_bringup.bag import BagReader
-    from fourwia_bringup.rosutil import message_class
-
     reader = BagReader(bag)
     topics = [t for t in LOG_TOPICS if t in reader.topics]
     if '/truth/plant' not in topics or reader.topics['/truth/plant'].message_count == 0:
@@ -73,9 +75,6 @@ def run_options(bag: str, overrides: dict[str, Any] | None = None) -> argparse.N
 
     :raises ValueError: if the bag has no run description and no scenario is given.
     """
-    from fourwia_bringup.rediagnose import run_options_of_bag
-    from fourwia_bringup.runlog import opts_from_run_info
-
     overrides = {k: v for k, v in (overrides or {}).items() if v is not None}
     try:
         opts = run_options_of_bag(bag)
@@ -98,10 +97,6 @@ def report(bag: str, out_dir: str, overrides: dict[str, Any] | None = None,
     :param plots: write the PNGs.
     :return: the summary (with 'bag', 'messages_in_bag', 'run_options', 'files').
     """
-    from fourwia_bringup.bringup import score
-    from fourwia_bringup.runlog import run_info_from_opts
-    from fourwia_plant.scenarios import load_scenario
-
     opts = run_options(bag, overrides)
     scenario = load_scenario(opts.scenario)
     duration = opts.duration if opts.duration is not None else scenario.duration_s
@@ -112,8 +107,6 @@ def report(bag: str, out_dir: str, overrides: dict[str, Any] | None = None,
     os.makedirs(out_dir, exist_ok=True)
     files = []
     if plots:
-        from fourwia_eval.plots import plot_log
-
         files = plot_log(log, summary, out_dir)
     summary['files'] = [os.path.basename(f) for f in files]
     json_path = os.path.join(out_dir, 'summary.json')

@@ -17,6 +17,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from fourwia_eval.closed_loop import summarize
+
 # Topic -> which store of :class:`RunRecords` keeps its messages.
 LOG_TOPICS = {
     '/truth/plant': 'truth',
@@ -112,30 +114,18 @@ class RunRecords:
         return build_log(self.truth, self.diag, self.cmd, self.status, self.ref)
 
 
-# ------------------------------------------------------------------ run description in a bag
-# bringup --record stores its options in the bag's metadata.yaml custom_data under this key
-# (a JSON object), so a bag can be scored and re-diagnosed with the run's own settings.
-RUN_INFO_KEY = 'fourwia_run'
-RUN_INFO_FIELDS = ('scenario', 'mu', 'fault', 'controller', 'driver_lag', 'duration', 'clock',
-                   'rate', 'seed')
+def score(log: dict[str, Any], opts: Any, scenario: Any, duration: float,
+          wall_s: float) -> dict[str, Any]:
+    """Summary of a graph run with the keys and definitions of scripts/simulate.py.
 
-
-def run_info_from_opts(opts: Any) -> dict[str, Any]:
-    """The bringup options that define a run (bringup.build_parser's dest names)."""
-    return {name: getattr(opts, name) for name in RUN_INFO_FIELDS}
-
-
-def opts_from_run_info(info: Mapping[str, Any]) -> Any:
-    """bringup options (argparse.Namespace with every default) for a stored run description.
-
-    :raises ValueError: on a key bringup does not know.
+    :param log: the run's log (:func:`build_log`).
+    :param opts: the run's options (fourwia_bringup.options.build_parser's names).
+    :param scenario: the scenario run (fourwia_plant.scenarios.Scenario).
+    :param duration: simulated duration, s.
+    :param wall_s: wall time of the run, s.
+    :return: fourwia_eval.closed_loop.summarize's summary.
     """
-    from fourwia_bringup.bringup import build_parser
-
-    opts = build_parser().parse_args([])
-    unknown = sorted(set(info) - set(vars(opts)))
-    if unknown:
-        raise ValueError(f'run info has unknown keys {unknown}')
-    for key, value in info.items():
-        setattr(opts, key, value)
-    return opts
+    return summarize(log, scenario, controller=opts.controller,
+                     faults=opts.fault, mu=opts.mu, driver_lag_s=opts.driver_lag,
+                     duration_s=duration, wall_s=wall_s, rng_seed=opts.seed,
+                     control_dt=1.0 / opts.rate)

@@ -1,4 +1,4 @@
-"""bag.py: rosbag2-layout MCAP written, read back by an independent reader, recovered."""
+"""fourwia_bringup.bag: rosbag2-layout MCAP written, read back independently, recovered."""
 
 import os
 import re
@@ -21,6 +21,7 @@ from std_msgs.msg import Float64MultiArray, String
 import yaml
 
 from fourwia_bringup import bag
+from fourwia_bringup.bag import cli as bag_cli
 
 T0_NS = 1_765_000_000_000_000_000
 PERIOD_NS = 5_000_000  # 200 Hz control rate
@@ -418,6 +419,13 @@ def test_recover_after_sigkill(tmp_path):
 def test_bag_cli_info_and_recover(tmp_path):
     bag_dir = str(tmp_path / 'cli')
     _write_sample_bag(bag_dir, n=20)
-    assert bag.bag_main(['info', bag_dir]) == 0
-    assert bag.bag_main(['recover', bag_dir]) == 0
-    assert bag.bag_main(['info', str(tmp_path / 'missing')]) == 1
+    assert bag_cli.main(['info', bag_dir]) == 0
+    assert bag_cli.main(['recover', bag_dir]) == 0
+    assert bag_cli.main(['info', str(tmp_path / 'missing')]) == 1
+    # As the README runs it.
+    env = dict(os.environ, PYTHONPATH=PKG_DIR)
+    proc = subprocess.run([sys.executable, '-m', 'fourwia_bringup.bag', 'info', bag_dir],
+                          env=env, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert 'Messages: 63' in proc.stdout
+    assert '/wheel_speeds | sensor_msgs/msg/JointState | 20 msgs' in proc.stdout

@@ -20,8 +20,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from fourwia_bringup import bag
+from fourwia_bringup.playback import Lockstep, PlayOptions
 from fourwia_bringup.recorder import Recorder
-from fourwia_bringup.replay import Lockstep, Player, PlayOptions
+from fourwia_bringup.replay import Player, _parse_remap
 
 pytestmark = pytest.mark.graph
 
@@ -369,8 +370,6 @@ def test_recorder_cli_declared_type_and_custom_data(tmp_path):
 
 
 def test_player_duration_given_order_and_remap_syntax(tmp_path):
-    from fourwia_bringup.replay import _parse_remap
-
     bag_dir = str(tmp_path / 'order')
     _write_replay_bag(bag_dir, 100, 10_000_000)
     context = rclpy.context.Context()

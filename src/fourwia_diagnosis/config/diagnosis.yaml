@@ -3,7 +3,7 @@
 # (fourwia_diagnosis.config.load_diagnosis_config) reads the same keys. SI units throughout.
 # Numbers quoted below use the nominal vehicle: I_w = 3 kg m^2, R_eff = 0.33 m, k0 = 30 Nm/u,
 # sample period dt = 5 ms (200 Hz).
-/diagnosis_node:
+/**:
   ros__parameters:
     rate_hz: 200.0                # Hz, sample rate the observer is discretised for (dt = 5 ms)
     observer:

@@ -1,7 +1,7 @@
-"""fourwia_diagnosis: per-wheel in-wheel-motor fault diagnosis (paper Sec. 3), pure core."""
+"""fourwia_diagnosis: per-wheel in-wheel-motor fault diagnosis (paper Sec. 3), core + node.
 
-from fourwia_diagnosis.config import DiagnosisConfig, load_diagnosis_config
-from fourwia_diagnosis.estimator import FaultDiagnoser
-from fourwia_model.contracts import DiagnosisOutput
-
-__all__ = ['DiagnosisConfig', 'DiagnosisOutput', 'FaultDiagnoser', 'load_diagnosis_config']
+Core (pure Python, no rclpy): ``estimator.FaultDiagnoser`` composing ``conditioning`` (speed
+fusion, input low-pass), ``observer`` (eq. 13, 17), ``friction`` (eq. 24, mu_bar of eq. 33),
+``gain`` (eq. 33-39) and ``decision``; ``pairing`` (sample / command pairing); ``config``.
+Node: ``diagnosis_node``.
+"""

@@ -1,7 +1,8 @@
 """Configuration of the per-wheel fault diagnoser (paper Sec. 3).
 
-The values live in ``config/diagnosis.yaml``, a ROS 2 parameter file for ``diagnosis_node``; the
-pure core reads the same file (flat keys under ``ros__parameters``, dotted names for groups).
+The values live in ``config/diagnosis.yaml``, the ROS 2 parameter file (``/**`` section) of
+``diagnosis_node``; the pure core reads the same file with
+:func:`fourwia_model.params.read_param_file` (dotted names for groups).
 Every field below has its unit in its name or docstring; the YAML file gives the reasoning.
 """
 
@@ -12,9 +13,7 @@ import math
 import os
 from typing import Any, Mapping
 
-import yaml
-
-NODE_NAME = 'diagnosis_node'
+from fourwia_model.params import config_dir, read_param_file
 
 # YAML key -> DiagnosisConfig field name.
 _KEY_TO_FIELD = {
@@ -163,53 +162,16 @@ class DiagnosisConfig:
 
 
 def default_config_path() -> str:
-    """Path of diagnosis.yaml: the installed share dir if available, else the source tree."""
-    try:
-        from fourwia_model.params import config_dir  # shared lookup, when the plant provides it
-        return os.path.join(config_dir('fourwia_diagnosis'), 'diagnosis.yaml')
-    except (ImportError, AttributeError, LookupError, OSError, ValueError):
-        here = os.path.dirname(os.path.abspath(__file__))
-        return os.path.join(here, '..', 'config', 'diagnosis.yaml')
-
-
-def parameters_from_yaml(path: str) -> dict[str, Any]:
-    """Flat parameter dict of ``diagnosis_node`` from a ROS 2 parameter file.
-
-    ``/**`` values are read first, then ``/diagnosis_node`` (or ``diagnosis_node``) overrides.
-
-    :param path: YAML file.
-    """
-    with open(path, encoding='utf-8') as handle:
-        doc = yaml.safe_load(handle) or {}
-    if not isinstance(doc, Mapping):
-        raise ValueError(f'{path}: top level must be a mapping of node names')
-    params: dict[str, Any] = {}
-    for node_key in ('/**', '**', f'/{NODE_NAME}', NODE_NAME):
-        block = doc.get(node_key)
-        if block is None:
-            continue
-        if not isinstance(block, Mapping) or 'ros__parameters' not in block:
-            raise ValueError(f'{path}: {node_key} must hold ros__parameters')
-        params.update(_flatten(block['ros__parameters'] or {}))
-    return params
-
-
-def _flatten(tree: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, value in tree.items():
-        name = f'{prefix}{key}'
-        if isinstance(value, Mapping):
-            out.update(_flatten(value, name + '.'))
-        else:
-            out[name] = value
-    return out
+    """Path of this package's diagnosis.yaml (installed share dir, else the source tree)."""
+    return os.path.join(config_dir('fourwia_diagnosis'), 'diagnosis.yaml')
 
 
 def config_from_parameters(params: Mapping[str, Any], strict: bool = True) -> DiagnosisConfig:
     """Build a DiagnosisConfig from flat ROS-style keys (``observer.l_nms_per_rad``, ...).
 
-    :param params: flat key -> value mapping; keys of other nodes (``/**``) are allowed.
-    :param strict: True: an unknown key of this node's groups raises ValueError.
+    :param params: flat key -> value mapping (the ``/**`` section of diagnosis.yaml: this
+        node's keys only, plus the ROS-only ``rate_hz`` and ``use_sim_time``).
+    :param strict: True: an unknown key raises ValueError; False: it is ignored.
     """
     values: dict[str, Any] = {}
     for key, value in params.items():
@@ -217,7 +179,7 @@ def config_from_parameters(params: Mapping[str, Any], strict: bool = True) -> Di
             values[_KEY_TO_FIELD[key]] = value
         elif key in _IGNORED_KEYS:
             continue
-        elif strict and key.split('.')[0] in {k.split('.')[0] for k in _KEY_TO_FIELD}:
+        elif strict:
             raise ValueError(f'diagnosis config: unknown parameter {key!r}; known: '
                              f'{sorted(_KEY_TO_FIELD)}')
     for name, value in values.items():
@@ -241,7 +203,7 @@ def load_diagnosis_config(path: str | None = None,
     :param path: YAML file; default ``config/diagnosis.yaml`` of this package.
     :param overrides: flat ROS keys or DiagnosisConfig field names overriding the file.
     """
-    params = parameters_from_yaml(path or default_config_path())
+    params = read_param_file(path or default_config_path())
     for key, value in (overrides or {}).items():
         params[_FIELD_TO_KEY.get(key, key)] = value
     return config_from_parameters(params)

@@ -10,7 +10,7 @@ change. Each fault onset is logged once.
 
 The gains and rules are the keys of config/diagnosis.yaml, declared as parameters of this node.
 
-Bad and stale input (rules of fourwia_ros.messages; each refusal counted per kind, logged once
+Bad and stale input (rules of fourwia_ros.gate; each refusal counted per kind, logged once
 per episode, shown on ``/diagnostics``):
 
 * a message failing its checks (non-finite, lengths, joint names, implausible, bad stamp) or
@@ -28,7 +28,6 @@ per episode, shown on ``/diagnostics``):
 
 from __future__ import annotations
 
-from collections import OrderedDict
 import math
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -40,29 +39,23 @@ from sensor_msgs.msg import Imu, JointState
 
 from fourwia_diagnosis.config import _KEY_TO_FIELD, config_from_parameters, load_diagnosis_config
 from fourwia_diagnosis.estimator import FaultDiagnoser
+from fourwia_diagnosis.pairing import CommandPairing
 from fourwia_model import WHEELS
+from fourwia_model.actuators import applied_u
 from fourwia_model.tire import load_tire_model
 from fourwia_msgs.msg import FaultDiagnosis
-from fourwia_ros.base_node import (
-    DIAGNOSIS_QOS,
-    DIAGNOSTICS_QOS,
-    OUTPUT_QOS,
-    SENSOR_QOS,
-    FourwiaNode,
-    ParameterError,
-    diagnostic_array,
-    diagnostic_status,
-    run_node,
-)
+from fourwia_ros.base_node import FourwiaNode
+from fourwia_ros.diagnostics import diagnostic_array, diagnostic_status, refused_values
+from fourwia_ros.gate import InvalidInputError, SampleGate
 from fourwia_ros.messages import (
-    InvalidInputError,
-    SampleGate,
-    check_stamp,
     decode_command,
     decode_part,
-    ns_to_stamp,
+    encode_diagnosis,
     sample_from_parts,
 )
+from fourwia_ros.params import ParameterError
+from fourwia_ros.qos import DIAGNOSIS_QOS, DIAGNOSTICS_QOS, OUTPUT_QOS, SENSOR_QOS
+from fourwia_ros.run import run_node
 from fourwia_ros.sync import StampSync
 
 
@@ -125,16 +118,13 @@ class DiagnosisNode(FourwiaNode):
         # this reader matched (start-up, a restart) is still delivered.
         self.create_decoded_subscription(JointState, 'wheel_torque_cmd', self.on_command,
                                          OUTPUT_QOS)
-        self.commands: OrderedDict[int, np.ndarray] = OrderedDict()
-        self.pending: OrderedDict[int, object] = OrderedDict()   # samples waiting for a command
-        self.prev_ns: int | None = None
+        self.pairing = CommandPairing()   # samples waiting for the command applied before them
         self.last_out = None
         self.last_levels: tuple | None = None
         self.last_diag_pub_s = -math.inf
         self.announced = [False] * 4
         self.samples = 0
         self.cannot_tell = 0          # samples answered with "cannot tell" (inputs not usable)
-        self.newest_cmd_ns: int | None = None
         self.command_wait_max_s = 0.0   # longest wall wait of a sample for its command
         self.wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.last_sample_wall: float | None = None
@@ -159,8 +149,10 @@ class DiagnosisNode(FourwiaNode):
 
     # ------------------------------------------------------------ inputs
     def on_part(self, part: str, msg) -> None:
+        t_ns = self.input_stamp(part, msg)
+        if t_ns is None:
+            return
         try:
-            t_ns = check_stamp(msg.header.stamp)
             self.gate.check_stamp(t_ns, self.now_ns())
         except InvalidInputError as err:
             self.input_error(err.kind, f'{part}: {err.detail}')
@@ -189,26 +181,21 @@ class DiagnosisNode(FourwiaNode):
             except InvalidInputError as err:
                 self.input_error(err.kind, f'sample at {t_ns * 1e-9:.3f} s: {err.detail}')
                 sample, reason = None, err.kind
-        self.pending[t_ns] = (sample, self.prev_ns, reason, self.wall_s())
-        self.prev_ns = t_ns
+        self.pairing.add_sample(t_ns, sample, reason, self.wall_s())
         self.drain()
 
     def on_command(self, msg: JointState) -> None:
+        t_ns = self.input_stamp('wheel_torque_cmd', msg)
+        if t_ns is None:
+            return
         try:
-            t_ns = check_stamp(msg.header.stamp)
             torque = decode_command(msg)
-            if t_ns > self.now_ns() + self.gate.future_tolerance_ns and self.now_ns() > 0:
-                raise InvalidInputError('stamp_future', f'stamp {t_ns * 1e-9:.3f} s ahead of '
-                                                        'the clock')
+            self.gate.check_future(t_ns, self.now_ns())
         except InvalidInputError as err:
             self.input_error(err.kind, f'wheel_torque_cmd: {err.detail}')
             return
         # What the plant applies: the command clipped to the motor-driver input range.
-        self.commands[t_ns] = np.clip(torque / self.k0, self.u_min, self.u_max)
-        if self.newest_cmd_ns is None or t_ns > self.newest_cmd_ns:
-            self.newest_cmd_ns = t_ns
-        while len(self.commands) > 200:
-            self.commands.popitem(last=False)
+        self.pairing.add_command(t_ns, applied_u(torque, self.k0, self.u_min, self.u_max))
         self.drain()
 
     def drain(self) -> None:
@@ -219,31 +206,15 @@ class DiagnosisNode(FourwiaNode):
         the command is only late (a reliable sample re-sent by DDS), and skipping would make the
         run differ from the in-process one.
         """
-        while self.pending:
-            t_ns, (sample, prev_ns, reason, since) = next(iter(self.pending.items()))
-            if sample is None:
-                self.pending.popitem(last=False)
-                self.publish_cannot_tell(t_ns, reason)
+        max_wait = self.wait_cmd_s if self.lockstep else None
+        for p in self.pairing.pop_ready(self.wall_s(), max_wait):
+            if p.sample is not None:
+                self.command_wait_max_s = max(self.command_wait_max_s, p.waited_s)
+                self.diagnose(p.t_ns, p.sample, p.u)
                 continue
-            if prev_ns is None:
-                u = np.zeros(4)   # the first sample: nothing was applied before it
-            elif prev_ns in self.commands:
-                u = self.commands[prev_ns]
-                waited = self.wall_s() - since
-                if waited > self.command_wait_max_s:
-                    self.command_wait_max_s = waited
-            elif (len(self.pending) > 1 and not self.lockstep) or (
-                    self.lockstep and self.wall_s() - since > self.wait_cmd_s):
-                # A newer sample is here and the command for this one never came: the plant
-                # applied something we did not see. Skip it rather than guess.
-                self.pending.popitem(last=False)
-                self.input_error('missing_command', f'no command for {prev_ns * 1e-9:.3f} s')
-                self.publish_cannot_tell(t_ns, 'missing_command')
-                continue
-            else:
-                return
-            self.pending.popitem(last=False)
-            self.diagnose(t_ns, sample, u)
+            if p.reason == 'missing_command':
+                self.input_error('missing_command', f'no command for {p.prev_ns * 1e-9:.3f} s')
+            self.publish_cannot_tell(p.t_ns, p.reason)
 
     # ------------------------------------------------------------ outputs
     def diagnose(self, t_ns: int, sample, u: np.ndarray) -> None:
@@ -256,24 +227,7 @@ class DiagnosisNode(FourwiaNode):
         self.input_ok()
         self.samples += 1
         self.last_out = out
-        msg = self.new_message(FaultDiagnosis)
-        msg.header.stamp = ns_to_stamp(t_ns)
-        msg.header.frame_id = 'base_link'
-        msg.mu_hat = [float(v) for v in out.mu_hat]
-        msg.mu_bar = float(out.mu_bar) if math.isfinite(out.mu_bar) else 0.0
-        msg.k_hat = [float(v) for v in out.k_hat]
-        msg.k_nominal = [float(self.k0)] * 4
-        msg.phi = [float(v) for v in out.phi_nm]
-        msg.e_k = [float(v) for v in out.e_k]
-        msg.threshold = [float(v) for v in out.threshold]
-        msg.detectable = [2.0 * float(v) for v in out.threshold]   # eq. 39 = 2 x eq. 36
-        msg.omega_hat = [float(v) for v in out.omega_hat_radps]
-        msg.faulty = [bool(v) for v in out.faulty]
-        msg.excited = [bool(v) for v in out.excited]
-        msg.inputs_valid = True
-        msg.isolated_wheel = int(out.isolated_wheel)
-        msg.detection_time = (float(out.detection_time_s)
-                              if math.isfinite(out.detection_time_s) else 0.0)
+        msg = encode_diagnosis(t_ns, self.k0, out, new=self.new_message)
         self.publish(self.pub, msg)
         for i, w in enumerate(WHEELS):
             if out.faulty[i] and not self.announced[i]:
@@ -290,12 +244,7 @@ class DiagnosisNode(FourwiaNode):
         """A sample the estimator could not use: held estimates, every wheel "cannot tell"."""
         self.cannot_tell += 1
         out = self.diagnoser.last_output
-        msg = FaultDiagnosis()
-        msg.header.stamp = ns_to_stamp(t_ns)
-        msg.header.frame_id = 'base_link'
-        msg.k_nominal = [float(self.k0)] * 4
-        msg.excited = [False] * 4
-        msg.inputs_valid = False
+        msg = encode_diagnosis(t_ns, self.k0, out, inputs_valid=False)
         if out is None:
             cfg = self.diagnoser.config
             msg.mu_hat = [float(cfg.mu_known if cfg.known_mu else cfg.mu_init)] * 4
@@ -303,19 +252,6 @@ class DiagnosisNode(FourwiaNode):
             msg.threshold = [math.inf] * 4
             msg.detectable = [math.inf] * 4
             msg.isolated_wheel = -1
-        else:
-            msg.mu_hat = [float(v) for v in out.mu_hat]
-            msg.mu_bar = float(out.mu_bar) if math.isfinite(out.mu_bar) else 0.0
-            msg.k_hat = [float(v) for v in out.k_hat]
-            msg.phi = [float(v) for v in out.phi_nm]
-            msg.e_k = [float(v) for v in out.e_k]
-            msg.threshold = [float(v) for v in out.threshold]
-            msg.detectable = [2.0 * float(v) for v in out.threshold]
-            msg.omega_hat = [float(v) for v in out.omega_hat_radps]
-            msg.faulty = [bool(v) for v in out.faulty]
-            msg.isolated_wheel = int(out.isolated_wheel)
-            msg.detection_time = (float(out.detection_time_s)
-                                  if math.isfinite(out.detection_time_s) else 0.0)
         self.publish(self.pub, msg)
         if out is not None:
             self.publish_diagnostics(t_ns * 1e-9, out, msg.header.stamp,
@@ -351,7 +287,7 @@ class DiagnosisNode(FourwiaNode):
     def watchdog(self) -> None:
         """Realtime: inputs stale when no sample came for input_timeout_s (wall)."""
         if self.lockstep:
-            if self.pending:
+            if self.pairing.pending:
                 self.drain()      # the command wait of the oldest sample may have run out
             return
         if self.last_sample_wall is None:
@@ -377,8 +313,8 @@ class DiagnosisNode(FourwiaNode):
         now = self.now_ns()
         newest = self.gate.newest_ns
         sample_age = math.inf if newest is None else max(0.0, (now - newest) * 1e-9)
-        cmd_age = (math.inf if self.newest_cmd_ns is None
-                   else max(0.0, (now - self.newest_cmd_ns) * 1e-9))
+        newest_cmd = self.pairing.newest_cmd_ns
+        cmd_age = math.inf if newest_cmd is None else max(0.0, (now - newest_cmd) * 1e-9)
         return sample_age, cmd_age
 
     def publish_input_status(self) -> None:
@@ -395,7 +331,7 @@ class DiagnosisNode(FourwiaNode):
              'command_wait_max_s': self.command_wait_max_s, 'stale_entries': self.stale_entries,
              'cannot_tell_samples': self.cannot_tell,
              'sync_dropped': self.sync.dropped, 'sync_duplicates': self.sync.duplicates,
-             **{f'refused_{k}': v for k, v in sorted(self.input_errors.items())}})
+             **refused_values(self.input_errors)})
         self.publish(self.pub_diag, diagnostic_array(self.get_clock().now().to_msg(), [status]))
 
 

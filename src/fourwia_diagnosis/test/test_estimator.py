@@ -12,14 +12,16 @@ import numpy as np
 import pytest
 from wheel_model import SimilarityTire, nominal_params, run_bench, stack
 
-from fourwia_diagnosis import estimator
+from fourwia_diagnosis import conditioning, decision, estimator, friction, gain, observer
 from fourwia_diagnosis.config import (
     DiagnosisConfig,
     config_from_parameters,
     default_config_path,
     load_diagnosis_config,
 )
-from fourwia_diagnosis.estimator import FaultDiagnoser, discretise_observer, select_mu_bar
+from fourwia_diagnosis.estimator import FaultDiagnoser
+from fourwia_diagnosis.friction import select_mu_bar
+from fourwia_diagnosis.observer import discretise_observer
 
 
 def make(cfg=None, **changes):
@@ -76,8 +78,8 @@ def test_yaml_is_a_ros_parameter_file_for_diagnosis_node():
     import yaml
     with open(default_config_path(), encoding='utf-8') as handle:
         doc = yaml.safe_load(handle)
-    assert list(doc) == ['/diagnosis_node']
-    params = doc['/diagnosis_node']['ros__parameters']
+    assert list(doc) == ['/**']
+    params = doc['/**']['ros__parameters']
     assert params['observer']['l_nms_per_rad'] == 90.0
     assert os.path.isfile(default_config_path())
 
@@ -290,7 +292,8 @@ def test_warmup_says_cannot_tell():
 
 
 def test_estimator_imports_no_rclpy_and_no_plant_truth():
-    src = open(estimator.__file__, encoding='utf-8').read()
-    assert 'rclpy' not in src
-    for forbidden in ('.truth(', 'fourwia_plant.sim', 'fourwia_plant.vehicle', 'last_fx'):
-        assert forbidden not in src
+    for module in (estimator, conditioning, decision, friction, gain, observer):
+        src = open(module.__file__, encoding='utf-8').read()
+        assert 'rclpy' not in src, module.__name__
+        for forbidden in ('.truth(', 'fourwia_plant', 'last_fx'):
+            assert forbidden not in src, (module.__name__, forbidden)

@@ -8,11 +8,13 @@ the friction law and the decision logic in isolation.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 import math
-from types import SimpleNamespace
 
 import numpy as np
+
+from fourwia_model.params import VehicleParams
 
 
 class SimilarityTire:
@@ -20,6 +22,8 @@ class SimilarityTire:
 
     def __init__(self, b: float = 10.0, c: float = 1.9, d: float = 1.0, e: float = 0.97) -> None:
         self.b, self.c, self.d, self.e = b, c, d, e
+        # slope dFx/ds at s = 0 per unit load (N per unit slip per N), by forward difference
+        self.slip_stiffness_per_fz = float(self.fx_pure(1e-5, 1.0, 1.0)) / 1e-5
 
     def fx_pure(self, slip, fz_n, mu):
         x = self.b * np.asarray(slip, dtype=float) / np.asarray(mu, dtype=float)
@@ -29,11 +33,15 @@ class SimilarityTire:
         fx = self.fx_pure(slip, fz_n, mu)
         return fx, np.zeros_like(fx)
 
+    def forces_scalar(self, slip: float, slip_angle_rad: float, fz_n: float,
+                      mu: float) -> tuple[float, float]:
+        return float(self.fx_pure(slip, fz_n, mu)), 0.0
 
-def nominal_params(**changes) -> SimpleNamespace:
+
+def nominal_params(**changes) -> VehicleParams:
     values = dict(i_w_kgm2=3.0, r_eff_m=0.33, k0=30.0, roll_a=0.012, roll_b=1e-6)
     values.update(changes)
-    return SimpleNamespace(**values)
+    return dataclasses.replace(VehicleParams(), **values)
 
 
 @dataclass
@@ -48,7 +56,7 @@ def run_bench(diagnoser, *, mu: float = 0.4, v_mps: float = 4.2, u: float = 3.0,
               fz_n=1913.0, start_t_s: float = 0.0,
               noise_radps: float = 0.0, force_disturbance_n: float = 0.0, seed: int = 1,
               slip_offset: float = 0.0, slip_offset_t_s: float = 0.0,
-              params: SimpleNamespace | None = None, tire: SimilarityTire | None = None,
+              params: VehicleParams | None = None, tire: SimilarityTire | None = None,
               dt_s: float = 0.005, substeps: int = 5) -> BenchLog:
     """Simulate four wheels on treadmills and feed the diagnoser every dt_s.
 

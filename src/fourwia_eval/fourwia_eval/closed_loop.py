@@ -10,7 +10,11 @@ One control period (200 Hz):
 This is the node graph's lockstep order exactly: at each stamp the controller answers with the
 diagnosis of the previous stamp (the diagnosis of this stamp is computed in parallel, in another
 process), and the diagnosis pairs each sample with the command that was applied before it
-(zero before the first command). So the graph and this loop give the same numbers.
+(zero before the first command). So the graph and this loop give the same numbers. The
+controller side runs the controller node's logic from the ftc core: the stamp pairing
+(fourwia_ftc.pairing, lockstep), the fault memory (fourwia_ftc.fault_memory: a restarted or
+forgetting diagnosis does not un-flag a wheel), and the safe command (fourwia_ftc.safe_command)
+for a sample the core refuses.
 
 The controller and the diagnoser see only samples, commands and nominal parameters. The scoring
 below reads the plant's truth (true path, speeds, gains, friction), as scoring may.
@@ -42,10 +46,15 @@ from typing import Any, Callable
 import numpy as np
 
 from fourwia_diagnosis.estimator import FaultDiagnoser
+from fourwia_diagnosis.pairing import CommandPairing
 from fourwia_ftc.config import MODES, ControllerConfig, load_controller_config
 from fourwia_ftc.controller import FaultTolerantController
+from fourwia_ftc.fault_memory import FaultMemory
+from fourwia_ftc.pairing import DiagnosisPairing
 from fourwia_ftc.reference import ReferenceModel
+from fourwia_ftc.safe_command import SafeCommand
 from fourwia_model import WHEELS
+from fourwia_model.actuators import SafeRamp, torque_to_u
 from fourwia_model.params import load_vehicle_params, with_overrides
 from fourwia_model.tire import load_tire_model
 from fourwia_plant.motors import FaultSchedule, parse_fault
@@ -125,6 +134,10 @@ def _flag_events(t: np.ndarray, faulty: np.ndarray, k_true: np.ndarray, k_hat: n
     return detected, false_alarms
 
 
+NODE_DEFAULTS = {'fault_memory_clear_s': 0.5, 'safe_hold_s': 0.05, 'safe_ramp_nm_per_s': 2000.0}
+"""controller_node's defaults of the settings the in-process loop shares with it."""
+
+
 def run_scenario(scenario: Scenario | str, controller: str = 'ftc', faults: Any = None,
                  driver_lag_s: float | None = None, duration_s: float | None = None,
                  mu: float | None = None, *, rng_seed: int = 0, sensors: Any = None,
@@ -185,11 +198,8 @@ def run_scenario(scenario: Scenario | str, controller: str = 'ftc', faults: Any 
                    driver_lag_s=driver_lag_s)
     true_mu = sim.mu
     if diagnosis_config is None:
-        from fourwia_diagnosis.config import DiagnosisConfig, load_diagnosis_config
-        try:
-            diagnosis_config = load_diagnosis_config()
-        except OSError:  # no config/diagnosis.yaml (source tree without it): class defaults
-            diagnosis_config = DiagnosisConfig()
+        from fourwia_diagnosis.config import load_diagnosis_config
+        diagnosis_config = load_diagnosis_config()
         if scn.known_mu:
             diagnosis_config = dataclasses.replace(diagnosis_config, known_mu=True,
                                                    mu_known=true_mu)
@@ -197,6 +207,11 @@ def run_scenario(scenario: Scenario | str, controller: str = 'ftc', faults: Any 
     ctrl = None if constant else FaultTolerantController(nom, tire_nom, cfg, control_dt,
                                                          mode=controller)
     scoring_ref = ReferenceModel(nom, tire_nom, cfg, control_dt)
+    memory = FaultMemory(NODE_DEFAULTS['fault_memory_clear_s'])
+    pairing = DiagnosisPairing(lockstep=True)
+    command_pairing = CommandPairing()   # each sample with the command applied before it
+    safe = SafeCommand(SafeRamp(NODE_DEFAULTS['safe_ramp_nm_per_s'],
+                                NODE_DEFAULTS['safe_hold_s']), nom.k0)
 
     n = int(round(duration / control_dt))
     n1 = n + 1
@@ -217,26 +232,28 @@ def run_scenario(scenario: Scenario | str, controller: str = 'ftc', faults: Any 
 
     k0 = nom.k0
     sample = sim.reset()
-    diag = None           # diagnosis of the previous stamp (what the controller sees)
     diag_now = None       # diagnosis of this stamp
     u = np.zeros(4)
-    u_prev = np.zeros(4)  # command applied during the period ending at this stamp
     next_progress = 1.0
     t_wall0 = time.perf_counter()
     for step in range(n1):
         st = sim.state
         t = st.t_s
         v_des, delta = sim.driver_reference()
-        diag_now = diagnoser.update(sample, u_prev)
+        t_ns = int(round(t * 1e9))
+        command_pairing.add_sample(t_ns, sample)
+        (paired,) = command_pairing.pop_ready()   # diagnosis_node's pairing, lockstep
+        diag_now = diagnoser.update(paired.sample, paired.u)
+        out = None
         if step < n:
             if constant:
-                u = np.full(4, scn.constant_torque_nm / k0)
-                out = None
+                u = torque_to_u(np.full(4, scn.constant_torque_nm), k0)
             else:
-                out = ctrl.update(sample, v_des, delta, diag)
+                pairing.queue(t_ns, sample, (v_des, delta), 0.0)
+                out = _control(ctrl, pairing, memory, safe, pairing.pop())
                 u = out.u
-        else:
-            out = None
+        # the controller keeps this stamp's diagnosis for the next sample, fault memory applied
+        pairing.add_diagnosis(t_ns, _remembered(memory, diag_now))
         sr, _, _ = scoring_ref.update(st.vx_mps, v_des, delta, true_mu)
         log['t_s'][step] = t
         log['x_m'][step] = st.x_m
@@ -280,8 +297,7 @@ def run_scenario(scenario: Scenario | str, controller: str = 'ftc', faults: Any 
                 key = out.fallback.split(':')[0]
                 fallback_reasons[key] = fallback_reasons.get(key, 0) + 1
         sample = sim.step(u)
-        diag = diag_now
-        u_prev = u
+        command_pairing.add_command(t_ns, u)
         if progress is not None and sim.t_s >= next_progress:
             progress(sim.t_s, duration)
             next_progress += 1.0
@@ -292,6 +308,29 @@ def run_scenario(scenario: Scenario | str, controller: str = 'ftc', faults: Any 
         driver_lag_s=driver_lag_s, duration_s=duration, wall_s=wall, rng_seed=rng_seed,
         control_dt=control_dt, sensors=sensors, controller_config=cfg, params=params, tire=tire,
         reference_path=reference_path, fallback_reasons=fallback_reasons)
+
+
+def _remembered(memory: FaultMemory, diag):
+    """The diagnosis as the controller keeps it (fault memory applied; events not logged)."""
+    return memory.apply(diag)[0]
+
+
+def _control(ctrl: FaultTolerantController, pairing: DiagnosisPairing, memory: FaultMemory,
+             safe: SafeCommand, pending):
+    """One controller cycle as controller_node runs it in lockstep (fault-memory re-probe,
+    safe command for a refused sample, last good command remembered)."""
+    sample = pending.sample
+    v_des, delta = pending.reference
+    if memory.reprobe:
+        memory.reprobe = False
+        ctrl.reset()
+    try:
+        out = ctrl.update(sample, v_des, delta, pairing.diagnosis_for(pending))
+        safe.leave()
+    except ValueError as err:
+        out = safe.output(ctrl, sample.t_s, sample.t_s, f'input refused: {err}')[0]
+    safe.sent(sample.t_s, out.torque_cmd_nm, out.safe_mode)
+    return out
 
 
 def summarize(log: dict, scenario: Scenario | str, *, controller: str = 'ftc', faults: Any = None,

@@ -17,8 +17,14 @@ import numpy as np
 
 from fourwia_diagnosis.config import DiagnosisConfig, load_diagnosis_config
 from fourwia_diagnosis.estimator import FaultDiagnoser
+from fourwia_model import WHEELS
+from fourwia_model.params import load_vehicle_params
+from fourwia_model.tire import load_tire_model
+from fourwia_plant.motors import Fault, FaultSchedule
+from fourwia_plant.scenarios import load_scenario
+from fourwia_plant.sensors import SensorModel, load_sensor_model
+from fourwia_plant.sim import PlantSim
 
-WHEELS = ('fl', 'fr', 'rl', 'rr')
 KMH = 1.0 / 3.6
 
 
@@ -62,19 +68,6 @@ class DiagnosisRun:
         return getattr(self, name)[i]
 
 
-def _plant():
-    from fourwia_model.params import load_vehicle_params, with_overrides
-    from fourwia_model.tire import load_tire_model
-    from fourwia_plant.motors import Fault, FaultSchedule
-    from fourwia_plant.scenarios import load_scenario
-    from fourwia_plant.sensors import SensorModel, load_sensor_model
-    from fourwia_plant.sim import PlantSim
-    return dict(Fault=Fault, FaultSchedule=FaultSchedule, load_vehicle_params=load_vehicle_params,
-                with_overrides=with_overrides, load_scenario=load_scenario,
-                load_sensor_model=load_sensor_model, SensorModel=SensorModel,
-                PlantSim=PlantSim, load_tire_model=load_tire_model)
-
-
 def run_diagnosis(scenario: Any = 'diag-known-mu', *, mu: float | None = None,
                   v0_mps: float | None = None, torque_nm: float | None = None,
                   fault: tuple[int, float, float] | None | str = 'scenario',
@@ -99,8 +92,7 @@ def run_diagnosis(scenario: Any = 'diag-known-mu', *, mu: float | None = None,
     :param integration_dt_s: plant integration step (s).
     :param control_dt_s: control / sample period (s).
     """
-    pl = _plant()
-    scn = pl['load_scenario'](scenario) if isinstance(scenario, str) else scenario
+    scn = load_scenario(scenario) if isinstance(scenario, str) else scenario
     changes: dict[str, Any] = {}
     if v0_mps is not None:
         changes['v0_mps'] = float(v0_mps)
@@ -117,19 +109,19 @@ def run_diagnosis(scenario: Any = 'diag-known-mu', *, mu: float | None = None,
     if fault == 'scenario':
         faults = scn.faults
     elif fault is None:
-        faults = pl['FaultSchedule']()
+        faults = FaultSchedule()
     else:
         wheel, factor, onset = fault
-        faults = pl['FaultSchedule']([pl['Fault'](int(wheel), float(factor), float(onset))])
+        faults = FaultSchedule([Fault(int(wheel), float(factor), float(onset))])
     if isinstance(sensors, str):
-        sensor_model = (pl['SensorModel'].perfect() if sensors == 'perfect'
-                        else pl['load_sensor_model'](preset=sensors))
+        sensor_model = (SensorModel.perfect() if sensors == 'perfect'
+                        else load_sensor_model(preset=sensors))
     else:
         sensor_model = sensors
-    sim = pl['PlantSim'](scn, sensors=sensor_model, rng_seed=seed, control_dt=control_dt_s,
+    sim = PlantSim(scn, sensors=sensor_model, rng_seed=seed, control_dt=control_dt_s,
                          integration_dt=integration_dt_s, faults=faults)
     params = sim.params                    # nominal = the plant's table values (k0 override too)
-    tire = pl['load_tire_model']()          # nominal tire model, loaded independently
+    tire = load_tire_model()          # nominal tire model, loaded independently
     cfg = config if config is not None else load_diagnosis_config()
     use_known = scn.known_mu if known_mu is None else bool(known_mu)
     if use_known != cfg.known_mu:
@@ -221,8 +213,7 @@ def no_false_alarm_grid(mus: Sequence[float] = (0.3, 0.5, 0.8, 1.0),
         (the same for the plain |e_k| / threshold, without common-slip rejection),
         excited_share.
     """
-    pl = _plant()
-    params = pl['load_vehicle_params']()
+    params = load_vehicle_params()
     rows = []
     for mu in mus:
         for v in speeds_kmh:
@@ -259,8 +250,7 @@ def detection_grid(factors: Sequence[float] = (0.8, 0.6, 0.3, 0.0),
         delay_s (nan if not detected), early_alarm (flag before the onset).
     """
     cfg = config if config is not None else load_diagnosis_config()
-    pl = _plant()
-    params = pl['load_vehicle_params']()
+    params = load_vehicle_params()
     rows = []
     for mu, v, torque in cases:
         bound = 4.0 * params.r_eff_m * cfg.d0_n / torque          # eq. 39

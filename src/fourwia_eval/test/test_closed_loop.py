@@ -156,3 +156,27 @@ def test_gain_estimate_of_a_dead_motor_stays_physical(lanechange):
     late = log['t_s'] > 4.0
     rr = log['k_hat'][late, 3]
     assert np.all(np.abs(rr) < 6.0), (rr.min(), rr.max())   # true gain 0: stays near it
+
+
+def test_fault_memory_keeps_a_fault_the_diagnosis_forgets(monkeypatch):
+    """The in-process loop runs the controller node's fault memory: a diagnosis that stops
+    flagging rr (as a restarted diagnosis node would) does not give the controller k0 back."""
+    from fourwia_diagnosis.estimator import FaultDiagnoser
+
+    update = FaultDiagnoser.update
+
+    def forgetting(self, sample, u_prev):
+        out = update(self, sample, u_prev)
+        if sample.t_s >= 4.0:
+            out.faulty = np.zeros(4, dtype=bool)          # "cannot tell", no flags
+            out.excited = np.zeros(4, dtype=bool)
+            out.isolated_wheel = -1
+            out.k_hat = np.full(4, 30.0)
+        return out
+    monkeypatch.setattr(FaultDiagnoser, 'update', forgetting)
+    log, summary = run_scenario('j-turn', 'ftc', duration_s=5.0, reference_path=None)
+    assert [d['wheel'] for d in summary['diagnosis']['detected']] == ['rr']
+    late = log['t_s'] > 4.1
+    assert not log['faulty'][late].any()                  # the log is the diagnosis' own output
+    k0 = log['gains_used'][0, 0]
+    assert np.all(log['gains_used'][late & np.isfinite(log['gains_used'][:, 3]), 3] < 0.6 * k0)

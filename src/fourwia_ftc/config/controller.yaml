@@ -2,7 +2,7 @@
 # and OSQP control allocation (eq. 46). ROS 2 parameter file; the pure core
 # (fourwia_ftc.config.load_controller_config) reads the same flat dict under ros__parameters.
 # Channels are ordered [longitudinal, lateral, yaw]; wheels fl, fr, rl, rr. SI units.
-/controller_node:
+/**:
   ros__parameters:
     # 'ftc' (full method), 'no-reconfig' (nominal gains in B always), 'open-loop' (speed-following
     # driver, equal split, no yaw control: the paper's "uncontrolled vehicle").
@@ -110,27 +110,17 @@
     alloc.clip_to_attainable: true
     # Smallest gain estimate used to convert a torque bound to a control bound, fraction of k0 (-).
     alloc.gain_floor_frac: 0.05
-    # Solver of the QP: 'active-set' (fourwia_ftc.active_set: exact, warm-started from the last
-    # cycle's working set) or 'osqp' (ADMM, the settings below). scripts/bench.py measures both
-    # on the closed-loop problems and on 10,000 random feasible ones: they agree to OSQP's
-    # tolerance, and the active-set solve is several times faster (see the README's table).
-    alloc.solver: active-set
-    # Also solve every cycle with the other solver and report the largest |u| difference
-    # (ControllerStatus is unchanged; AllocationResult.cross_check_diff, and a count of cycles
-    # above the tolerance). Costs the other solver's time; the command stays the primary's.
-    alloc.cross_check: false
-    # Difference counted as a disagreement, control-signal units (0..10): OSQP at eps 1e-6 was
-    # measured up to 8.5e-3 off the exact optimum from a cold start, ~1e-3 warm in closed loop.
-    alloc.cross_check_tol: 0.02
-    # OSQP settings: tolerances in normalised units (control signal ~ 0..10): 1e-6 puts u within
-    # ~0.003 of the exact optimum (checked against an active-set enumeration in the tests);
-    # iterations cap: warm-started closed-loop cycles need ~25; the worst seen (a large unreachable
-    # lateral demand pinning two wheels at 0 from a cold start) 340 at rho 1.0, 850 at rho 0.1;
-    # 1000 iterations of this 4-variable problem cost ~0.3 ms, still inside the 5 ms period.
-    # polish off (it prints on every solve); adaptive rho on a fixed interval for repeatable runs.
-    alloc.osqp.eps_abs: 1.0e-6
-    alloc.osqp.eps_rel: 1.0e-6
-    alloc.osqp.max_iter: 1000
+    # The QP is solved by OSQP (ADMM), set up once and warm-started. Tolerances in normalised
+    # units (control signal ~ 0..10): 1e-10 puts u within 1e-4 of the exact optimum (measured
+    # below 3.5e-5 on 10,000 random feasible problems, the cross-check against the exact active-set
+    # oracle in src/fourwia_eval/test); 1e-6 left up to 0.36 there. Iterations cap: warm-started
+    # closed-loop cycles need 44 on average, 85 at most; random cases up to the cap (0.15 us per
+    # iteration: 1.5 ms, inside the 5 ms period; the one capped case ends 'solved inaccurate', still
+    # within 1.5e-5). Polish stays off: it prints to stdout on every solve; adaptive rho on a fixed
+    # interval (not OSQP's time-based one) for repeatable runs.
+    alloc.osqp.eps_abs: 1.0e-10
+    alloc.osqp.eps_rel: 1.0e-10
+    alloc.osqp.max_iter: 10000
     alloc.osqp.rho: 1.0
     alloc.osqp.adaptive_rho_interval: 25
     alloc.osqp.check_termination: 5

@@ -1,28 +1,20 @@
-"""Control allocation of paper eq. 46: an exact active-set solver, OSQP as the cross-check.
+"""Control allocation of paper eq. 46, solved by OSQP.
 
     min_U (v - B U)' Q (v - B U) + b |U|^2    s.t.  u_lo <= U <= u_hi
 
 B (eq. 6) maps the four control signals to the generalised acceleration [ax, ay, yaw accel]
 they produce: B = diag(1/M, 1/M, 1/Iz) * Bx * diag(k) / R_eff with Bx the longitudinal-force
-geometry of eq. 3 (derived from the wheel positions: fl (l_f, l_s), fr (l_f, -l_s), rl (-l_r, l_s),
-rr (-l_r, -l_s), front wheels steered by delta).
+geometry of eq. 3 (fourwia_model.kinematics.effectiveness_rows).
 
 The QP is solved in normalised units: every axis is expressed as a wheel-force equivalent
 (ax*M, ay*M, yaw_acc*Iz/l_s) divided by k0/R_eff, so B's entries are O(1) and the weights q and
 b are dimensionless.
 
-Solvers (``alloc_solver``):
-  * 'active-set' (default): fourwia_ftc.active_set, primal active-set on the 4 box bounds in
-    plain floats, warm-started from the previous cycle's working set. Exact (KKT residual at
-    rounding level); scripts/bench.py measures it against OSQP on the closed-loop problems and
-    on 10,000 random feasible ones, and ~4x faster than OSQP as configured here.
-  * 'osqp': OSQP (ADMM), set up once (dense upper-triangular 4x4 pattern for P, identity A); each
-    cycle only P's values, q and the bounds are updated and the solver is warm started. Its
-    answer is within its tolerances of the optimum (~1e-3 in u at eps 1e-6).
-  * ``alloc_cross_check``: every cycle is solved by the other solver too; the largest |u|
-    difference is reported (AllocationResult.cross_check_diff) and cycles above
-    ``alloc_cross_check_tol`` are counted (ControlAllocator.cross_check_disagreements). The
-    command is always the primary solver's.
+Solver: OSQP (ADMM), set up once (dense upper-triangular 4x4 pattern for P, identity A); each
+cycle only P's values, q and the bounds are updated and the solver is warm started. Its
+tolerances (config alloc.osqp.*) put u within 1e-4 of the exact optimum; the exact active-set
+solver fourwia_eval.active_set is the test oracle that checks it (src/fourwia_eval/test).
+Polish stays off: it prints to stdout on every solve.
 
 Beyond the paper:
   * attainable-set check (as PX4's control allocator does): per axis, the range B U can reach
@@ -32,11 +24,10 @@ Beyond the paper:
     coupling_tol of its norm left after projection on the higher-priority rows (e.g. ax and yaw
     when both wheels of one side are lost) is down-weighted by priority_downweight, so the
     higher-priority axis is served first. b > 0 keeps P positive definite whatever B is.
-  * fallback: any OSQP status other than solved / solved-inaccurate, an active-set solver error
-    (it raises only on input it refuses), or a non-finite solution, gives the previous valid
-    command clipped to the current bounds (or, before any valid
-    command, the longitudinal demand split equally over the wheels and clipped), reported in
-    AllocationResult.fallback.
+  * fallback: any OSQP status other than solved / solved-inaccurate, an OSQP error, or a
+    non-finite solution, gives the previous valid command clipped to the current bounds (or,
+    before any valid command, the longitudinal demand split equally over the wheels and
+    clipped), reported in AllocationResult.fallback.
 """
 
 from __future__ import annotations
@@ -49,7 +40,8 @@ import numpy as np
 import osqp
 from scipy import sparse
 
-from .active_set import solve_box_qp_floats
+from fourwia_model.kinematics import effectiveness_rows
+
 from .config import ControllerConfig
 
 # dense upper triangle of a 4x4 matrix in CSC order (column by column)
@@ -76,6 +68,80 @@ def _ext_solver(solver):
     return core if core is not None and all(hasattr(core, n) for n in needed) else None
 
 
+def upper_triangle(h: np.ndarray) -> np.ndarray:
+    """The 10 upper-triangle values of a 4x4 matrix in BoxQPSolver's (CSC, column) order."""
+    return np.asarray(h, dtype=float)[_TRIU_ROWS, _TRIU_COLS]
+
+
+class BoxQPSolver:
+    """OSQP for the 4-variable box QP  min 0.5 x'Px + q'x  s.t.  lo <= x <= hi.
+
+    Set up once (dense upper-triangular pattern of P, A = identity) and updated each call: only
+    P's values, q and the bounds change, and OSQP warm-starts from the previous solution.
+
+    :param config: ControllerConfig (alloc_osqp_eps_abs, _eps_rel, _max_iter, _rho,
+        _adaptive_rho_interval, _check_termination)
+    :param setup_once: False sets up a new solver on every call, cold (benchmark only)
+    """
+
+    def __init__(self, config: ControllerConfig, setup_once: bool = True) -> None:
+        self.setup_once = bool(setup_once)
+        self.settings = dict(
+            verbose=False, polishing=False, warm_starting=True,
+            eps_abs=config.alloc_osqp_eps_abs, eps_rel=config.alloc_osqp_eps_rel,
+            max_iter=int(config.alloc_osqp_max_iter), rho=config.alloc_osqp_rho,
+            adaptive_rho=True, adaptive_rho_interval=int(config.alloc_osqp_adaptive_rho_interval),
+            check_termination=int(config.alloc_osqp_check_termination),
+        )
+        self._a_mat = sparse.identity(4, format='csc')
+        self._solver = None
+        self._core = None
+        if self.setup_once:
+            # positive definite, every upper-triangle entry non-zero so the pattern is kept
+            dense = np.eye(4) + 0.1 * np.ones((4, 4))
+            p_init = sparse.csc_matrix((dense[_TRIU_ROWS, _TRIU_COLS], _TRIU_ROWS.copy(),
+                                        _TRIU_INDPTR.copy()), shape=(4, 4))
+            self._solver = self._new_solver(p_init, np.zeros(4), np.zeros(4), np.ones(4))
+            self._core = _ext_solver(self._solver)
+
+    def _new_solver(self, p_mat, q_vec, lo, hi):
+        solver = osqp.OSQP()
+        solver.setup(p_mat, q_vec, self._a_mat, lo, hi, **self.settings)
+        return solver
+
+    def solve(self, px: np.ndarray, lin: np.ndarray, lo: np.ndarray, hi: np.ndarray):
+        """(status value, iterations, x), or the reason string if OSQP raised.
+
+        :param px: P's upper triangle (upper_triangle order), 10 values
+        :param lin: q, 4 values
+        :param lo: lower bounds, 4 values
+        :param hi: upper bounds, 4 values (>= lo)
+        """
+        if self.setup_once:
+            solver = self._solver
+            core = self._core
+        else:
+            p_mat = sparse.csc_matrix((px, _TRIU_ROWS, _TRIU_INDPTR), shape=(4, 4))
+            solver = self._new_solver(p_mat, lin, lo, hi)
+            core = _ext_solver(solver)
+        try:
+            if core is not None:
+                # direct calls into the OSQP extension: the Python wrapper's update()/solve()
+                # bookkeeping costs ~50 us per cycle, the C solve itself a few us
+                if self.setup_once:
+                    core.update_data_mat(P_x=px, P_i=None, A_x=None, A_i=None)
+                    core.update_data_vec(q=lin, l=lo, u=hi)
+                core.solve()
+                info = core.info
+                return info.status_val, int(info.iter), np.array(core.solution.x)
+            if self.setup_once:
+                solver.update(Px=px, q=lin, l=lo, u=hi)
+            res = solver.solve(raise_error=False)
+            return res.info.status_val, int(res.info.iter), res.x
+        except Exception as exc:  # noqa: BLE001  (any solver error -> defined fallback)
+            return f'osqp raised {exc!r}'
+
+
 @dataclass
 class AllocationResult:
     """Outcome of one allocation.
@@ -86,12 +152,10 @@ class AllocationResult:
     :ivar residual: |v - B u| (plain 2-norm of the physical units)
     :ivar residual_weighted: |Q^(1/2) (v - B u)| in the normalised units
     :ivar weights: axis weights actually used [ax, ay, yaw]
-    :ivar iterations: OSQP iterations, or the active-set solver's linear solves (0 if no solve)
-    :ivar solve_time_s: wall time of the whole allocation (with the cross-check if on), s
+    :ivar iterations: OSQP iterations (0 if no solve)
+    :ivar solve_time_s: wall time of the whole allocation, s
     :ivar status: 'solved', OSQP's 'solved inaccurate', or 'fallback'
     :ivar fallback: None, or the reason the fallback command was used
-    :ivar solver: 'active-set' or 'osqp' (the one whose answer u is)
-    :ivar cross_check_diff: max |u - u_other| against the other solver; nan when not checked
     """
 
     u: np.ndarray
@@ -104,37 +168,25 @@ class AllocationResult:
     solve_time_s: float
     status: str
     fallback: str | None
-    solver: str = 'osqp'
-    cross_check_diff: float = math.nan
 
 
 class ControlAllocator:
     """Weighted least-squares allocation (eq. 46) with box bounds (see the module doc).
 
-    :param params: nominal VehicleParams (mass_kg, i_z_kgm2, r_eff_m, l_s_m, l_f_m, l_r_m, k0)
-    :param config: ControllerConfig (alloc_solver, alloc_cross_check, alloc_osqp_*)
-    :param setup_once: True (default) sets OSQP up once and updates it, and warm-starts the
-        active-set solver; False sets up a new OSQP solver on every call and starts the
-        active-set solver cold (for the benchmark only)
-    :param solver: 'active-set' or 'osqp' instead of config.alloc_solver
+    :param params: nominal VehicleParams (mass_kg, i_z_kgm2, r_eff_m, l_s_m, l_f_m, k0)
+    :param config: ControllerConfig (alloc_q, alloc_b, alloc_osqp_*, priority settings)
+    :param setup_once: True (default) sets OSQP up once, then updates and warm-starts it; False
+        sets up a new OSQP solver on every call (for the benchmark only)
+    :ivar qp: the BoxQPSolver (OSQP) that solves each cycle's QP
     """
 
-    def __init__(self, params, config: ControllerConfig, setup_once: bool = True,
-                 solver: str | None = None) -> None:
+    def __init__(self, params, config: ControllerConfig, setup_once: bool = True) -> None:
         self.cfg = config
-        self.solver = config.alloc_solver if solver is None else solver
-        if self.solver not in ('active-set', 'osqp'):
-            raise ValueError(f"solver must be 'active-set' or 'osqp', got {self.solver!r}")
-        self.cross_check = bool(config.alloc_cross_check)
-        self.cross_check_tol = float(config.alloc_cross_check_tol)
-        self.cross_check_disagreements = 0
-        self.cross_check_max_diff = 0.0
+        self.params = params
         self.mass_kg = float(params.mass_kg)
         self.i_z_kgm2 = float(params.i_z_kgm2)
         self.r_eff_m = float(params.r_eff_m)
         self.l_s_m = float(params.l_s_m)
-        self.l_f_m = float(params.l_f_m)
-        self.l_r_m = float(params.l_r_m)
         self.k0 = float(params.k0)
         for name, val in (('mass_kg', self.mass_kg), ('i_z_kgm2', self.i_z_kgm2),
                           ('r_eff_m', self.r_eff_m), ('l_s_m', self.l_s_m), ('k0', self.k0)):
@@ -150,23 +202,8 @@ class ControlAllocator:
                            / self.r_eff_m)[:, None]
         self.q = np.asarray(config.alloc_q, dtype=float)
         self.b = float(config.alloc_b)
-        self.setup_once = setup_once
-        self._settings = dict(
-            verbose=False, polishing=False, warm_starting=True,
-            eps_abs=config.alloc_osqp_eps_abs, eps_rel=config.alloc_osqp_eps_rel,
-            max_iter=int(config.alloc_osqp_max_iter), rho=config.alloc_osqp_rho,
-            adaptive_rho=True, adaptive_rho_interval=int(config.alloc_osqp_adaptive_rho_interval),
-            check_termination=int(config.alloc_osqp_check_termination),
-        )
-        self._a_mat = sparse.identity(4, format='csc')
-        self._solver = None
-        self._core = None
+        self.qp = BoxQPSolver(config, setup_once)
         self._u_prev: np.ndarray | None = None
-        self._active: tuple | None = None          # active-set warm start
-        self._uses_osqp = self.solver == 'osqp' or self.cross_check
-        if setup_once and self._uses_osqp:
-            self._solver = self._new_solver(self._p_init(), np.zeros(4), np.zeros(4), np.ones(4))
-            self._core = _ext_solver(self._solver)
 
     # ------------------------------------------------------------------ matrices
     def effectiveness_matrix(self, delta_rad: float, gains: np.ndarray) -> np.ndarray:
@@ -175,28 +212,19 @@ class ControlAllocator:
         :param delta_rad: front road-wheel angle, rad (+ left)
         :param gains: control gains k_i used (N m per unit), fl, fr, rl, rr
         """
-        c = math.cos(delta_rad)
-        s = math.sin(delta_rad)
-        ls, lf = self.l_s_m, self.l_f_m
-        geom = np.array([
-            [c, c, 1.0, 1.0],                                  # eq. 3, B_x row 1
-            [s, s, 0.0, 0.0],                                  # eq. 3, B_x row 2
-            [lf * s - ls * c, lf * s + ls * c, -ls, ls],       # yaw moment arms (geometry)
-        ])
+        geom = np.array(effectiveness_rows(self.params, math.cos(delta_rad),
+                                           math.sin(delta_rad)))   # eq. 3, B_x
         return geom * self._eff_scale * np.asarray(gains, dtype=float)  # eq. 6
 
-    def _p_init(self) -> sparse.csc_matrix:
-        # positive definite, every upper-triangle entry non-zero so the pattern is kept
-        dense = np.eye(4) + 0.1 * np.ones((4, 4))
-        return sparse.csc_matrix((dense[_TRIU_ROWS, _TRIU_COLS], _TRIU_ROWS.copy(),
-                                  _TRIU_INDPTR.copy()), shape=(4, 4))
-
-    def _new_solver(self, p_mat, q_vec, lo, hi):
-        solver = osqp.OSQP()
-        solver.setup(p_mat, q_vec, self._a_mat, lo, hi, **self._settings)
-        return solver
-
     # ------------------------------------------------------------------ weights
+    def priority_weights(self, b_mat: np.ndarray, b_nominal: np.ndarray) -> np.ndarray:
+        """axis_weights of the physical-unit effectiveness matrices (with gains in use, nominal).
+
+        :param b_mat: effectiveness (3x4) with the gains in use, as effectiveness_matrix gives
+        :param b_nominal: effectiveness with nominal gains, same steering
+        """
+        return self.axis_weights(self._tn_col * b_mat, self._tn_col * b_nominal)
+
     def axis_weights(self, bn: np.ndarray, bn_nominal: np.ndarray) -> np.ndarray:
         """Axis weights after the reachability and priority checks (normalised B rows).
 
@@ -255,7 +283,7 @@ class ControlAllocator:
         elif b_nominal is None:
             w = self.q
         else:
-            w = self.axis_weights(self._tn_col * b_mat, self._tn_col * b_nominal)
+            w = self.priority_weights(b_mat, b_nominal)
         # 3x4 and 4x4 algebra in plain floats: a numpy call costs ~1 us, these are ~100 flops
         t0n, t1n, t2n = self._tn_list
         r0, r1, r2 = b_mat.tolist()
@@ -286,44 +314,17 @@ class ControlAllocator:
         g2 = [w2 * x for x in r2]
         bb = self.b
         lin_l = [-(g0[i] * vn[0] + g1[i] * vn[1] + g2[i] * vn[2]) for i in range(4)]
-        lo_l, hi_l = u_lo.tolist(), u_hi.tolist()
-        other = None
-        if self.solver == 'active-set':
-            hess = [[0.0] * 4 for _ in range(4)]
-            for i, k in _TRIU_PAIRS:       # symmetric exactly: each pair computed once
-                hess[i][k] = hess[k][i] = (g0[i] * r0[k] + g1[i] * r1[k] + g2[i] * r2[k]
-                                           + (bb if i == k else 0.0))
-            try:
-                x, iters = self._solve_active_set(hess, lin_l, lo_l, hi_l)
-            except (ValueError, RuntimeError) as exc:
-                return self._fallback(v, b_mat, u_lo, u_hi, f'active-set raised {exc!r}', t0)
-            status = 1
-            if self.cross_check:
-                px = np.array([hess[i][k] for i, k in _TRIU_PAIRS])
-                other = self._solve_osqp(px, np.array(lin_l), u_lo, u_hi)
-        else:
-            px = np.array([g0[i] * r0[k] + g1[i] * r1[k] + g2[i] * r2[k]
-                           + (bb if i == k else 0.0) for i, k in _TRIU_PAIRS])
-            got = self._solve_osqp(px, np.array(lin_l), u_lo, u_hi)
-            if isinstance(got, str):
-                return self._fallback(v, b_mat, u_lo, u_hi, got, t0)
-            status, iters, x = got
-            if status not in _OSQP_OK or x is None or not math.isfinite(float(x @ x)):
-                name = _STATUS_NAMES.get(int(status), f'status {status}')
-                return self._fallback(v, b_mat, u_lo, u_hi, f'osqp status {name!r}', t0,
-                                      iterations=iters)
-            if self.cross_check:
-                hess = [[0.0] * 4 for _ in range(4)]
-                for (i, k), val in zip(_TRIU_PAIRS, px.tolist()):
-                    hess[i][k] = hess[k][i] = val
-                try:
-                    other = (1, 0, self._solve_active_set(hess, lin_l, lo_l, hi_l)[0])
-                except (ValueError, RuntimeError) as exc:
-                    other = f'active-set raised {exc!r}'
+        px = np.array([g0[i] * r0[k] + g1[i] * r1[k] + g2[i] * r2[k]
+                       + (bb if i == k else 0.0) for i, k in _TRIU_PAIRS])
+        got = self.qp.solve(px, np.array(lin_l), u_lo, u_hi)
+        if isinstance(got, str):
+            return self._fallback(v, b_mat, u_lo, u_hi, got, t0)
+        status, iters, x = got
+        if status not in _OSQP_OK or x is None or not math.isfinite(float(x @ x)):
+            name = _STATUS_NAMES.get(int(status), f'status {status}')
+            return self._fallback(v, b_mat, u_lo, u_hi, f'osqp status {name!r}', t0,
+                                  iterations=iters)
         u = np.minimum(np.maximum(x, u_lo), u_hi)
-        diff = math.nan
-        if self.cross_check:
-            diff = self._cross_check(u, other, u_lo, u_hi)
         self._u_prev = u
         vn = np.array(vn)
         achieved = b_mat @ u
@@ -333,54 +334,7 @@ class ControlAllocator:
             u=u, achieved=achieved, v_used=vn / tn, residual=math.sqrt(float(dv @ dv)),
             residual_weighted=math.sqrt(float(err_n @ (w * err_n))), weights=w,
             iterations=iters, solve_time_s=time.perf_counter() - t0,
-            status='solved' if status == 1 else 'solved inaccurate', fallback=None,
-            solver=self.solver, cross_check_diff=diff)
-
-    def _solve_active_set(self, hess: list, lin: list, lo: list, hi: list):
-        """(u as an array, linear solves) from the active-set solver, warm-started."""
-        res = solve_box_qp_floats(hess, lin, lo, hi, self._active if self.setup_once else None)
-        self._active = res.active
-        return res.u, res.iterations
-
-    def _solve_osqp(self, px: np.ndarray, lin: np.ndarray, u_lo: np.ndarray, u_hi: np.ndarray):
-        """(status, iterations, x) from OSQP, or the reason string if it raised."""
-        if self.setup_once:
-            solver = self._solver
-        else:
-            p_mat = sparse.csc_matrix((px, _TRIU_ROWS, _TRIU_INDPTR), shape=(4, 4))
-            solver = self._new_solver(p_mat, lin, u_lo, u_hi)
-        core = self._core if self.setup_once else _ext_solver(solver)
-        try:
-            if core is not None:
-                # direct calls into the OSQP extension: the Python wrapper's update()/solve()
-                # bookkeeping costs ~50 us per cycle, the C solve itself a few us
-                if self.setup_once:
-                    core.update_data_mat(P_x=px, P_i=None, A_x=None, A_i=None)
-                    core.update_data_vec(q=lin, l=u_lo, u=u_hi)
-                core.solve()
-                info = core.info
-                return info.status_val, int(info.iter), np.array(core.solution.x)
-            if self.setup_once:
-                solver.update(Px=px, q=lin, l=u_lo, u=u_hi)
-            res = solver.solve(raise_error=False)
-            return res.info.status_val, int(res.info.iter), res.x
-        except Exception as exc:  # noqa: BLE001  (any solver error -> defined fallback)
-            return f'osqp raised {exc!r}'
-
-    def _cross_check(self, u: np.ndarray, other, u_lo: np.ndarray, u_hi: np.ndarray) -> float:
-        """Largest |u - u_other|; count it when above the tolerance (a failed check counts)."""
-        if isinstance(other, str) or other[0] not in _OSQP_OK or other[2] is None:
-            diff = math.inf
-        else:
-            x = np.minimum(np.maximum(other[2], u_lo), u_hi)
-            diff = float(np.max(np.abs(u - x)))
-            if not math.isfinite(diff):
-                diff = math.inf
-        if diff > self.cross_check_tol:
-            self.cross_check_disagreements += 1
-        if diff > self.cross_check_max_diff:
-            self.cross_check_max_diff = diff
-        return diff
+            status='solved' if status == 1 else 'solved inaccurate', fallback=None)
 
     def _fallback(self, v, b_mat, u_lo, u_hi, reason: str, t0: float,
                   iterations: int = 0) -> AllocationResult:

@@ -40,12 +40,6 @@ class SpeedFollowingDriver:
     def __init__(self, params, config: ControllerConfig) -> None:
         self.params = params
         self.m = float(params.mass_kg)
-        self.r = float(params.r_eff_m)
-        self.k0 = float(params.k0)
-        self.c_drag = float(params.aero_drag_coeff)
-        self.roll_a = float(params.roll_a)
-        self.roll_b = float(params.roll_b)
-        self.g = float(getattr(params, 'g_mps2', getattr(params, 'g', 9.81)))
         self.kp = float(config.driver_speed_gain_1ps)
         if not (math.isfinite(self.kp) and self.kp >= 0.0):
             raise ValueError(f'driver_speed_gain_1ps must be >= 0, got {self.kp!r}')

@@ -7,25 +7,11 @@ import math
 import os
 from typing import Any
 
-import yaml
+from fourwia_model.params import config_dir, read_param_file
 
 MODES = ('ftc', 'no-reconfig', 'open-loop')
-ALLOC_SOLVERS = ('active-set', 'osqp')
-NODE_NAME = 'controller_node'
-
-
-def _config_dir() -> str:
-    """Return the fourwia_ftc config directory (installed share dir or source tree)."""
-    try:
-        from fourwia_model.params import config_dir
-        return config_dir('fourwia_ftc')
-    except (ImportError, AttributeError, LookupError, OSError, ValueError):
-        pass
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        return os.path.join(get_package_share_directory('fourwia_ftc'), 'config')
-    except Exception:  # noqa: BLE001  (not installed: fall back to the source tree)
-        return os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', 'config')
+# ROS-only keys a controller parameter file may hold; the core accepts and ignores them.
+_IGNORED_KEYS = ('use_sim_time',)
 
 
 @dataclass(frozen=True)
@@ -63,12 +49,9 @@ class ControllerConfig:
     alloc_priority_downweight: float = 1e-3
     alloc_clip_to_attainable: bool = True
     alloc_gain_floor_frac: float = 0.05
-    alloc_solver: str = 'active-set'
-    alloc_cross_check: bool = False
-    alloc_cross_check_tol: float = 2e-2
-    alloc_osqp_eps_abs: float = 1e-6
-    alloc_osqp_eps_rel: float = 1e-6
-    alloc_osqp_max_iter: int = 1000
+    alloc_osqp_eps_abs: float = 1e-10
+    alloc_osqp_eps_rel: float = 1e-10
+    alloc_osqp_max_iter: int = 10000
     alloc_osqp_rho: float = 1.0
     alloc_osqp_adaptive_rho_interval: int = 25
     alloc_osqp_check_termination: int = 5
@@ -96,9 +79,6 @@ class ControllerConfig:
                 object.__setattr__(self, f.name, float(val))
         if self.mode not in MODES:
             raise ValueError(f'mode must be one of {MODES}, got {self.mode!r}')
-        if self.alloc_solver not in ALLOC_SOLVERS:
-            raise ValueError(f'alloc_solver must be one of {ALLOC_SOLVERS}, got '
-                             f'{self.alloc_solver!r}')
         for name in ('smc_k', 'smc_phi', 'alloc_q'):
             val = tuple(float(x) for x in getattr(self, name))
             if len(val) != 3 or not all(math.isfinite(x) for x in val):
@@ -115,8 +95,7 @@ class ControllerConfig:
                     'smc_speed_filter_tau_s', 'smc_drift_filter_tau_s',
                     'diag_k_filter_tau_s', 'friction_mu_nominal', 'friction_mu_min',
                     'alloc_friction_margin', 'alloc_gain_floor_frac', 'alloc_osqp_eps_abs',
-                    'alloc_osqp_eps_rel', 'alloc_osqp_rho', 'diag_k_max_frac',
-                    'alloc_cross_check_tol')
+                    'alloc_osqp_eps_rel', 'alloc_osqp_rho', 'diag_k_max_frac')
         for name in positive:
             val = getattr(self, name)
             if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0.0):
@@ -144,6 +123,20 @@ class ControllerConfig:
 _FIELD_NAMES = {f.name for f in fields(ControllerConfig)}
 
 
+def parameter_name(field: str) -> str:
+    """The ROS parameter name of a ControllerConfig field: its key in config/controller.yaml
+    (group, a dot, the rest: 'smc_k' -> 'smc.k', 'alloc_osqp_rho' -> 'alloc.osqp.rho').
+
+    :param field: ControllerConfig field name
+    """
+    group, _, rest = field.partition('_')
+    if not rest:
+        return field
+    if group == 'alloc' and rest.startswith('osqp_'):
+        return 'alloc.osqp.' + rest[len('osqp_'):]
+    return f'{group}.{rest}'
+
+
 def config_from_dict(values: dict[str, Any]) -> ControllerConfig:
     """Build a ControllerConfig from a flat dict with dotted keys ('smc.k', 'alloc.osqp.rho').
 
@@ -160,28 +153,16 @@ def config_from_dict(values: dict[str, Any]) -> ControllerConfig:
 
 def load_controller_config(path: str | None = None,
                            overrides: dict[str, Any] | None = None) -> ControllerConfig:
-    """Load the controller parameters from a ROS 2 parameter file.
+    """Load the controller parameters from a ROS 2 parameter file (its ``/**`` section).
 
     :param path: YAML file; default config/controller.yaml of fourwia_ftc
     :param overrides: flat dict applied on top of the file (same key style)
     :return: validated ControllerConfig
+    :raises ValueError: not a ``/**`` parameter file, an unknown key or an invalid value
     """
     if path is None:
-        path = os.path.join(_config_dir(), 'controller.yaml')
-    with open(path, encoding='utf-8') as fh:
-        doc = yaml.safe_load(fh) or {}
-    values: dict[str, Any] = {}
-    for node_key in ('/**', '**', f'/{NODE_NAME}', NODE_NAME):
-        section = doc.get(node_key)
-        if not isinstance(section, dict):
-            continue
-        params = section.get('ros__parameters', {}) or {}
-        if '*' in node_key:  # shared values: take only those that are controller parameters
-            params = {k: v for k, v in params.items() if k.replace('.', '_') in _FIELD_NAMES}
-        values.update(params)
-    if not values:
-        raise ValueError(f'{path}: no /{NODE_NAME}: ros__parameters section')
-    values = {k: v for k, v in values.items() if k != 'use_sim_time'}
+        path = os.path.join(config_dir('fourwia_ftc'), 'controller.yaml')
+    values = {k: v for k, v in read_param_file(path).items() if k not in _IGNORED_KEYS}
     if overrides:
         values.update(overrides)
     return config_from_dict(values)

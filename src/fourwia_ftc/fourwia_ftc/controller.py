@@ -28,6 +28,8 @@ import time
 
 import numpy as np
 
+from fourwia_model.actuators import clip_u, u_to_torque
+
 from .allocation import ControlAllocator
 from .baselines import SpeedFollowingDriver
 from .config import MODES, ControllerConfig
@@ -41,7 +43,7 @@ class ControlOutput:
 
     :ivar t_s: time of the sample answered, s
     :ivar u: control signals fl, fr, rl, rr (motor-driver input; torque = k * u)
-    :ivar torque_cmd_nm: k0 * u, N m
+    :ivar torque_cmd_nm: k0 * u (fourwia_model.actuators.u_to_torque), N m
     :ivar v: virtual control [ax (m/s^2), ay (m/s^2), yaw accel (rad/s^2)] from the SMC
     :ivar achieved: B u with the gains used, same units
     :ivar reference: (vx_ref m/s, vy_ref m/s, yaw_rate_ref rad/s)
@@ -52,8 +54,7 @@ class ControlOutput:
     :ivar u_lo: lower bounds used; u_hi: upper bounds used (friction-aware)
     :ivar axis_weights: allocation weights actually used [ax, ay, yaw]
     :ivar mu_used: friction the controller used
-    :ivar iterations: allocation solver iterations: the active-set solver's linear solves or
-        OSQP's iterations (0 when no solver ran)
+    :ivar iterations: OSQP iterations of the allocation (0 when no solver ran)
     :ivar solve_time_s: allocation wall time, s
     :ivar update_time_s: whole update wall time, s
     :ivar fallback: None, or why the fallback command was sent
@@ -175,9 +176,8 @@ class FaultTolerantController:
                 if excited[i] and not faulty[i] and math.isfinite(mu_hat[i])]
         if (len(good) >= cfg.friction_min_excited_wheels
                 and max(good) - min(good) <= cfg.friction_max_spread):
-            mu_bar = getattr(diag, 'mu_bar', None)
-            if mu_bar is not None and math.isfinite(float(mu_bar)):
-                mu = float(mu_bar)
+            if math.isfinite(float(diag.mu_bar)):
+                mu = float(diag.mu_bar)
             else:
                 mu = float(np.median(good))
             self._mu = min(max(mu, cfg.friction_mu_min), cfg.friction_mu_max)
@@ -187,11 +187,7 @@ class FaultTolerantController:
         """Gains for B and whether any differs from nominal."""
         if self.mode != 'ftc' or diag is None:
             return [self.k0] * 4, False
-        faulty = getattr(diag, 'faulty', None)
-        k_hat = getattr(diag, 'k_hat', None)
-        if faulty is None or k_hat is None:
-            return list(self._k_used), any(self._k_flagged)
-        excited = getattr(diag, 'excited', (True,) * 4)
+        faulty, k_hat, excited = diag.faulty, diag.k_hat, diag.excited
         k_max = self.cfg.diag_k_max_frac * self.k0
         for i in range(4):
             if not bool(faulty[i]):
@@ -271,15 +267,15 @@ class FaultTolerantController:
 
         if self.mode == 'open-loop':
             u_each = self.driver.control_signal(vx, vd, dx_ref[0])
-            u = np.clip(np.full(4, u_each), self.u_min, self.u_max)
+            u = clip_u(np.full(4, u_each), self.u_min, self.u_max)
             b_mat = self.allocator.effectiveness_matrix(delta, self._k_nominal)
             achieved = b_mat @ u
             surf = (vx - x_ref[0], vy - x_ref[1], r - x_ref[2])
             self._u_prev = u
             return ControlOutput(
-                t_s=float(sample.t_s), u=u, torque_cmd_nm=self.k0 * u, v=achieved.copy(),
-                achieved=achieved, reference=x_ref, sliding_surface=surf, residual=0.0,
-                residual_weighted=0.0, gains_used=self._k_nominal.copy(), u_lo=u_lo,
+                t_s=float(sample.t_s), u=u, torque_cmd_nm=u_to_torque(u, self.k0),
+                v=achieved.copy(), achieved=achieved, reference=x_ref, sliding_surface=surf,
+                residual=0.0, residual_weighted=0.0, gains_used=self._k_nominal.copy(), u_lo=u_lo,
                 u_hi=u_hi, axis_weights=np.zeros(3), mu_used=mu, iterations=0,
                 solve_time_s=0.0, update_time_s=time.perf_counter() - t0, fallback=None,
                 status='open-loop', mode=self.mode, friction_limited=limited)
@@ -312,15 +308,14 @@ class FaultTolerantController:
             step = 0.05 * self.k0
             key = (tuple(round(g / step) for g in gains), round(delta / 0.02))
             if key != self._w_key:
-                tn = self.allocator._to_norm[:, None]
                 b_nom = self.allocator.effectiveness_matrix(delta, self._k_nominal)
-                self._w_cache = self.allocator.axis_weights(tn * b_mat, tn * b_nom)
+                self._w_cache = self.allocator.priority_weights(b_mat, b_nom)
                 self._w_key = key
             weights = self._w_cache
         res = self.allocator.allocate(v, b_mat, u_lo, u_hi, weights=weights)
         self._u_prev = res.u
         return ControlOutput(
-            t_s=float(sample.t_s), u=res.u, torque_cmd_nm=self.k0 * res.u, v=v,
+            t_s=float(sample.t_s), u=res.u, torque_cmd_nm=u_to_torque(res.u, self.k0), v=v,
             achieved=res.achieved, reference=x_ref, sliding_surface=surf,
             residual=res.residual, residual_weighted=res.residual_weighted, gains_used=k_arr,
             u_lo=u_lo, u_hi=u_hi, axis_weights=res.weights, mu_used=mu,
@@ -339,9 +334,9 @@ class FaultTolerantController:
         """
         z3 = np.zeros(3)
         z4 = np.zeros(4)
-        u = np.clip(z4, self.u_min, self.u_max)
+        u = clip_u(z4, self.u_min, self.u_max)
         return ControlOutput(
-            t_s=float(t_s), u=u, torque_cmd_nm=self.k0 * u, v=z3, achieved=z3.copy(),
+            t_s=float(t_s), u=u, torque_cmd_nm=u_to_torque(u, self.k0), v=z3, achieved=z3.copy(),
             reference=(float('nan'),) * 3, sliding_surface=(float('nan'),) * 3, residual=0.0,
             residual_weighted=0.0, gains_used=np.array(self._k_used), u_lo=u.copy(),
             u_hi=u.copy(), axis_weights=np.zeros(3), mu_used=self._mu, iterations=0,

@@ -6,10 +6,14 @@ sample t_{k-1}: the diagnosis of t_k runs in parallel with this cycle, as it wou
 ``lockstep`` (use_sim_time) it waits for exactly that diagnosis, so runs are repeatable; in
 realtime it takes the newest one it has and never waits.
 
+The pairing, the fault memory and the safe command are the ftc core's (``fourwia_ftc.pairing``,
+``fault_memory``, ``safe_command``; the in-process loop runs the same classes); this node
+decodes, gates, logs and publishes.
+
 Outputs: ``wheel_torque_cmd`` (JointState, effort = k0 u per wheel, N m, stamped t_k) and
 ``controller/status`` (fourwia_msgs/ControllerStatus).
 
-Bad input (rules of fourwia_ros.messages, counted per kind, logged once per episode, on
+Bad input (rules of fourwia_ros.gate, counted per kind, logged once per episode, on
 ``/diagnostics``): a message failing its checks, or stamped at or before the newest sample taken,
 or more than ``future_tolerance_s`` ahead of the node's clock, is dropped (in lockstep a bad part
 stamped with the current sim time completes its sample as invalid, so the sample is answered).
@@ -37,7 +41,6 @@ fresh estimates are used as soon as they come. Every command is finite and withi
 
 from __future__ import annotations
 
-from collections import OrderedDict
 import math
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -47,85 +50,28 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import Imu, JointState
 
-from fourwia_ftc.config import MODES, config_from_dict, load_controller_config
+from fourwia_ftc.config import MODES, config_from_dict, load_controller_config, parameter_name
 from fourwia_ftc.controller import FaultTolerantController
-from fourwia_model.contracts import DiagnosisOutput
+from fourwia_ftc.fault_memory import FaultMemory
+from fourwia_ftc.pairing import DiagnosisPairing, PendingSample
+from fourwia_ftc.safe_command import SafeCommand
+from fourwia_model.actuators import SafeRamp, clip_torque, torque_to_u
 from fourwia_model.tire import load_tire_model
 from fourwia_msgs.msg import ControllerStatus, DriverReference, FaultDiagnosis
-from fourwia_ros.base_node import (
-    DIAGNOSIS_QOS,
-    DIAGNOSTICS_QOS,
-    LATCHED_QOS,
-    OUTPUT_QOS,
-    SENSOR_QOS,
-    FourwiaNode,
-    ParameterError,
-    diagnostic_array,
-    diagnostic_status,
-    run_node,
-)
+from fourwia_ros.base_node import FourwiaNode
+from fourwia_ros.diagnostics import diagnostic_array, diagnostic_status, refused_values
+from fourwia_ros.gate import InvalidInputError, SampleGate
 from fourwia_ros.messages import (
-    LIMITS,
-    InvalidInputError,
-    SampleGate,
-    check_stamp,
+    decode_diagnosis,
     decode_part,
+    decode_reference,
     encode_command,
     sample_from_parts,
-    stamp_to_ns,
 )
+from fourwia_ros.params import ParameterError
+from fourwia_ros.qos import DIAGNOSIS_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, OUTPUT_QOS, SENSOR_QOS
+from fourwia_ros.run import run_node
 from fourwia_ros.sync import StampSync
-
-
-def diagnosis_from_msg(msg: FaultDiagnosis) -> DiagnosisOutput:
-    """FaultDiagnosis message -> the core's DiagnosisOutput (what the controller takes)."""
-    def arr(values) -> np.ndarray:
-        return np.array([float(v) for v in values])
-
-    return DiagnosisOutput(
-        t_s=stamp_to_ns(msg.header.stamp) * 1e-9, mu_hat=arr(msg.mu_hat), k_hat=arr(msg.k_hat),
-        phi_nm=arr(msg.phi), e_k=arr(msg.e_k), threshold=arr(msg.threshold),
-        faulty=np.array([bool(v) for v in msg.faulty]),
-        excited=np.array([bool(v) for v in msg.excited]), omega_hat_radps=arr(msg.omega_hat),
-        isolated_wheel=int(msg.isolated_wheel),
-        detection_time_s=float(msg.detection_time) if msg.isolated_wheel >= 0 else math.nan,
-        mu_bar=float(msg.mu_bar))
-
-
-def _finite_diagnosis(msg: FaultDiagnosis) -> bool:
-    return all(math.isfinite(v) for arr in (msg.mu_hat, msg.k_hat) for v in arr)
-
-
-def check_diagnosis(msg: FaultDiagnosis, k0: float) -> None:
-    """Refuse a FaultDiagnosis the controller must not use.
-
-    :raises InvalidInputError: non_finite, implausible (mu_hat outside [0, 2], |k_hat| > 10 k0,
-        isolated_wheel outside -1..3) or bad_stamp.
-    """
-    check_stamp(msg.header.stamp)
-    if not _finite_diagnosis(msg):
-        raise InvalidInputError('non_finite', 'fault_diagnosis holds non-finite estimates')
-    if not all(0.0 <= v <= 2.0 for v in msg.mu_hat):
-        raise InvalidInputError('implausible', f'mu_hat {list(msg.mu_hat)} outside [0, 2]')
-    if not all(abs(v) <= 10.0 * k0 for v in msg.k_hat):
-        raise InvalidInputError('implausible', f'k_hat {list(msg.k_hat)} beyond 10 k0')
-    if not -1 <= msg.isolated_wheel <= 3:
-        raise InvalidInputError('implausible', f'isolated_wheel {msg.isolated_wheel}')
-
-
-def decode_reference(msg: DriverReference) -> tuple[float, float]:
-    """DriverReference -> (desired speed m/s, road-wheel angle rad).
-
-    :raises InvalidInputError: bad_stamp, non_finite or implausible.
-    """
-    check_stamp(msg.header.stamp)
-    v_des, delta = float(msg.desired_speed), float(msg.road_wheel_angle)
-    if not (math.isfinite(v_des) and math.isfinite(delta)):
-        raise InvalidInputError('non_finite', 'driver/reference holds non-finite values')
-    if abs(v_des) > LIMITS['speed_mps'] or abs(delta) > LIMITS['delta_rad']:
-        raise InvalidInputError('implausible', f'driver/reference speed {v_des:.4g} m/s, '
-                                               f'angle {delta:.4g} rad')
-    return v_des, delta
 
 
 class ControllerNode(FourwiaNode):
@@ -140,15 +86,15 @@ class ControllerNode(FourwiaNode):
         self.state_timeout_s = p('state_timeout_s', 0.05, 'realtime: a sample older than '
                                  'this on arrival is answered with the safe command, s',
                                  lo=0.001, hi=10.0)
-        self.safe_hold_s = p('safe_hold_s', 0.05, 'safe command: the last good command is '
-                             'held this long after the last good sample, s', lo=0.0, hi=10.0)
-        self.safe_ramp = p('safe_ramp_nm_per_s', 2000.0, 'safe command: then every torque '
-                           'ramps to zero at this rate, N m/s', lo=1.0, hi=1e6)
+        safe_hold_s = p('safe_hold_s', 0.05, 'safe command: the last good command is '
+                        'held this long after the last good sample, s', lo=0.0, hi=10.0)
+        safe_ramp = p('safe_ramp_nm_per_s', 2000.0, 'safe command: then every torque '
+                      'ramps to zero at this rate, N m/s', lo=1.0, hi=1e6)
         future_tol = p('future_tolerance_s', 0.5, "a message stamped further ahead of this "
                        "node's clock is refused, s", lo=0.001, hi=60.0, read_only=True)
-        self.memory_clear_s = p('fault_memory_clear_s', 0.5, 'a wheel flagged faulty once '
-                                'stays flagged until the diagnosis calls it healthy while '
-                                'excited for this long, s', lo=0.0, hi=60.0)
+        memory_clear_s = p('fault_memory_clear_s', 0.5, 'a wheel flagged faulty once '
+                           'stays flagged until the diagnosis calls it healthy while '
+                           'excited for this long, s', lo=0.0, hi=60.0)
         self.diag_timeout_s = p('diagnosis_timeout_s', 0.1, 'diagnosis age beyond which the '
                                 'controller says it runs on its last estimates, s', lo=0.001,
                                 hi=60.0)
@@ -167,7 +113,7 @@ class ControllerNode(FourwiaNode):
             default = getattr(defaults, name)
             if isinstance(default, tuple):
                 default = [float(v) for v in default]
-            key = name
+            key = parameter_name(name)
             if name == 'mode':
                 values[key] = p('mode', default, 'controller: ' + ', '.join(MODES),
                                 choices=MODES, read_only=True)
@@ -187,14 +133,15 @@ class ControllerNode(FourwiaNode):
             raise ParameterError(str(err)) from None
         self.add_on_set_parameters_callback(self._check_config)
         self.lockstep = bool(self.get_parameter('use_sim_time').value)
+        self.memory = FaultMemory(memory_clear_s)
+        self.pairing = DiagnosisPairing(self.lockstep)
+        self.safe = SafeCommand(SafeRamp(safe_ramp, safe_hold_s), self.k0)
 
         self.pub_cmd = self.create_publisher(JointState, 'wheel_torque_cmd', OUTPUT_QOS)
         self.pub_status = self.create_publisher(ControllerStatus, 'controller/status', OUTPUT_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
         self.sync = StampSync(('wheel_states', 'odom', 'imu', 'reference'))
         self.gate = SampleGate(future_tol)
-        self.t_min = self.k0 * self.ctrl.u_min
-        self.t_max = self.k0 * self.ctrl.u_max
         self.create_decoded_subscription(JointState, 'wheel_states',
                                          lambda m: self.on_part('wheel_states', m), SENSOR_QOS)
         self.create_decoded_subscription(Odometry, 'odom', lambda m: self.on_part('odom', m),
@@ -208,27 +155,13 @@ class ControllerNode(FourwiaNode):
         # executor round: a one-shot depth-1 transient-local reader hands it the newest at once.
         self.latest_sub = self.create_subscription(FaultDiagnosis, 'fault_diagnosis',
                                                    self.on_latest_diagnosis, LATCHED_QOS)
-        self.diagnoses: OrderedDict[int, DiagnosisOutput] = OrderedDict()
-        self.latest_diag: DiagnosisOutput | None = None
         self.latest_done = False
-        self.waiting: tuple | None = None      # (t_ns, sample, ref, prev_ns, since_wall_s)
-        self.prev_ns: int | None = None
         self.last_cmd: tuple[int, object] | None = None   # (t_ns, JointState) for resends
         self.diag_stale_said = False
         self.fallbacks = 0
         self.cycles = 0
-        self.safe_cycles = 0
-        self.safe_entries = 0
         self.diag_stale_entries = 0
         self.resends_answered = 0
-        self.last_good: tuple[float, np.ndarray] | None = None   # (t_s, torque) last good cycle
-        self.in_safe = False
-        self.safe_reason = ''
-        self.newest_diag_ns: int | None = None
-        self.fault_memory: dict[int, float] = {}          # wheel -> last k_hat while flagged
-        self.forgotten = False     # the diagnosis does not flag a remembered fault
-        self.reprobe = False       # restart the core so that the remembered wheel is probed
-        self.healthy_since: list[float | None] = [None] * 4
         self.wall_clock = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.05, self.watchdog, clock=self.wall_clock)
         self.create_timer(1.0, self.publish_health, clock=self.wall_clock)
@@ -248,83 +181,29 @@ class ControllerNode(FourwiaNode):
         return self.get_clock().now().nanoseconds
 
     def on_diagnosis(self, msg: FaultDiagnosis) -> None:
+        t_ns = self.input_stamp('fault_diagnosis', msg)
+        if t_ns is None:
+            return
         try:
-            check_diagnosis(msg, self.k0)
-            t_ns = stamp_to_ns(msg.header.stamp)
-            now = self.now_ns()
-            if now > 0 and t_ns > now + self.gate.future_tolerance_ns:
-                raise InvalidInputError('stamp_future', f'fault_diagnosis stamped '
-                                                        f'{(t_ns - now) * 1e-9:.3f} s ahead')
+            diag = decode_diagnosis(msg, self.k0)
+            self.gate.check_future(t_ns, self.now_ns())
         except InvalidInputError as err:
             self.input_error(err.kind, f'fault_diagnosis: {err.detail}')
             return
-        diag = diagnosis_from_msg(msg)
-        self.remember_faults(diag)
-        if self.newest_diag_ns is None or t_ns > self.newest_diag_ns:
-            self.newest_diag_ns = t_ns
-        self.diagnoses[t_ns] = diag
-        while len(self.diagnoses) > 50:
-            self.diagnoses.popitem(last=False)
-        if self.latest_diag is None or diag.t_s >= self.latest_diag.t_s:
-            self.latest_diag = diag
-        if self.waiting is not None and self.waiting[3] == t_ns:
-            self.run_waiting()
+        diag, events = self.memory.apply(diag)
+        for ev in events:
+            self.log_event(ev.key, ev.text, ev.level)
+        if self.pairing.add_diagnosis(t_ns, diag):
+            self.run_waiting(self.pairing.pop())
 
-    def remember_faults(self, diag: DiagnosisOutput) -> None:
-        """Fault memory: a wheel once flagged stays flagged (with its last k_hat) until the
-        diagnosis gives it a healthy verdict (excited, |e_k| within the threshold) for
-        ``fault_memory_clear_s``.
-
-        A restarted diagnosis node starts with no flags and says "cannot tell" while it warms
-        up; without this the controller would drive a failed motor again until the fault is
-        found anew. While the diagnosis has not found a remembered fault again, a fault it
-        declares on another wheel is not used (its single-fault isolation does not know of
-        the first one), and the remembered wheel is probed again (the core restarts, so that
-        the wheel gets the probe torque and the diagnosis can see it). With the diagnosis'
-        latched flags nothing of this happens in a normal run.
-        """
-        if not self.fault_memory and not diag.faulty.any():
-            return
-        own = int(diag.isolated_wheel)
-        forgot = [i for i in self.fault_memory if not diag.faulty[i]]
-        for i in range(4):
-            if diag.faulty[i] and not (forgot and i not in self.fault_memory):
-                self.fault_memory[i] = float(diag.k_hat[i])
-                self.healthy_since[i] = None
-            elif i in self.fault_memory:
-                healthy = bool(diag.excited[i]) and abs(diag.e_k[i]) <= diag.threshold[i]
-                if healthy:
-                    if self.healthy_since[i] is None:
-                        self.healthy_since[i] = diag.t_s
-                    if diag.t_s - self.healthy_since[i] >= self.memory_clear_s:
-                        del self.fault_memory[i]
-                        self.healthy_since[i] = None
-                        self.log_event(f'cleared{i}', f'wheel {i}: healthy per the diagnosis '
-                                       f'for {self.memory_clear_s:g} s; fault memory cleared',
-                                       'info')
-                        continue
-                else:
-                    self.healthy_since[i] = None
-                diag.faulty[i] = True
-                diag.k_hat[i] = self.fault_memory[i]
-        if forgot and own >= 0 and own not in self.fault_memory:
-            diag.faulty[own] = False           # not used: see the docstring
-            self.log_event('ignored', f'diagnosis flags wheel {own} but has not found the '
-                           f'remembered fault of wheel {forgot[0]} again: not used')
-        if forgot and not self.forgotten:
-            self.reprobe = True
-            self.log_event('forgot', f'diagnosis no longer flags wheel {forgot[0]} (restarted?): '
-                           'kept from memory, probed again')
-        self.forgotten = bool(forgot)
-        if self.fault_memory and (diag.isolated_wheel < 0
-                                  or diag.isolated_wheel not in self.fault_memory):
-            diag.isolated_wheel = min(self.fault_memory)
+    @property
+    def latest_diag(self):
+        """The newest diagnosis (as the controller uses it: fault memory applied), or None."""
+        return self.pairing.latest
 
     def on_part(self, part: str, msg) -> None:
-        try:
-            t_ns = check_stamp(msg.header.stamp)
-        except InvalidInputError as err:
-            self.input_error(err.kind, f'{part}: {err.detail}')
+        t_ns = self.input_stamp(part, msg)
+        if t_ns is None:
             return
         if self.last_cmd is not None and t_ns == self.last_cmd[0]:
             if part == 'wheel_states':
@@ -365,13 +244,11 @@ class ControllerNode(FourwiaNode):
             except InvalidInputError as err:
                 self.input_error(err.kind, f'sample at {t_ns * 1e-9:.3f} s: {err.detail}')
                 sample, reason = None, err.kind
-        prev_ns, self.prev_ns = self.prev_ns, t_ns
-        if self.waiting is not None:
-            self.run_waiting(force=True)    # a newer sample is here: do not hold the old one
-        self.waiting = (t_ns, sample, ref, prev_ns, self.wall_s(), reason)
-        if (not self.lockstep or prev_ns is None or prev_ns in self.diagnoses
-                or sample is None):
-            self.run_waiting()
+        older = self.pairing.queue(t_ns, sample, ref, self.wall_s(), reason)
+        if older is not None:
+            self.run_waiting(older)    # a newer sample is here: do not hold the old one
+        if self.pairing.ready():
+            self.run_waiting(self.pairing.pop())
 
     def on_latest_diagnosis(self, msg: FaultDiagnosis) -> None:
         if self.latest_sub is None:
@@ -383,54 +260,42 @@ class ControllerNode(FourwiaNode):
         if self.latest_done and self.latest_sub is not None:
             self.destroy_subscription(self.latest_sub)
             self.latest_sub = None
-        if self.waiting is not None and self.wall_s() - self.waiting[4] > self.wait_diag_s:
+        if self.pairing.overdue(self.wall_s(), self.wait_diag_s):
+            pending = self.pairing.pop()
             self.input_error('diagnosis_missing', f'no diagnosis for '
-                             f'{(self.waiting[3] or 0) * 1e-9:.3f} s after {self.wait_diag_s:g} '
+                             f'{(pending.prev_ns or 0) * 1e-9:.3f} s after {self.wait_diag_s:g} '
                              's: controlling on the last estimates')
-            self.run_waiting(force=True)
+            self.run_waiting(pending)
 
     # ------------------------------------------------------------ one cycle
     def safe_command(self, t_s: float, reason: str):
-        """The safe command: hold the last good command safe_hold_s, then ramp to zero."""
-        out = self.ctrl.safe_output(t_s, reason)
-        if self.last_good is not None:
-            t_good, torque = self.last_good
-            now_s = t_s if self.lockstep else max(t_s, self.now_ns() * 1e-9)
-            drop = self.safe_ramp * max(0.0, now_s - t_good - self.safe_hold_s)
-            torque = np.sign(torque) * np.maximum(np.abs(torque) - drop, 0.0)
-            out.torque_cmd_nm = torque
-            out.u = torque / self.k0
-        if not self.in_safe:
-            self.safe_entries += 1
+        """The safe command (fourwia_ftc.safe_command), timed by the sample stamps in lockstep,
+        by the node's clock in realtime; its start is logged."""
+        now_s = t_s if self.lockstep else max(t_s, self.now_ns() * 1e-9)
+        out, entered = self.safe.output(self.ctrl, t_s, now_s, reason)
+        if entered:
+            ramp = self.safe.ramp
             self.log_event('safe', f'safe command from t = {t_s:.3f} s ({reason}): last command '
-                           f'held {self.safe_hold_s:g} s, then torques ramp to zero at '
-                           f'{self.safe_ramp:g} N m/s')
-        self.in_safe = True
-        self.safe_reason = reason
-        self.safe_cycles += 1
+                           f'held {ramp.hold_s:g} s, then torques ramp to zero at '
+                           f'{ramp.rate_nm_per_s:g} N m/s')
         return out
 
-    def run_waiting(self, force: bool = False) -> None:
-        t_ns, sample, (v_des, delta), prev_ns, _, reason = self.waiting
-        self.waiting = None
+    def run_waiting(self, pending: PendingSample) -> None:
+        """Answer a complete sample (with the diagnosis DiagnosisPairing pairs it with)."""
+        t_ns, sample, reason = pending.t_ns, pending.sample, pending.reason
+        v_des, delta = pending.reference
+        diag = self.pairing.diagnosis_for(pending)
         if sample is None:
-            diag = self.latest_diag
             diag_age = math.inf if diag is None else max(0.0, t_ns * 1e-9 - diag.t_s)
             self.answer(t_ns, self.safe_command(t_ns * 1e-9, reason), diag_age)
             return
-        if self.lockstep and prev_ns is not None:
-            diag = self.diagnoses.get(prev_ns)
-            if diag is None:
-                diag = self.latest_diag
-        else:
-            diag = self.latest_diag
         now_s = self.get_clock().now().nanoseconds * 1e-9
         state_age = max(0.0, now_s - t_ns * 1e-9)
         diag_age = math.inf if diag is None else max(0.0, sample.t_s - diag.t_s)
         if self.constant_torque > 0:
             # Same torque on every wheel, no control: what the diag-* scenarios drive with.
             out = self.ctrl.safe_output(sample.t_s, '')
-            out.u = np.full(4, self.constant_torque / self.k0)
+            out.u = torque_to_u(np.full(4, self.constant_torque), self.k0)
             out.torque_cmd_nm = np.full(4, self.constant_torque)
             out.fallback, out.status, out.mode, out.safe_mode = None, 'constant', 'constant', False
         elif not self.lockstep and state_age > self.state_timeout_s:
@@ -438,22 +303,22 @@ class ControllerNode(FourwiaNode):
                                             f'{state_age * 1e3:.0f} ms old')
             out = self.safe_command(sample.t_s, f'state {state_age * 1e3:.0f} ms old')
         else:
-            if self.reprobe:
-                self.reprobe = False
+            if self.memory.reprobe:
+                self.memory.reprobe = False
                 self.ctrl.reset()
-            if self.in_safe and self.last_good is not None and \
-                    sample.t_s - self.last_good[0] > self.state_timeout_s:
+            good = self.safe.last_good
+            if self.safe.active and good is not None and \
+                    sample.t_s - good[0] > self.state_timeout_s:
                 self.ctrl.reset()
                 self.log_event('reset', f'good state again at t = {sample.t_s:.3f} s after '
-                               f'{sample.t_s - self.last_good[0]:.2f} s: controller restarted '
+                               f'{sample.t_s - good[0]:.2f} s: controller restarted '
                                'from the measurements', 'info')
             try:
                 out = self.ctrl.update(sample, v_des, delta, diag)
                 self.input_ok()
-                if self.in_safe:
+                if self.safe.leave():
                     self.log_event('safe_left', f'safe command left at t = {sample.t_s:.3f} s',
                                    'info')
-                self.in_safe = False
             except ValueError as err:
                 self.input_error('rejected_by_controller', str(err))
                 out = self.safe_command(sample.t_s, f'input refused: {err}')
@@ -473,9 +338,8 @@ class ControllerNode(FourwiaNode):
         if not np.all(np.isfinite(torque)):
             out = self.safe_command(t_ns * 1e-9, 'non-finite command')
             torque = np.asarray(out.torque_cmd_nm, dtype=float)
-        torque = np.clip(torque, self.t_min, self.t_max)
-        if not out.safe_mode:
-            self.last_good = (t_ns * 1e-9, torque)
+        torque = clip_torque(torque, self.k0, self.ctrl.u_min, self.ctrl.u_max)
+        self.safe.sent(t_ns * 1e-9, torque, out.safe_mode)
         cmd = encode_command(torque, t_ns, new=self.new_message)
         self.publish(self.pub_cmd, cmd)
         self.last_cmd = (t_ns, cmd)
@@ -509,8 +373,9 @@ class ControllerNode(FourwiaNode):
         now = self.now_ns()
         newest = self.gate.newest_ns
         state_age = math.inf if newest is None else max(0.0, (now - newest) * 1e-9)
-        diag_age = (math.inf if self.newest_diag_ns is None
-                    else max(0.0, (now - self.newest_diag_ns) * 1e-9))
+        newest_diag = self.pairing.newest_ns
+        diag_age = (math.inf if newest_diag is None
+                    else max(0.0, (now - newest_diag) * 1e-9))
         return state_age, diag_age
 
     def publish_health(self) -> None:
@@ -518,8 +383,8 @@ class ControllerNode(FourwiaNode):
         refusing = [k for k, v in self._episodes.items() if v]
         no_state = (not self.lockstep and self.gate.newest_ns is not None
                     and state_age > self.state_timeout_s)
-        if self.in_safe:
-            level, message = DiagnosticStatus.WARN, f'safe command ({self.safe_reason})'
+        if self.safe.active:
+            level, message = DiagnosticStatus.WARN, f'safe command ({self.safe.reason})'
         elif no_state:
             level, message = DiagnosticStatus.WARN, (
                 f'no state for {state_age:.2f} s: nothing sent (the plant command timeout '
@@ -534,12 +399,12 @@ class ControllerNode(FourwiaNode):
         status = diagnostic_status(
             'fourwia/controller', level, message, 'controller_node',
             {'state_age_s': state_age, 'diagnosis_age_s': diag_age,
-             'diagnosis_stale': self.diag_stale_said, 'safe_mode': self.in_safe,
-             'cycles': self.cycles, 'safe_cycles': self.safe_cycles,
-             'safe_entries': self.safe_entries, 'diagnosis_stale_entries': self.diag_stale_entries,
+             'diagnosis_stale': self.diag_stale_said, 'safe_mode': self.safe.active,
+             'cycles': self.cycles, 'safe_cycles': self.safe.cycles,
+             'safe_entries': self.safe.entries, 'diagnosis_stale_entries': self.diag_stale_entries,
              'fallbacks': self.fallbacks, 'resends_answered': self.resends_answered,
              'sync_dropped': self.sync.dropped, 'sync_duplicates': self.sync.duplicates,
-             **{f'refused_{k}': v for k, v in sorted(self.input_errors.items())}})
+             **refused_values(self.input_errors)})
         self.publish(self.pub_diag, diagnostic_array(self.get_clock().now().to_msg(), [status]))
 
 

@@ -12,6 +12,8 @@ import math
 
 import numpy as np
 
+from fourwia_model.kinematics import normal_loads_scalar
+
 from .config import ControllerConfig
 
 
@@ -52,14 +54,13 @@ class ReferenceModel:
             raise ValueError(f'dt_s must be > 0, got {dt_s!r}')
         self.dt_s = float(dt_s)
         self.cfg = config
-        self.g = float(getattr(params, 'g_mps2', getattr(params, 'g', 9.81)))
+        self.g = float(params.g_mps2)
         m = float(params.mass_kg)
         lf = float(params.l_f_m)
         lr = float(params.l_r_m)
         self.wheelbase_m = lf + lr
-        # static axle loads (no load transfer) for the linear model
-        fz_f = m * self.g * lr / self.wheelbase_m / 2.0
-        fz_r = m * self.g * lf / self.wheelbase_m / 2.0
+        # static wheel loads (no load transfer) for the linear model
+        fz_f, _, fz_r, _ = normal_loads_scalar(params, 0.0, 0.0)
         mu0 = config.friction_mu_nominal
         self.c_front_n_per_rad = 2.0 * cornering_stiffness_n_per_rad(tire, fz_f, mu0)
         self.c_rear_n_per_rad = 2.0 * cornering_stiffness_n_per_rad(tire, fz_r, mu0)

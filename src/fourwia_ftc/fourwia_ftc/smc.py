@@ -25,6 +25,17 @@ import math
 
 import numpy as np
 
+from fourwia_model.kinematics import (
+    body_forces,
+    effectiveness_rows,
+    lateral_effectiveness_rows,
+    normal_loads_scalar,
+    rolling_resistance_scalar,
+    slip_angle_scalar,
+    slip_ratio_scalar,
+    wheel_velocities_scalar,
+)
+
 from .config import ControllerConfig
 
 
@@ -51,20 +62,12 @@ class VehicleTerms:
         self.iz = float(params.i_z_kgm2)
         self.iw = float(params.i_w_kgm2)
         self.r = float(params.r_eff_m)
-        self.ls = float(params.l_s_m)
-        self.lf = float(params.l_f_m)
-        self.lr = float(params.l_r_m)
-        self.h = float(params.h_cg_m)
+        self._wx = tuple(float(x) for x in params.wheel_x_m)
+        self._wy = tuple(float(y) for y in params.wheel_y_m)
         self.c_drag = float(params.aero_drag_coeff)
         self.roll_a = float(params.roll_a)
         self.roll_b = float(params.roll_b)
-        self.g = float(getattr(params, 'g_mps2', getattr(params, 'g', 9.81)))
-        self.front_share = float(getattr(params, 'lat_transfer_front_share', 0.5))
-        wb = self.lf + self.lr
-        self.wb = wb
-        self._fz_static = (self.m * self.g * self.lr / wb / 2.0,) * 2 + \
-            (self.m * self.g * self.lf / wb / 2.0,) * 2
-        self._forces = getattr(tire, 'forces_scalar', None)
+        self._forces = tire.forces_scalar
         self._alpha = math.exp(-self.dt_s / config.smc_wheel_accel_tau_s)
         self._accel_gain = (1.0 - self._alpha) / (self._alpha * self.dt_s)
         self.reset()
@@ -72,12 +75,6 @@ class VehicleTerms:
     def reset(self) -> None:
         """Forget the wheel-speed filter."""
         self._omega_f: list[float] | None = None
-
-    def _tire(self, s: float, a: float, fz: float, mu: float) -> tuple[float, float]:
-        if self._forces is not None:
-            return self._forces(s, a, fz, mu)
-        fx, fy = self.tire.forces(s, a, fz, mu)
-        return float(fx), float(fy)
 
     def wheel_accel(self, omega: list[float]) -> list[float]:
         """Dirty derivative of the wheel speeds: (omega - lowpass(omega)) / ~tau, rad/s^2."""
@@ -94,16 +91,9 @@ class VehicleTerms:
             out.append((omega[i] - f) * gain)
         return out
 
-    def normal_loads(self, ax: float, ay: float) -> list[float]:
+    def normal_loads(self, ax: float, ay: float) -> tuple[float, float, float, float]:
         """Normal loads with longitudinal and lateral load transfer, N (fl, fr, rl, rr)."""
-        d_long = self.m * ax * self.h / self.wb / 2.0          # per wheel, front -> rear
-        d_lat = self.m * ay * self.h / (2.0 * self.ls)         # moved from left to right side
-        d_f = d_lat * self.front_share
-        d_r = d_lat * (1.0 - self.front_share)
-        fz = self._fz_static
-        # ay > 0 (turning left): load moves to the right wheels
-        return [max(fz[0] - d_long - d_f, 0.0), max(fz[1] - d_long + d_f, 0.0),
-                max(fz[2] + d_long - d_r, 0.0), max(fz[3] + d_long + d_r, 0.0)]
+        return normal_loads_scalar(self.p, ax, ay)
 
     def evaluate(self, vx: float, vy: float, yaw_rate: float, delta: float, omega: list[float],
                  ax: float, ay: float, mu: float) -> dict:
@@ -114,14 +104,7 @@ class VehicleTerms:
         """
         c = math.cos(delta)
         s = math.sin(delta)
-        ls, lf, lr = self.ls, self.lf, self.lr
-        # wheel-centre velocities (eq. 8 generalised; body velocity + r x position)
-        vxl = vx - yaw_rate * ls
-        vxr = vx + yaw_rate * ls
-        vyf = vy + yaw_rate * lf
-        vyr = vy - yaw_rate * lr
-        v_long = [vxl * c + vyf * s, vxr * c + vyf * s, vxl, vxr]
-        v_lat = [-vxl * s + vyf * c, -vxr * s + vyf * c, vyr, vyr]
+        v_long, v_lat = wheel_velocities_scalar(self._wx, self._wy, vx, vy, yaw_rate, c, s)
         v_min = self.cfg.reference_v_min_mps
         fz = self.normal_loads(ax, ay)
         omega_dot = self.wheel_accel(omega)
@@ -132,20 +115,17 @@ class VehicleTerms:
         for i in range(4):
             vl = v_long[i]
             wr = omega[i] * self.r
-            den = max(abs(vl), abs(wr), v_min)
-            si = (wr - vl) / den                                   # eq. 9, regularised
-            ai = math.atan2(v_lat[i], max(abs(vl), v_min))         # eq. 7 from geometry
+            si = slip_ratio_scalar(wr, vl, v_min)[0]               # eq. 9, regularised
+            ai = slip_angle_scalar(v_lat[i], vl, v_min)            # eq. 7 from geometry
             slip[i] = si
             alpha[i] = ai
-            fy[i] = self._tire(si, ai, fz[i], mu)[1]
-            froll[i] = fz[i] * (self.roll_a + self.roll_b * vl * vl) * (1.0 if vl >= 0.0 else -1.0)
+            fy[i] = self._forces(si, ai, fz[i], mu)[1]
+            froll[i] = rolling_resistance_scalar(fz[i], vl, wr, self.roll_a, self.roll_b)
         # longitudinal forces not produced by the motors: -(I_w omega_dot / R) - F_roll (eq. 5)
         fxn = [-(self.iw * omega_dot[i] / self.r) - froll[i] for i in range(4)]
-        # B_x and B_y sums of eq. 3 (yaw arms derived from geometry)
-        fx_body = c * (fxn[0] + fxn[1]) + fxn[2] + fxn[3] - s * (fy[0] + fy[1])
-        fy_body = s * (fxn[0] + fxn[1]) + c * (fy[0] + fy[1]) + fy[2] + fy[3]
-        mz = ((lf * s - ls * c) * fxn[0] + (lf * s + ls * c) * fxn[1] - ls * fxn[2] + ls * fxn[3]
-              + (lf * c + ls * s) * fy[0] + (lf * c - ls * s) * fy[1] - lr * (fy[2] + fy[3]))
+        # B_x fxn + B_y fy of eq. 3 (moment arms derived from geometry)
+        fx_body, fy_body, mz = body_forces(effectiveness_rows(self.p, c, s),
+                                           lateral_effectiveness_rows(self.p, c, s), fxn, fy)
         f_hat = (vy * yaw_rate - self.c_drag * vx * abs(vx) / self.m + fx_body / self.m,  # eq. 40
                  -vx * yaw_rate + fy_body / self.m,
                  mz / self.iz)

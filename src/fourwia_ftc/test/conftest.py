@@ -1,4 +1,4 @@
-"""Shared fixtures: nominal vehicle parameters and tire model of fourwia_plant."""
+"""Shared fixtures: nominal vehicle parameters, tire model (fourwia_model), controller config."""
 
 import pytest
 

@@ -1,9 +1,8 @@
-"""Control allocation (eq. 46), active-set and OSQP: effectiveness, reallocation, priority,
-fallback, and the cross-check between the two solvers."""
+"""Control allocation (eq. 46) on OSQP: effectiveness, reallocation, priority, fallback, quiet
+solves. The cross-check against the exact active-set oracle is in src/fourwia_eval/test."""
 
 import dataclasses
 import itertools
-import math
 
 import numpy as np
 import pytest
@@ -102,7 +101,7 @@ def test_non_finite_demand_and_solver_failure_give_reported_fallback(params, con
     assert 'previous command clipped' in res.fallback
     np.testing.assert_allclose(res.u, np.minimum(good.u, 1.0))
     # OSQP that cannot converge in one iteration: status is not 'solved'
-    tight = dataclasses.replace(config, alloc_solver='osqp', alloc_osqp_max_iter=1,
+    tight = dataclasses.replace(config, alloc_osqp_max_iter=1,
                                 alloc_osqp_check_termination=1,
                                 alloc_osqp_eps_abs=1e-12, alloc_osqp_eps_rel=1e-12)
     alloc = ControlAllocator(params, tight)
@@ -129,27 +128,24 @@ def _exact_box_qp(h, g, lo, hi):
     return best[1]
 
 
-def test_active_set_solver_error_gives_reported_fallback(params, config, monkeypatch):
-    import fourwia_ftc.allocation as allocation
-
+def test_osqp_error_gives_reported_fallback(params, config):
     alloc = ControlAllocator(params, config)
-    assert alloc.solver == 'active-set'     # the default (config/controller.yaml)
     b = alloc.effectiveness_matrix(0.0, np.full(4, K0))
     good = alloc.allocate(np.array([0.5, 0.0, 0.0]), b, np.zeros(4), np.full(4, 10.0))
-    assert good.fallback is None and good.solver == 'active-set' and good.status == 'solved'
+    assert good.fallback is None and good.status == 'solved'
 
-    def broken(*args, **kwargs):
-        raise ValueError('H is not positive definite')
-    monkeypatch.setattr(allocation, 'solve_box_qp_floats', broken)
+    class Broken:
+        def update_data_mat(self, **kwargs):
+            raise ValueError('P is not positive semidefinite')
+    alloc.qp._core = Broken()
     res = alloc.allocate(np.array([0.5, 0.0, 0.0]), b, np.zeros(4), np.full(4, 1.0))
-    assert res.status == 'fallback' and res.fallback.startswith('active-set raised')
+    assert res.status == 'fallback' and res.fallback.startswith('osqp raised')
     np.testing.assert_allclose(res.u, np.minimum(good.u, 1.0))
 
 
-@pytest.mark.parametrize('solver', ['active-set', 'osqp'])
-def test_solver_matches_exact_optimum_set_up_once_and_per_call(params, config, solver):
-    once = ControlAllocator(params, config, setup_once=True, solver=solver)
-    each = ControlAllocator(params, config, setup_once=False, solver=solver)
+def test_solver_matches_exact_optimum_set_up_once_and_per_call(params, config):
+    once = ControlAllocator(params, config, setup_once=True)
+    each = ControlAllocator(params, config, setup_once=False)
     rng = np.random.default_rng(3)
     lo, hi = np.zeros(4), np.full(4, 10.0)
     for _ in range(40):
@@ -162,36 +158,19 @@ def test_solver_matches_exact_optimum_set_up_once_and_per_call(params, config, s
         h = bn.T @ (once.q[:, None] * bn) + once.b * np.eye(4)
         g = bn.T @ (once.q * (once._to_norm * r1.v_used))
         x = _exact_box_qp(h, g, lo, hi)
-        tol = 1e-9 if solver == 'active-set' else 5e-3     # exact vs ADMM tolerances
-        np.testing.assert_allclose(r1.u, x, atol=tol)
-        np.testing.assert_allclose(r2.u, x, atol=tol)
-        assert r1.solver == r2.solver == solver
+        np.testing.assert_allclose(r1.u, x, atol=1e-4)     # OSQP as configured: within 1e-4
+        np.testing.assert_allclose(r2.u, x, atol=1e-4)
 
 
-@pytest.mark.parametrize('primary', ['active-set', 'osqp'])
-def test_cross_check_reports_the_other_solvers_difference(params, config, primary):
-    cfg = dataclasses.replace(config, alloc_solver=primary, alloc_cross_check=True)
-    alloc = ControlAllocator(params, cfg)
-    plain = ControlAllocator(params, dataclasses.replace(config, alloc_solver=primary))
-    rng = np.random.default_rng(5)
-    lo, hi = np.zeros(4), np.full(4, 10.0)
-    diffs = []
-    for _ in range(40):
-        gains = np.where(rng.random(4) < 0.2, 0.3 * K0, K0)
-        b = alloc.effectiveness_matrix(rng.uniform(-0.1, 0.1), gains)
-        v = rng.uniform([-0.2, -0.1, -0.5], [1.5, 0.1, 0.5])
-        res = alloc.allocate(v, b, lo, hi)
-        # the command is the primary solver's, whatever the check says
-        np.testing.assert_array_equal(res.u, plain.allocate(v, b, lo, hi).u)
-        assert res.solver == primary and math.isfinite(res.cross_check_diff)
-        diffs.append(res.cross_check_diff)
-    # OSQP at eps 1e-6 against the exact answer: within the 2e-2 tolerance, yet not identical
-    assert 0.0 < max(diffs) < cfg.alloc_cross_check_tol
-    assert alloc.cross_check_disagreements == 0
-    assert alloc.cross_check_max_diff == max(diffs)
-    # a tolerance below OSQP's accuracy: the disagreements are counted
-    strict = ControlAllocator(params, dataclasses.replace(cfg, alloc_cross_check_tol=1e-12))
-    for _ in range(10):
-        b = strict.effectiveness_matrix(0.05, np.array([K0, K0, K0, 0.3 * K0]))
-        strict.allocate(rng.uniform([0.2, -0.1, -0.5], [1.5, 0.1, 0.5]), b, lo, hi)
-    assert strict.cross_check_disagreements > 0
+def test_solves_print_nothing(params, config, capfd):
+    """Polish is off, so OSQP writes nothing to stdout/stderr (C level included)."""
+    alloc = ControlAllocator(params, config)
+    cold = ControlAllocator(params, config, setup_once=False)
+    rng = np.random.default_rng(8)
+    for _ in range(50):
+        b = alloc.effectiveness_matrix(rng.uniform(-0.3, 0.3), rng.uniform(0.0, K0, 4))
+        v = rng.uniform([-1.0, -0.5, -1.0], [2.0, 0.5, 1.0])
+        assert alloc.allocate(v, b, np.zeros(4), np.full(4, 10.0)).fallback is None
+        assert cold.allocate(v, b, np.zeros(4), np.full(4, 10.0)).fallback is None
+    out, err = capfd.readouterr()
+    assert out == '' and err == ''

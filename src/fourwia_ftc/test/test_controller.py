@@ -9,25 +9,24 @@ import pytest
 
 from fourwia_ftc import FaultTolerantController, load_controller_config
 from fourwia_ftc.config import ControllerConfig, config_from_dict
+from fourwia_model.contracts import DiagnosisOutput
 
 
 def make_sample(t_s=0.0, vx=20.0, vy=0.0, r=0.0, delta=0.0, slip=0.01, ax=0.0, ay=0.0):
-    """A SensorSample-like object (attributes of fourwia_plant.sensors.SensorSample)."""
+    """A SensorSample-like object (attributes of fourwia_model.contracts.SensorSample)."""
     omega = np.full(4, vx * (1.0 + slip) / 0.33)
     return SimpleNamespace(t_s=t_s, omega_radps=omega, vx_mps=vx, vy_mps=vy, yaw_rate_radps=r,
                            ax_mps2=ax, ay_mps2=ay, delta_rad=delta, x_m=0.0, y_m=0.0, psi_rad=0.0)
 
 
 def make_diag(faulty=(False,) * 4, k_hat=(30.0,) * 4, mu_hat=(0.8,) * 4, excited=(True,) * 4,
-              mu_bar=None):
-    """A DiagnosisOutput-like object."""
-    d = SimpleNamespace(t_s=0.0, mu_hat=np.array(mu_hat), k_hat=np.array(k_hat),
+              mu_bar=float('nan')):
+    """A DiagnosisOutput (the contract type)."""
+    d = DiagnosisOutput(t_s=0.0, mu_hat=np.array(mu_hat), k_hat=np.array(k_hat),
                         phi_nm=np.zeros(4), e_k=np.zeros(4), threshold=np.full(4, 0.1),
                         faulty=np.array(faulty), excited=np.array(excited),
                         omega_hat_radps=np.zeros(4), isolated_wheel=-1,
-                        detection_time_s=float('nan'))
-    if mu_bar is not None:
-        d.mu_bar = mu_bar
+                        detection_time_s=float('nan'), mu_bar=mu_bar)
     return d
 
 
@@ -131,8 +130,7 @@ def test_config_file_and_validation(tmp_path):
         ControllerConfig(mode='x')
     path = os.path.join(tmp_path, 'c.yaml')
     with open(path, 'w') as fh:
-        fh.write('/controller_node:\n  ros__parameters:\n    smc.k: [2.0, 0.5, 1.0]\n'
-                 '/**:\n  ros__parameters:\n    vehicle.k0: 30.0\n')
+        fh.write('/**:\n  ros__parameters:\n    smc.k: [2.0, 0.5, 1.0]\n')
     assert load_controller_config(path).smc_k == (2.0, 0.5, 1.0)
     with open(path, 'w') as fh:
         fh.write('other: 1\n')
@@ -161,3 +159,20 @@ def test_regenerative_braking_is_an_option(params, tire, config):
     ctrl = FaultTolerantController(regen, tire, cfg, 0.005)
     out = _run(ctrl, make_diag(), vd=15.0)
     assert np.all(out.u < 0.0) and out.achieved[0] < -0.5
+
+
+def test_node_parameter_names_are_the_yaml_keys():
+    """controller_node declares each config field under its controller.yaml key, so a
+    --params-file of that YAML sets the node's values (dotted ROS names)."""
+    import dataclasses
+    import os
+
+    from fourwia_ftc.config import ControllerConfig, parameter_name
+    from fourwia_model.params import config_dir, read_param_file
+
+    keys = set(read_param_file(os.path.join(config_dir('fourwia_ftc'), 'controller.yaml')))
+    names = {parameter_name(f.name) for f in dataclasses.fields(ControllerConfig)
+             if f.name != 'extra'}
+    assert names == keys
+    assert parameter_name('smc_k') == 'smc.k'
+    assert parameter_name('alloc_osqp_rho') == 'alloc.osqp.rho'

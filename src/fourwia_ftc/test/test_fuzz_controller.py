@@ -84,14 +84,13 @@ def test_non_finite_controller_input_is_a_value_error(sample, which, bad):
     assert safe.safe_mode and list(safe.torque_cmd_nm) == [0.0] * 4
 
 
-@pytest.mark.parametrize('solver', ['active-set', 'osqp'])
 @FUZZ
 @given(v=st.lists(st.one_of(st.floats(-1e6, 1e6), st.floats(-50.0, 50.0)), min_size=3,
                   max_size=3),
        delta=st.floats(-0.7, 0.7), gains=four(0.0, 2 * K0), lo=four(-10.0, 10.0),
        width=four(-1.0, 20.0))
-def test_allocator_stays_in_its_bounds_for_any_demand(solver, v, delta, gains, lo, width):
-    alloc = ControlAllocator(PARAMS, CONFIG, solver=solver)
+def test_allocator_stays_in_its_bounds_for_any_demand(v, delta, gains, lo, width):
+    alloc = ControlAllocator(PARAMS, CONFIG)
     b = alloc.effectiveness_matrix(delta, np.array(gains))
     u_lo = np.array(lo)
     u_hi = u_lo + np.array(width)           # below u_lo sometimes: raised to u_lo
@@ -102,11 +101,10 @@ def test_allocator_stays_in_its_bounds_for_any_demand(solver, v, delta, gains, l
     assert math.isfinite(res.residual)
 
 
-@pytest.mark.parametrize('solver', ['active-set', 'osqp'])
 @FUZZ
 @given(which=st.integers(0, 2), bad=st.sampled_from([math.nan, math.inf, -math.inf]))
-def test_allocator_non_finite_demand_falls_back_within_bounds(solver, which, bad):
-    alloc = ControlAllocator(PARAMS, CONFIG, solver=solver)
+def test_allocator_non_finite_demand_falls_back_within_bounds(which, bad):
+    alloc = ControlAllocator(PARAMS, CONFIG)
     b = alloc.effectiveness_matrix(0.0, np.full(4, K0))
     v = np.array([0.5, 0.0, 0.1])
     v[which] = bad

@@ -6,7 +6,6 @@ calls its subscription callbacks with encoded messages and reads what it would p
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
 import time
@@ -16,9 +15,9 @@ import pytest
 import rclpy
 from rclpy.time import Time
 
+from fourwia_model.contracts import SensorSample
+from fourwia_model.params import load_vehicle_params
 from fourwia_msgs.msg import DriverReference, FaultDiagnosis
-from fourwia_plant.scenarios import load_scenario
-from fourwia_plant.sim import PlantSim
 from fourwia_ros import messages as m
 
 DT_NS = 5_000_000
@@ -57,10 +56,15 @@ def realtime():
 
 @pytest.fixture(scope='module')
 def samples():
-    sim = PlantSim(dataclasses.replace(load_scenario('j-turn'), driver=None))
-    out = [sim.reset()]
-    for _ in range(400):
-        out.append(sim.step(np.full(4, 3.0)))
+    """Straight-line acceleration at 1 m/s^2 from 6.9 m/s, wheels at 0.5 % drive slip (what a
+    vehicle gives under an equal drive torque; no simulator needed)."""
+    r_eff = load_vehicle_params().r_eff_m
+    out = []
+    for k in range(401):
+        t = k * DT_NS * 1e-9
+        vx = 6.9 + 1.0 * t
+        out.append(SensorSample(t_s=t, omega_radps=np.full(4, 1.005 * vx / r_eff), vx_mps=vx,
+                                ax_mps2=1.0, x_m=6.9 * t + 0.5 * t * t))
     return out
 
 
@@ -143,7 +147,7 @@ def test_command_range_and_refusal_kinds(realtime, samples):
         feed(n, samples[k], t0 + k * DT_NS, set_clock=False)
     good = len(commands(n))
     assert good == 60 and not any(s.safe_mode for s in statuses(n))
-    lo, hi = n.t_min, n.t_max
+    lo, hi = n.k0 * n.ctrl.u_min, n.k0 * n.ctrl.u_max
     assert (lo, hi) == (0.0, 300.0)
     for cmd in commands(n):
         assert all(math.isfinite(v) and lo <= v <= hi for v in cmd.effort)
@@ -227,13 +231,13 @@ def test_fault_memory_survives_a_restarted_diagnosis(lockstep, samples):
     t0 = 3_000_000_000
     rr = (False, False, False, True)
     n.on_diagnosis(diagnosis(t0, faulty=rr, k_hat=(30.0, 30.0, 30.0, 2.0), isolated=3))
-    assert n.latest_diag.faulty[3] and n.fault_memory == {3: 2.0}
+    assert n.latest_diag.faulty[3] and n.memory.remembered == {3: 2.0}
     # The diagnosis node restarted: no flags, "cannot tell" while it warms up, then a false
     # flag on fr (its single-fault isolation does not know rr is out).
     n.on_diagnosis(diagnosis(t0 + DT_NS, excited=(False,) * 4))
     d = n.latest_diag
     assert list(d.faulty) == list(rr) and d.k_hat[3] == 2.0 and d.isolated_wheel == 3
-    assert n.reprobe
+    assert n.memory.reprobe
     n.on_diagnosis(diagnosis(t0 + 2 * DT_NS, faulty=(False, True, False, False), isolated=1,
                              e_k=(0.0, -0.5, 0.0, -0.9)))
     d = n.latest_diag
@@ -241,13 +245,13 @@ def test_fault_memory_survives_a_restarted_diagnosis(lockstep, samples):
     # It finds rr again: its own flag and estimate are used from then on.
     n.on_diagnosis(diagnosis(t0 + 3 * DT_NS, faulty=rr, k_hat=(30.0, 30.0, 30.0, 0.5),
                              isolated=3, e_k=(0.0, 0.0, 0.0, -0.98)))
-    assert n.fault_memory == {3: 0.5} and not n.forgotten
+    assert n.memory.remembered == {3: 0.5} and not n.memory.forgotten
     # The core is restarted once on the next cycle, so that rr gets the probe torque again.
     resets = []
     n.ctrl.reset = (lambda orig=n.ctrl.reset: (resets.append(1), orig())[1])
     feed(n, samples[0], t0 + 4 * DT_NS)
     feed(n, samples[1], t0 + 5 * DT_NS)
-    assert resets == [1] and not n.reprobe
+    assert resets == [1] and not n.memory.reprobe
     assert statuses(n)[-1].gains_used[3] == pytest.approx(0.5)
 
 
@@ -264,9 +268,32 @@ def test_fault_memory_clears_on_a_healthy_verdict_only(lockstep):
     for _ in range(200):
         n.on_diagnosis(diagnosis(t0 + k * DT_NS, e_k=(-0.6, 0.0, 0.0, 0.0)))
         k += 1
-    assert 0 in n.fault_memory and n.latest_diag.faulty[0]
+    assert 0 in n.memory.remembered and n.latest_diag.faulty[0]
     # healthy and excited for fault_memory_clear_s (0.5 s): cleared
     for _ in range(101):
         n.on_diagnosis(diagnosis(t0 + k * DT_NS))
         k += 1
-    assert n.fault_memory == {} and not n.latest_diag.faulty[0]
+    assert n.memory.remembered == {} and not n.latest_diag.faulty[0]
+
+
+def test_the_packaged_yaml_as_params_file_sets_the_node(tmp_path):
+    """`--params-file` with a controller.yaml (keyed /**, dotted names) reaches the node's
+    config; a namespaced node gets it too."""
+    from fourwia_ftc.controller_node import ControllerNode
+    from fourwia_model.params import config_dir
+
+    text = open(os.path.join(config_dir('fourwia_ftc'), 'controller.yaml'),
+                encoding='utf-8').read()
+    assert '    alloc.b: 0.01' in text
+    path = tmp_path / 'controller.yaml'
+    path.write_text(text.replace('    alloc.b: 0.01', '    alloc.b: 0.02'), encoding='utf-8')
+    rclpy.init(args=['--ros-args', '-r', '__ns:=/car1', '--params-file', str(path)],
+               domain_id=1 + (os.getpid() + 11) % 200)
+    try:
+        n = ControllerNode()
+        assert n.get_namespace() == '/car1'
+        assert n.get_parameter('alloc.b').value == 0.02
+        assert n.ctrl.cfg.alloc_b == 0.02
+        n.destroy_node()
+    finally:
+        rclpy.try_shutdown()

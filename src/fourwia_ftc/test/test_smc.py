@@ -87,3 +87,24 @@ def test_yaw_integral_restores_heading_and_is_clamped(config):
         r += v[2] * dt
         heading += r * dt
     assert abs(heading) < 1e-4 and abs(r) < 1e-4
+
+
+def test_eq3_sums_of_the_drift_are_the_models_bx_and_by(params):
+    """body_forces with the float rows = Bx fx + By fy of the validated numpy forms (eq. 3)."""
+    import math
+
+    import numpy as np
+
+    from fourwia_model import kinematics as kin
+
+    rng = np.random.default_rng(4)
+    scale = np.array([params.mass_kg, params.mass_kg, params.i_z_kgm2])
+    for _ in range(50):
+        d = rng.uniform(-0.5, 0.5)
+        fx, fy = rng.normal(scale=2000.0, size=4), rng.normal(scale=2000.0, size=4)
+        got = kin.body_forces(kin.effectiveness_rows(params, math.cos(d), math.sin(d)),
+                              kin.lateral_effectiveness_rows(params, math.cos(d), math.sin(d)),
+                              fx.tolist(), fy.tolist())
+        want = scale * (kin.force_effectiveness(params, d) @ fx
+                        + kin.lateral_force_effectiveness(params, d) @ fy)
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-6)

@@ -1,5 +1,6 @@
 # Vehicle parameters of the fourwia 4WIA electric vehicle (SI units).
-# Shared by plant, diagnosis and controller (nominal values), hence the '/**' section.
+# Shared by plant, diagnosis and controller (nominal values); keyed '/**' like every fourwia
+# parameter file, so the section applies to a node whatever its name or namespace.
 # Paper = Wang & Wang, "Fault-Tolerant Control for Electric Ground Vehicles With
 # Independently-Actuated In-Wheel Motors", ASME JDSMC 2012, Table 1 and Sec. 2.
 /**:

@@ -1,17 +1,98 @@
 """Actuator conversions shared by the controller, the simulator and the vehicle bridge.
 
 Control signal u (dimensionless, eq. 4: T = k u) <-> torque in N m at the nominal gain k0,
-clipping to the motor limits, and the speed-following driver's equal torque split (the
-uncontrolled baseline of the paper, from nominal parameters only).
+clipping to the motor-driver input range [u_min, u_max], the safe torque ramp (hold, then every
+torque ramps to zero), and the speed-following driver's equal torque split (the uncontrolled
+baseline of the paper, from nominal parameters only).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import math
 
 import numpy as np
 
 from .params import VehicleParams
+
+
+def torque_to_u(torque_nm, k0: float) -> np.ndarray:
+    """Control signal for a torque command at the nominal gain: u = T / k0 (eq. 4), unclipped.
+
+    :param torque_nm: torque per wheel, N m.
+    :param k0: nominal motor gain, N m per unit u (> 0).
+    :returns: u, same shape.
+    """
+    return np.asarray(torque_nm, dtype=float) / k0
+
+
+def u_to_torque(u, k0: float) -> np.ndarray:
+    """Torque command for a control signal at the nominal gain: T = k0 u (eq. 4), N m.
+
+    :param u: control signals (-).
+    :param k0: nominal motor gain, N m per unit u.
+    """
+    return k0 * np.asarray(u, dtype=float)
+
+
+def clip_u(u, u_min: float, u_max: float) -> np.ndarray:
+    """Control signals clipped to the motor-driver input range [u_min, u_max] (-)."""
+    return np.clip(u, u_min, u_max)
+
+
+def applied_u(torque_nm, k0: float, u_min: float, u_max: float) -> np.ndarray:
+    """What the motor driver applies for a torque command: clip(T / k0, u_min, u_max) (-).
+
+    :param torque_nm: torque command per wheel, N m.
+    :param k0: nominal motor gain, N m per unit u.
+    :param u_min: lower limit of the control signal (-).
+    :param u_max: upper limit of the control signal (-).
+    """
+    return clip_u(torque_to_u(torque_nm, k0), u_min, u_max)
+
+
+def clip_torque(torque_nm, k0: float, u_min: float, u_max: float) -> np.ndarray:
+    """Torque command clipped to the motor range [k0 u_min, k0 u_max], N m."""
+    return np.clip(torque_nm, k0 * u_min, k0 * u_max)
+
+
+def _toward_zero(x: np.ndarray, amount: float) -> np.ndarray:
+    """Each |x| reduced by amount (>= 0), sign kept, stopping at zero."""
+    return np.sign(x) * np.maximum(np.abs(x) - amount, 0.0)
+
+
+@dataclass(frozen=True)
+class SafeRamp:
+    """The safe torque command: the last good command is held for hold_s, then every torque
+    ramps to zero at rate_nm_per_s (a motor that loses its command must not jump to zero
+    torque at speed, nor keep driving).
+
+    :ivar rate_nm_per_s: ramp rate, N m/s (> 0).
+    :ivar hold_s: hold time before the ramp starts, s (>= 0).
+    """
+
+    rate_nm_per_s: float
+    hold_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.rate_nm_per_s) and self.rate_nm_per_s > 0.0):
+            raise ValueError(f'rate_nm_per_s must be > 0, got {self.rate_nm_per_s!r}')
+        if not (math.isfinite(self.hold_s) and self.hold_s >= 0.0):
+            raise ValueError(f'hold_s must be >= 0, got {self.hold_s!r}')
+
+    def torque_after(self, torque_nm, elapsed_s: float) -> np.ndarray:
+        """Safe torque elapsed_s after the last good command torque_nm was sent, N m."""
+        drop = self.rate_nm_per_s * max(0.0, elapsed_s - self.hold_s)
+        return _toward_zero(np.asarray(torque_nm, dtype=float), drop)
+
+    def step_u(self, u, dt_s: float, k0: float) -> np.ndarray:
+        """One period dt_s of the ramp applied to control signals u (k0: N m per unit u) (-).
+
+        Used by a loop that steps the ramp each tick from the signal it applied last; the hold
+        is the caller's command timeout.
+        """
+        return _toward_zero(np.asarray(u, dtype=float), self.rate_nm_per_s * dt_s / k0)
+
 
 SPEED_KP_N_PER_MPS = 800.0
 """Default proportional gain of the speed-following driver, N per m/s (about 1 s time constant)."""

@@ -1,4 +1,6 @@
-"""Wheel kinematics, slips, normal loads and the control-effectiveness matrix (paper eq. 3, 6-9).
+"""Wheel kinematics, slips, rolling resistance, normal loads and the effectiveness matrix.
+
+Paper eq. 3, 6-9 and 12.
 
 One place for these formulas, shared by plant, diagnosis and controller. Geometry (ISO 8855):
 wheel i sits at (x_i, y_i) from the CG with x = +l_f front, -l_r rear and y = +l_s left, -l_s
@@ -10,7 +12,7 @@ v_i = v_cg + Omega_z x r_i = (vx - Omega_z y_i, vy + Omega_z x_i) rotated into t
 """
 
 import math
-from typing import Tuple
+from typing import List, Sequence, Tuple
 
 import numpy as np
 
@@ -18,6 +20,9 @@ from .params import VehicleParams
 
 V_MIN_MPS = 0.5
 """Low-speed regularisation floor (m/s) of the slip denominators (eq. 7, 9)."""
+
+ROLL_SIGN_EPS_MPS = 0.1
+"""Wheel surface speed (m/s) over which the rolling-resistance sign goes to zero (eq. 12)."""
 
 
 def _check(name: str, value, shape=None) -> np.ndarray:
@@ -39,6 +44,95 @@ def _check_scalar(name: str, value) -> float:
     return x
 
 
+# ============================================================================ fast scalar forms
+# Eqs. 7-9 written ONCE, in plain floats and ``math`` (no numpy, no validation): the per-sample
+# hot paths (plant integrator, diagnosis, controller) call these; the validated numpy functions
+# further down are built on them. Keep the operation order: results are compared bit for bit.
+
+def wheel_velocities_scalar(x_m: Sequence[float], y_m: Sequence[float], vx: float, vy: float,
+                            yaw_rate: float, cos_d: float,
+                            sin_d: float) -> Tuple[List[float], List[float]]:
+    """Wheel-centre velocities in each wheel's own frame (eq. 8 generalised to include v_lat).
+
+    Body frame: v_i = (vx - yaw_rate*y_i, vy + yaw_rate*x_i); the two steered front wheels are
+    rotated by -delta into the wheel frame: v_long = vbx cos(delta) + vby sin(delta),
+    v_lat = -vbx sin(delta) + vby cos(delta); the rear wheels keep the body frame.
+
+    :param x_m: wheel x positions from the CG [4] (fl, fr, rl, rr), m.
+    :param y_m: wheel y positions from the CG [4], m.
+    :param vx: CG longitudinal speed, m/s.
+    :param vy: CG lateral speed, m/s.
+    :param yaw_rate: yaw rate, rad/s (CCW +).
+    :param cos_d: cos(delta), delta the front road-wheel angle.
+    :param sin_d: sin(delta).
+    :returns: (v_long_mps[4], v_lat_mps[4]) as lists.
+    """
+    bx0 = vx - yaw_rate * y_m[0]  # eq. 8 (body frame)
+    by0 = vy + yaw_rate * x_m[0]
+    bx1 = vx - yaw_rate * y_m[1]
+    by1 = vy + yaw_rate * x_m[1]
+    return ([bx0 * cos_d + by0 * sin_d, bx1 * cos_d + by1 * sin_d,
+             vx - yaw_rate * y_m[2], vx - yaw_rate * y_m[3]],
+            [-bx0 * sin_d + by0 * cos_d, -bx1 * sin_d + by1 * cos_d,
+             vy + yaw_rate * x_m[2], vy + yaw_rate * x_m[3]])
+
+
+def slip_ratio_scalar(v_surface: float, v_long: float, v_min: float) -> Tuple[float, float]:
+    """Longitudinal slip ratio of one wheel, eq. 9: s = (omega R - V) / max(|V|, |omega R|, v_min).
+
+    :param v_surface: wheel surface speed omega R, m/s.
+    :param v_long: wheel-centre longitudinal speed (wheel frame), m/s.
+    :param v_min: regularisation floor of the denominator, m/s (> 0).
+    :returns: (s, den): the slip ratio (-) and its denominator (m/s); R / den is ds/d(omega),
+        which the plant's implicit wheel update needs.
+    """
+    avl = v_long if v_long >= 0.0 else -v_long
+    avr = v_surface if v_surface >= 0.0 else -v_surface
+    den = avl if avl > avr else avr
+    if den < v_min:
+        den = v_min
+    return (v_surface - v_long) / den, den  # eq. 9
+
+
+def slip_angle_scalar(v_lat: float, v_long: float, v_min: float) -> float:
+    """Slip angle of one wheel, alpha = atan(v_lat / max(|v_long|, v_min)) (eq. 7 derived).
+
+    ISO sign: alpha > 0 when the wheel centre moves to the wheel's left; the tire force then
+    points right (Fy = -C_alpha*alpha).
+
+    :param v_lat: wheel-frame lateral speed, m/s.
+    :param v_long: wheel-frame longitudinal speed, m/s.
+    :param v_min: regularisation floor, m/s (> 0).
+    :returns: alpha, rad.
+    """
+    avl = v_long if v_long >= 0.0 else -v_long
+    return math.atan(v_lat / (avl if avl > v_min else v_min))  # eq. 7 (derived)
+
+
+def rolling_resistance_scalar(fz_n: float, v_long: float, v_surface: float, roll_a: float,
+                              roll_b: float) -> float:
+    """Rolling-resistance force of one wheel, eq. 12: Fz (a + b V^2), opposing the rolling.
+
+    The sign follows the wheel's surface speed omega R, smoothed linearly to zero over
+    :data:`ROLL_SIGN_EPS_MPS` (no discontinuity at standstill).
+
+    :param fz_n: normal load, N.
+    :param v_long: wheel-centre longitudinal speed V (wheel frame), m/s.
+    :param v_surface: wheel surface speed omega R, m/s.
+    :param roll_a: rolling-resistance coefficient a (-).
+    :param roll_b: rolling-resistance coefficient b, s^2/m^2.
+    :returns: F_roll, N (positive while rolling forwards).
+    """
+    sign = v_surface / ROLL_SIGN_EPS_MPS
+    if sign > 1.0:
+        sign = 1.0
+    elif sign < -1.0:
+        sign = -1.0
+    return fz_n * (roll_a + roll_b * v_long * v_long) * sign  # eq. 12
+
+
+# ============================================================================ validated forms
+
 def wheel_positions(p: VehicleParams) -> Tuple[np.ndarray, np.ndarray]:
     """Wheel-centre positions relative to the CG in the body frame.
 
@@ -52,9 +146,7 @@ def wheel_velocities(p: VehicleParams, vx: float, vy: float, yaw_rate: float,
                      delta: float) -> Tuple[np.ndarray, np.ndarray]:
     """Wheel-centre velocity in each wheel's own frame (eq. 8 generalised to include v_lat).
 
-    Body frame: v_i = (vx - yaw_rate*y_i, vy + yaw_rate*x_i); front wheels rotated by -delta into
-    the wheel frame: v_long = vbx cos(delta) + vby sin(delta),
-    v_lat = -vbx sin(delta) + vby cos(delta).
+    Validated form of :func:`wheel_velocities_scalar`.
 
     :param p: vehicle parameters.
     :param vx: CG longitudinal speed, m/s.
@@ -68,29 +160,19 @@ def wheel_velocities(p: VehicleParams, vx: float, vy: float, yaw_rate: float,
     vy = _check_scalar('vy', vy)
     r = _check_scalar('yaw_rate', yaw_rate)
     d = _check_scalar('delta', delta)
-    c, s = math.cos(d), math.sin(d)
-    v_long = np.empty(4)
-    v_lat = np.empty(4)
-    for i, (xi, yi) in enumerate(zip(p.wheel_x_m, p.wheel_y_m)):
-        vbx = vx - r * yi  # eq. 8 (body frame)
-        vby = vy + r * xi
-        if i < 2:  # steered front wheels
-            v_long[i] = vbx * c + vby * s
-            v_lat[i] = -vbx * s + vby * c
-        else:
-            v_long[i] = vbx
-            v_lat[i] = vby
-    return v_long, v_lat
+    v_long, v_lat = wheel_velocities_scalar(p.wheel_x_m, p.wheel_y_m, vx, vy, r, math.cos(d),
+                                            math.sin(d))
+    return np.array(v_long), np.array(v_lat)
 
 
 def slip_ratios(omega_radps, v_long, r_eff_m: float, v_min: float = V_MIN_MPS) -> np.ndarray:
-    """Longitudinal slip ratios, eq. 9: s = (omega R - V) / max(|V|, |omega R|, v_min).
+    """Longitudinal slip ratios, eq. 9 (validated form of :func:`slip_ratio_scalar`).
 
-    :param omega_radps: wheel speeds [4], rad/s.
-    :param v_long: wheel-centre longitudinal speeds [4], m/s.
+    :param omega_radps: wheel speeds, rad/s (any shape, e.g. [4]).
+    :param v_long: wheel-centre longitudinal speeds, m/s (same shape).
     :param r_eff_m: effective rolling radius, m.
     :param v_min: regularisation floor of the denominator, m/s (> 0).
-    :returns: s[4] in [-1, 1] for forward motion.
+    :returns: s, same shape, in [-1, 1] for forward motion.
     :raises ValueError: on non-finite or wrongly shaped input.
     """
     om = _check('omega_radps', omega_radps)
@@ -100,20 +182,19 @@ def slip_ratios(omega_radps, v_long, r_eff_m: float, v_min: float = V_MIN_MPS) -
     if not r_eff_m > 0.0 or not v_min > 0.0:
         raise ValueError('r_eff_m and v_min must be > 0')
     vr = om * r_eff_m
-    den = np.maximum(np.maximum(np.abs(v), np.abs(vr)), v_min)
-    return (vr - v) / den  # eq. 9
+    vm = float(v_min)
+    s = [slip_ratio_scalar(a, b, vm)[0] for a, b in zip(vr.ravel().tolist(), v.ravel().tolist())]
+    return np.array(s).reshape(v.shape)
 
 
 def slip_angles(v_long, v_lat, v_min: float = V_MIN_MPS) -> np.ndarray:
-    """Slip angles alpha = atan(v_lat / max(|v_long|, v_min)) per wheel frame (eq. 7 derived).
+    """Slip angles, eq. 7 derived (validated form of :func:`slip_angle_scalar`).
 
-    ISO sign: alpha > 0 when the wheel centre moves to the wheel's left; the tire force then points
-    right (Fy = -C_alpha*alpha).
-
-    :param v_long: wheel-frame longitudinal speeds [4], m/s.
-    :param v_lat: wheel-frame lateral speeds [4], m/s.
+    :param v_long: wheel-frame longitudinal speeds, m/s (any shape, e.g. [4]).
+    :param v_lat: wheel-frame lateral speeds, m/s (same shape).
     :param v_min: regularisation floor, m/s (> 0).
-    :returns: alpha_rad[4].
+    :returns: alpha_rad, same shape.
+    :raises ValueError: on non-finite or wrongly shaped input.
     """
     vl = _check('v_long', v_long)
     vt = _check('v_lat', v_lat)
@@ -121,7 +202,9 @@ def slip_angles(v_long, v_lat, v_min: float = V_MIN_MPS) -> np.ndarray:
         raise ValueError(f'v_long {vl.shape} and v_lat {vt.shape} shapes differ')
     if not v_min > 0.0:
         raise ValueError('v_min must be > 0')
-    return np.arctan(vt / np.maximum(np.abs(vl), v_min))  # eq. 7 (derived)
+    vm = float(v_min)
+    alpha = [slip_angle_scalar(b, a, vm) for a, b in zip(vl.ravel().tolist(), vt.ravel().tolist())]
+    return np.array(alpha).reshape(vl.shape)
 
 
 def static_normal_loads(p: VehicleParams) -> np.ndarray:
@@ -182,14 +265,7 @@ def force_effectiveness(p: VehicleParams, delta: float) -> np.ndarray:
     :returns: 3x4 matrix.
     """
     d = _check_scalar('delta', delta)
-    c, s = math.cos(d), math.sin(d)
-    lf, lr, ls = p.l_f_m, p.l_r_m, p.l_s_m
-    del lr  # rear longitudinal forces have no moment arm along x
-    rows = np.array([
-        [c, c, 1.0, 1.0],
-        [s, s, 0.0, 0.0],
-        [lf * s - ls * c, lf * s + ls * c, -ls, ls],
-    ])
+    rows = np.array(effectiveness_rows(p, math.cos(d), math.sin(d)))
     return rows * np.array([[1.0 / p.mass_kg], [1.0 / p.mass_kg], [1.0 / p.i_z_kgm2]])  # eq. 3
 
 
@@ -205,13 +281,7 @@ def lateral_force_effectiveness(p: VehicleParams, delta: float) -> np.ndarray:
     :returns: 3x4 matrix.
     """
     d = _check_scalar('delta', delta)
-    c, s = math.cos(d), math.sin(d)
-    lf, lr, ls = p.l_f_m, p.l_r_m, p.l_s_m
-    rows = np.array([
-        [-s, -s, 0.0, 0.0],
-        [c, c, 1.0, 1.0],
-        [lf * c + ls * s, lf * c - ls * s, -lr, -lr],
-    ])
+    rows = np.array(lateral_effectiveness_rows(p, math.cos(d), math.sin(d)))
     return rows * np.array([[1.0 / p.mass_kg], [1.0 / p.mass_kg], [1.0 / p.i_z_kgm2]])  # eq. 3
 
 
@@ -226,3 +296,57 @@ def effectiveness_matrix(p: VehicleParams, delta: float, gains) -> np.ndarray:
     """
     k = _check('gains', gains, (4,))
     return force_effectiveness(p, delta) * (k / p.r_eff_m)[None, :]  # eq. 6
+
+
+def effectiveness_rows(p: VehicleParams, cos_d: float, sin_d: float
+                       ) -> Tuple[Tuple[float, ...], Tuple[float, ...], Tuple[float, ...]]:
+    """Geometry of Bx (eq. 3) in plain floats: body (Fx, Fy, Mz) per unit longitudinal tire
+    force of each wheel, before the 1/M, 1/M, 1/Iz scaling (hot-path form, no validation).
+
+    Row 2 holds the yaw moment arms x_i sin d_i - y_i cos d_i (d_i = delta front, 0 rear).
+
+    :param p: vehicle parameters (l_f_m, l_s_m).
+    :param cos_d: cos(delta), delta the front road-wheel angle.
+    :param sin_d: sin(delta).
+    :returns: three rows of four (fl, fr, rl, rr): [-, -, m].
+    """
+    lf, ls = p.l_f_m, p.l_s_m
+    return ((cos_d, cos_d, 1.0, 1.0),
+            (sin_d, sin_d, 0.0, 0.0),
+            (lf * sin_d - ls * cos_d, lf * sin_d + ls * cos_d, -ls, ls))
+
+
+def lateral_effectiveness_rows(p: VehicleParams, cos_d: float, sin_d: float
+                               ) -> Tuple[Tuple[float, ...], Tuple[float, ...], Tuple[float, ...]]:
+    """Geometry of By (eq. 3) in plain floats: body (Fx, Fy, Mz) per unit lateral tire force of
+    each wheel, before the 1/M, 1/M, 1/Iz scaling (hot-path form, no validation).
+
+    Row 2 holds the yaw moment arms x_i cos d_i + y_i sin d_i (d_i = delta front, 0 rear).
+
+    :param p: vehicle parameters (l_f_m, l_r_m, l_s_m).
+    :param cos_d: cos(delta), delta the front road-wheel angle.
+    :param sin_d: sin(delta).
+    :returns: three rows of four (fl, fr, rl, rr): [-, -, m].
+    """
+    lf, lr, ls = p.l_f_m, p.l_r_m, p.l_s_m
+    return ((-sin_d, -sin_d, 0.0, 0.0),
+            (cos_d, cos_d, 1.0, 1.0),
+            (lf * cos_d + ls * sin_d, lf * cos_d - ls * sin_d, -lr, -lr))
+
+
+def body_forces(bx_rows, by_rows, fx: Sequence[float], fy: Sequence[float]
+                ) -> Tuple[float, float, float]:
+    """Eq. 3 without the mass scaling: body Fx (N), Fy (N) and yaw moment Mz (N m) of the
+    wheel-frame tire forces, Bx fx + By fy with the rows of :func:`effectiveness_rows` and
+    :func:`lateral_effectiveness_rows`.
+
+    :param bx_rows: effectiveness_rows(p, cos d, sin d).
+    :param by_rows: lateral_effectiveness_rows(p, cos d, sin d).
+    :param fx: longitudinal tire forces [4] (wheel frames), N.
+    :param fy: lateral tire forces [4] (wheel frames), N.
+    """
+    out = []
+    for bx, by in zip(bx_rows, by_rows):
+        out.append(bx[0] * fx[0] + bx[1] * fx[1] + bx[2] * fx[2] + bx[3] * fx[3]
+                   + by[0] * fy[0] + by[1] * fy[1] + by[2] * fy[2] + by[3] * fy[3])
+    return out[0], out[1], out[2]

@@ -1,40 +1,54 @@
-"""Vehicle parameters (paper Table 1 plus documented assumptions) and ROS parameter-file helpers.
+"""Vehicle parameters (paper Table 1 plus documented assumptions) and the parameter-file loader.
 
-The YAML files under ``config/`` are ROS 2 parameter files (``/node_name: ros__parameters:
-{...}``).
-:func:`read_param_file` flattens them to a plain dict with dotted keys, which is what the
-pure cores consume; the nodes take the same files with ``--ros-args --params-file``.
+Every YAML file under a package's ``config/`` is a ROS 2 parameter file with one section,
+``/**: ros__parameters: {...}``. :func:`read_param_file` is the one loader: it flattens that
+section to a plain dict with dotted keys, which is what the pure cores consume and what the nodes
+declare as their parameter defaults. Given to a node with ``--ros-args --params-file``, a ``/**``
+file reaches that node whatever its name or namespace (one node per process, so a file goes only
+to its own node).
 """
 
 from dataclasses import dataclass, fields, replace
 import math
 import os
-from typing import Any, Dict, Iterable
+from typing import Any, Dict
 
 import yaml
 
 _PACKAGE = 'fourwia_model'
+#: The only section key of a fourwia parameter file.
+WILDCARD_SECTION = '/**'
 
 
 def config_dir(package: str = _PACKAGE) -> str:
     """Return the directory holding a package's config files.
 
-    Installed: ``<share>/<package>/config`` via ament_index_python; otherwise the source tree
-    ``src/<package>/config`` beside this package's source folder.
+    Installed (found by ament_index_python on ``AMENT_PREFIX_PATH``): ``<share>/<package>/config``.
+    Not installed (ament_index_python absent, ``AMENT_PREFIX_PATH`` unset, or the package not on
+    it): the source tree ``src/<package>/config`` beside this package's source folder.
 
     :param package: ROS package name.
     :returns: absolute path of the config directory.
     """
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        path = os.path.join(get_package_share_directory(package), 'config')
-        if os.path.isdir(path):
-            return path
-    except Exception:  # not installed / ament_index not available: fall back to the source tree
-        pass
-    src_root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    share = _installed_share(package)
+    if share is not None:
+        return os.path.join(share, 'config')
+    src_root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.realpath(__file__))))
     return os.path.join(src_root, package, 'config')
+
+
+def _installed_share(package: str) -> str | None:
+    """Share directory of an installed package; None when it is not installed."""
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+    except ImportError:  # no ament index at all: source-tree use
+        return None
+    if not os.environ.get('AMENT_PREFIX_PATH'):
+        return None
+    try:
+        return get_package_share_directory(package, print_warning=False)
+    except PackageNotFoundError:
+        return None
 
 
 def _flatten(prefix: str, value: Any, out: Dict[str, Any]) -> None:
@@ -45,34 +59,50 @@ def _flatten(prefix: str, value: Any, out: Dict[str, Any]) -> None:
         out[prefix] = value
 
 
-def read_param_file(path: str,
-                    node_names: Iterable[str] = ('/**', '/plant_node')) -> Dict[str, Any]:
-    """Read a ROS 2 parameter file into one flat dict with dotted keys.
+def read_param_file(path: str) -> Dict[str, Any]:
+    """Read a fourwia ROS 2 parameter file into one flat dict with dotted keys.
 
-    Sections are merged in the order of ``node_names`` (later wins); a leading '/' is optional.
+    The file must hold exactly one section, ``/**``, with a ``ros__parameters`` mapping. A
+    section keyed by a node name (``/controller_node:``) is refused: ROS applies it only to a
+    node of that exact name, so it stops applying once the node is namespaced or renamed, and
+    the pure cores (which have no node name) could not tell whether it applies.
 
     :param path: YAML file path.
-    :param node_names: node sections to merge, e.g. ('/**', '/plant_node').
     :returns: flat dict, e.g. {'vehicle.m_sprung_kg': 600.0, ...}.
-    :raises ValueError: if the file is not a ROS parameter file.
+    :raises ValueError: the file is not a ROS parameter file, has a section other than ``/**``
+        or lacks ``ros__parameters`` (the message names the file and says why).
     """
     with open(path, encoding='utf-8') as handle:
         doc = yaml.safe_load(handle)
     if not isinstance(doc, dict):
-        raise ValueError(f'{path}: not a ROS parameter file (top level must be a mapping)')
+        raise ValueError(f'{path}: not a ROS parameter file (the top level must be a mapping '
+                         f"with one section '{WILDCARD_SECTION}:' holding ros__parameters)")
+    for key, section in doc.items():
+        if key == WILDCARD_SECTION:
+            continue
+        if isinstance(section, dict) and 'ros__parameters' in section:
+            raise ValueError(f'{path}: section {key!r} is keyed by a node name; fourwia '
+                             f"parameter files are keyed '{WILDCARD_SECTION}:' only (a node-name "
+                             'key stops applying once the node is namespaced; each file goes to '
+                             'its own node)')
+        raise ValueError(f'{path}: not a ROS parameter file: top-level key {key!r} is not a '
+                         f"node section with ros__parameters (expected one '{WILDCARD_SECTION}:' "
+                         'section)')
+    if WILDCARD_SECTION not in doc:
+        raise ValueError(f"{path}: no '{WILDCARD_SECTION}:' section with ros__parameters")
+    section = doc[WILDCARD_SECTION]
+    if not isinstance(section, dict) or 'ros__parameters' not in section:
+        raise ValueError(f"{path}: section '{WILDCARD_SECTION}' has no ros__parameters")
+    if set(section) != {'ros__parameters'}:
+        raise ValueError(f"{path}: section '{WILDCARD_SECTION}' holds "
+                         f"{sorted(k for k in section if k != 'ros__parameters')} beside "
+                         'ros__parameters')
+    params = section['ros__parameters']
+    if not isinstance(params, dict):
+        raise ValueError(f'{path}: ros__parameters must be a mapping of parameter names, '
+                         f'got {params!r}')
     out: Dict[str, Any] = {}
-    found = False
-    wanted = [n.lstrip('/') for n in node_names]
-    for name in wanted:
-        for key, section in doc.items():
-            if str(key).lstrip('/') != name:
-                continue
-            if not isinstance(section, dict) or 'ros__parameters' not in section:
-                raise ValueError(f'{path}: section {key!r} has no ros__parameters')
-            _flatten('', section['ros__parameters'], out)
-            found = True
-    if not found:
-        raise ValueError(f'{path}: none of the sections {list(node_names)} found')
+    _flatten('', params, out)
     return out
 
 
@@ -192,7 +222,8 @@ def load_vehicle_params(path: str | None = None,
     :returns: validated VehicleParams.
     :raises ValueError: unknown key or invalid value (with the reason).
     """
-    flat = read_param_file(path or default_vehicle_yaml(), ('/**', '/plant_node'))
+    path = path or default_vehicle_yaml()
+    flat = read_param_file(path)
     names = {f.name for f in fields(VehicleParams)}
     values: Dict[str, Any] = {}
     for key, value in flat.items():

@@ -262,7 +262,7 @@ def load_tire_model(path: str | None = None) -> TireModel:
     :param path: YAML path; None = packaged config/tire.yaml.
     :raises ValueError: on missing/invalid values.
     """
-    flat = read_param_file(path or default_tire_yaml(), ('/**', '/plant_node'))
+    flat = read_param_file(path or default_tire_yaml())
     keymap = {
         'tire.longitudinal.B': 'b_long', 'tire.longitudinal.C': 'c_long',
         'tire.longitudinal.E': 'e_long', 'tire.longitudinal.D_scale': 'd_scale_long',

@@ -4,12 +4,18 @@ import numpy as np
 import pytest
 
 from fourwia_model.kinematics import (
+    ROLL_SIGN_EPS_MPS,
+    V_MIN_MPS,
     effectiveness_matrix,
     normal_loads,
+    rolling_resistance_scalar,
+    slip_angle_scalar,
     slip_angles,
+    slip_ratio_scalar,
     slip_ratios,
     static_normal_loads,
     wheel_velocities,
+    wheel_velocities_scalar,
 )
 from fourwia_model.params import VehicleParams
 
@@ -81,3 +87,46 @@ def test_effectiveness_matrix_matches_paper_bx():
 def test_bad_input_raises(call):
     with pytest.raises(ValueError):
         call()
+
+
+def test_scalar_forms_are_the_validated_forms_bit_for_bit():
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        vx, vy, r, d = rng.uniform(-15, 15), rng.uniform(-2, 2), rng.uniform(-1, 1), \
+            rng.uniform(-0.5, 0.5)
+        om = rng.uniform(-60, 60, 4)
+        v_long, v_lat = wheel_velocities(P, vx, vy, r, d)
+        sl, st = wheel_velocities_scalar(P.wheel_x_m, P.wheel_y_m, vx, vy, r, math.cos(d),
+                                         math.sin(d))
+        assert v_long.tolist() == sl and v_lat.tolist() == st
+        slip = slip_ratios(om, v_long, P.r_eff_m)
+        alpha = slip_angles(v_long, v_lat)
+        for i in range(4):
+            s, den = slip_ratio_scalar(om[i] * P.r_eff_m, sl[i], V_MIN_MPS)
+            assert s == slip[i]
+            assert den == max(abs(sl[i]), abs(om[i] * P.r_eff_m), V_MIN_MPS)
+            assert slip_angle_scalar(st[i], sl[i], V_MIN_MPS) == alpha[i]
+    # the body-frame formula of eq. 8 and the front wheels rotated by delta
+    vbx = 10.0 - 0.2 * P.wheel_y_m[0]
+    vby = 0.5 + 0.2 * P.wheel_x_m[0]
+    sl, st = wheel_velocities_scalar(P.wheel_x_m, P.wheel_y_m, 10.0, 0.5, 0.2, math.cos(0.1),
+                                     math.sin(0.1))
+    assert sl[0] == pytest.approx(vbx * math.cos(0.1) + vby * math.sin(0.1))
+    assert st[0] == pytest.approx(-vbx * math.sin(0.1) + vby * math.cos(0.1))
+
+
+def test_slip_regularised_and_slip_angle_floor():
+    assert slip_ratio_scalar(0.0, 0.0, 0.5) == (0.0, 0.5)
+    assert slip_ratio_scalar(0.2, 0.1, 0.5) == pytest.approx((0.2, 0.5))
+    assert slip_angle_scalar(0.1, 0.0, 0.5) == pytest.approx(math.atan(0.2))
+    assert slip_angle_scalar(1.0, -10.0, 0.5) == pytest.approx(math.atan(0.1))
+
+
+def test_rolling_resistance_eq12_sign_follows_the_surface_speed_smoothly():
+    fz, a, b = 2000.0, 0.0136, 5.18e-7
+    full = fz * (a + b * 100.0)
+    assert rolling_resistance_scalar(fz, 10.0, 10.0, a, b) == pytest.approx(full)
+    assert rolling_resistance_scalar(fz, 10.0, -10.0, a, b) == pytest.approx(-full)
+    assert rolling_resistance_scalar(fz, 10.0, 0.5 * ROLL_SIGN_EPS_MPS, a, b) == \
+        pytest.approx(0.5 * full)
+    assert rolling_resistance_scalar(fz, 0.0, 0.0, a, b) == 0.0

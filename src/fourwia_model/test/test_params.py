@@ -70,3 +70,108 @@ def test_read_param_file_rejects_non_ros_file(tmp_path):
     flat = tmp_path / 'ok.yaml'
     flat.write_text('/**:\n  ros__parameters:\n    a:\n      b: 1.0\n')
     assert read_param_file(str(flat)) == {'a.b': 1.0}
+
+
+# ------------------------------------------------ one loader, one key style ('/**:')
+# Each loader path: (loader, file body of a valid '/**' file, what the loaded object shows).
+def _controller(path):
+    from fourwia_ftc.config import load_controller_config
+    return load_controller_config(path).smc_k
+
+
+def _diagnosis(path):
+    from fourwia_diagnosis.config import load_diagnosis_config
+    return load_diagnosis_config(path).d0_n
+
+
+def _scenario(path):
+    from fourwia_plant.scenarios import load_scenario
+    return load_scenario(path).mu
+
+
+def _sensors(path):
+    from fourwia_plant.sensors import load_sensor_model
+    return load_sensor_model(path).rate_hz
+
+
+def _tire(path):
+    from fourwia_model.tire import load_tire_model
+    return load_tire_model(path).b_long
+
+
+def _vehicle(path):
+    return load_vehicle_params(path).k0
+
+
+LOADERS = {
+    'vehicle': (_vehicle, 'vehicle:\n      k0: 25.0\n', 25.0),
+    'tire': (_tire, 'tire:\n      longitudinal:\n        B: 11.0\n', 11.0),
+    'sensors': (_sensors, 'sensors:\n      preset: perfect\n      rate_hz: 100.0\n', 100.0),
+    'scenario': (_scenario, 'scenario:\n      name: x\n      mu: 0.5\n      v0_mps: 1.0\n'
+                 '      duration_s: 1.0\n', 0.5),
+    'diagnosis': (_diagnosis, 'model:\n      d0_n: 40.0\n', 40.0),
+    'controller': (_controller, 'smc.k: [2.0, 0.5, 1.0]\n', (2.0, 0.5, 1.0)),
+}
+
+
+@pytest.mark.parametrize('name', sorted(LOADERS))
+def test_loader_reads_wildcard_section(tmp_path, name):
+    load, body, expected = LOADERS[name]
+    path = tmp_path / f'{name}.yaml'
+    path.write_text('/**:\n  ros__parameters:\n    ' + body)
+    assert load(str(path)) == expected
+
+
+@pytest.mark.parametrize('name', sorted(LOADERS))
+def test_loader_refuses_node_name_section(tmp_path, name):
+    # Decision: a node-name section is refused, not ignored: ROS would apply it only to a node of
+    # exactly that name (not once namespaced) and the pure core cannot know which node it is.
+    load, body, _ = LOADERS[name]
+    path = tmp_path / f'{name}.yaml'
+    path.write_text('/some_node:\n  ros__parameters:\n    ' + body)
+    with pytest.raises(ValueError, match=r"'/some_node' is keyed by a node name.*'/\*\*:'") as err:
+        load(str(path))
+    assert str(path) in str(err.value)
+    # also beside a '/**' section: it would silently apply to that node only under ROS
+    path.write_text('/**:\n  ros__parameters:\n    ' + body
+                    + '/some_node:\n  ros__parameters:\n    ' + body)
+    with pytest.raises(ValueError, match='keyed by a node name'):
+        load(str(path))
+
+
+@pytest.mark.parametrize('name', sorted(LOADERS))
+@pytest.mark.parametrize('text', ['/**:\n  params:\n    a: 1\n', '/**:\n  ros__parameters:\n',
+                                  '/**: 3\n', 'vehicle:\n  k0: 30.0\n', '- a\n', ''])
+def test_loader_refuses_file_without_ros_parameters(tmp_path, name, text):
+    load = LOADERS[name][0]
+    path = tmp_path / f'{name}.yaml'
+    path.write_text(text)
+    with pytest.raises(ValueError, match='ros__parameters') as err:
+        load(str(path))
+    assert str(path) in str(err.value)
+
+
+def test_packaged_files_all_keyed_wildcard():
+    import glob
+
+    import yaml
+
+    paths = [p for pkg in ('fourwia_model', 'fourwia_plant', 'fourwia_diagnosis', 'fourwia_ftc')
+             for p in glob.glob(config_dir(pkg) + '/**/*.yaml', recursive=True)]
+    assert len(paths) == 11
+    for path in paths:
+        with open(path, encoding='utf-8') as handle:
+            assert list(yaml.safe_load(handle)) == ['/**'], path
+        assert read_param_file(path)
+
+
+def test_config_dir_is_the_installed_share_or_the_source_tree(monkeypatch):
+    import os
+
+    src = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(
+        os.path.realpath(__file__)))), 'fourwia_model', 'config')
+    monkeypatch.delenv('AMENT_PREFIX_PATH', raising=False)
+    assert config_dir() == src
+    assert os.path.isfile(os.path.join(src, 'vehicle.yaml'))
+    monkeypatch.setenv('AMENT_PREFIX_PATH', os.path.dirname(src))  # set, package not on it
+    assert config_dir() == src

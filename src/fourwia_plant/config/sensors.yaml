@@ -1,7 +1,7 @@
 # Sensor model of the plant (paper Sec. 2.1 assumes wheel speeds, Vx, Vy, yaw rate and the road-wheel
 # angle are measured, e.g. by GPS/IMU fusion). Gaussian white noise (std) plus constant bias per
 # channel, sampled at rate_hz. preset: 'default' uses the values below, 'perfect' zeroes noise and bias.
-/plant_node:
+/**:
   ros__parameters:
     sensors:
       preset: default           # 'default' | 'perfect'

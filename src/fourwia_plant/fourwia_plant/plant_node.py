@@ -17,8 +17,8 @@ Clock modes (parameter ``clock_mode``):
   commands return.
 
 Commands (``wheel_torque_cmd``) are refused, counted per kind and reported once per episode when
-they fail the checks of fourwia_ros.messages.decode_command (joint names, lengths, non-finite,
-beyond 5000 N m, bad stamp); in lockstep a refused command for the waiting sample holds the last
+they fail the rules of fourwia_ros.gate (bad stamp, then joint names, lengths, non-finite,
+beyond 5000 N m); in lockstep a refused command for the waiting sample holds the last
 good command for that step. In realtime a command must answer one of the last 400 samples
 published and be newer than the last one applied [unknown_stamp / stale_command]. A good
 command is clipped to the motor-driver range [k0 u_min, k0 u_max].
@@ -42,6 +42,7 @@ from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 from fourwia_model import WHEELS
+from fourwia_model.actuators import SafeRamp, applied_u
 from fourwia_model.params import load_vehicle_params
 from fourwia_msgs.msg import DriverReference, PlantTruth
 from fourwia_msgs.srv import InjectFault
@@ -49,26 +50,13 @@ from fourwia_plant.build import build_plant_sim
 from fourwia_plant.motors import Fault, parse_faults
 from fourwia_plant.scenarios import list_scenarios, load_scenario
 from fourwia_plant.sim import PlantSim
-from fourwia_ros.base_node import (
-    CLOCK_QOS,
-    DIAGNOSTICS_QOS,
-    LATCHED_QOS,
-    OUTPUT_QOS,
-    SENSOR_QOS,
-    FourwiaNode,
-    ParameterError,
-    diagnostic_array,
-    diagnostic_status,
-    run_node,
-)
-from fourwia_ros.messages import (
-    InvalidInputError,
-    decode_command,
-    encode_sensors,
-    ns_to_stamp,
-    s_to_ns,
-    stamp_to_ns,
-)
+from fourwia_ros.base_node import FourwiaNode
+from fourwia_ros.diagnostics import diagnostic_array, diagnostic_status, refused_values
+from fourwia_ros.gate import InvalidInputError
+from fourwia_ros.messages import decode_command, encode_sensors, ns_to_stamp, s_to_ns
+from fourwia_ros.params import ParameterError
+from fourwia_ros.qos import CLOCK_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, OUTPUT_QOS, SENSOR_QOS
+from fourwia_ros.run import run_node
 
 
 def _scenario_check(name: str) -> str | None:
@@ -294,7 +282,10 @@ class PlantNode(FourwiaNode):
 
     # ------------------------------------------------------------ commands
     def on_command(self, msg: JointState) -> None:
-        t_ns = stamp_to_ns(msg.header.stamp)
+        t_ns = self.input_stamp('wheel_torque_cmd', msg)
+        if t_ns is None:
+            self.commands_refused += 1
+            return
         try:
             torque = decode_command(msg)
         except InvalidInputError as err:
@@ -305,7 +296,7 @@ class PlantNode(FourwiaNode):
                 # it); if none has by the resend timeout, the last good command is held.
                 self.refused_current = True
             return
-        u = np.clip(torque / self.k0, self.sim.params.u_min, self.sim.params.u_max)
+        u = applied_u(torque, self.k0, self.sim.params.u_min, self.sim.params.u_max)
         if self.clock_mode == 'lockstep':
             if not self.started or self.done or t_ns != self.current_ns:
                 self.late_commands += 1     # duplicate, stale or early: not for this step
@@ -382,8 +373,7 @@ class PlantNode(FourwiaNode):
             self.safe_mode = self.last_good_cmd_wall is not None or self.sim.t_s > 0.5
             if self.safe_mode:
                 self.safe_ticks += 1
-            step = self.safe_ramp * self.sim.control_dt / self.k0
-            u = np.sign(self.last_u) * np.maximum(np.abs(self.last_u) - step, 0.0)
+            u = SafeRamp(self.safe_ramp).step_u(self.last_u, self.sim.control_dt, self.k0)
         self.advance(u)
 
     # ------------------------------------------------------------ services, status
@@ -431,8 +421,7 @@ class PlantNode(FourwiaNode):
              'safe_entry_command_age_s': self.safe_entry_age_s,
              'command_timeout_s': self.command_timeout_s,
              'command_latency_max_s': self.cmd_latency_max_s,
-             'faults': self.sim.faults.to_string(), **{f'refused_{k}': v for k, v in
-                                                       self.input_errors.items()}})
+             'faults': self.sim.faults.to_string(), **refused_values(self.input_errors)})
         self.cmd_latency_max_s = 0.0
         self.publish(self.pub_diag, diagnostic_array(self.get_clock().now().to_msg(), [status]))
 

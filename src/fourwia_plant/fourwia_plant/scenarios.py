@@ -199,4 +199,4 @@ def load_scenario(name: str) -> Scenario:
         path = os.path.join(scenario_dir(), f'{name}.yaml')
         if not os.path.isfile(path):
             raise ValueError(f'unknown scenario {name!r}; known: {", ".join(list_scenarios())}')
-    return scenario_from_params(read_param_file(path, ('/**', '/plant_node')), path)
+    return scenario_from_params(read_param_file(path), path)

@@ -119,11 +119,20 @@ def load_sensor_model(path: str | None = None, preset: str | None = None) -> Sen
 
     :param path: YAML path; None = packaged config/sensors.yaml.
     :param preset: 'default' or 'perfect'; None = the file's ``sensors.preset``.
-    :raises ValueError: unknown preset or bad values.
+    :raises ValueError: sensors.preset or sensors.rate_hz missing, an unknown sensors.* key,
+        unknown preset or bad values.
     """
-    flat = read_param_file(path or default_sensors_yaml(), ('/**', '/plant_node'))
-    chosen = preset if preset is not None else flat.get('sensors.preset', 'default')
-    rate = float(flat.get('sensors.rate_hz', 200.0))
+    path = path or default_sensors_yaml()
+    flat = read_param_file(path)
+    for key in ('sensors.preset', 'sensors.rate_hz'):
+        if key not in flat:
+            raise ValueError(f'{path}: {key} missing')
+    for key in flat:
+        if key.startswith('sensors.') and key not in ('sensors.preset', 'sensors.rate_hz') \
+                and not key.startswith(('sensors.noise_std.', 'sensors.bias.')):
+            raise ValueError(f'{path}: unknown key {key}')
+    chosen = preset if preset is not None else flat['sensors.preset']
+    rate = float(flat['sensors.rate_hz'])
     if chosen == 'perfect':
         return SensorModel.perfect(rate)
     if chosen != 'default':

@@ -26,7 +26,8 @@ actual motor torques T[4] (first-order response to k*u). Per substep:
    (semi-implicit Euler).
 
 Default integration step 1 ms (PlantSim runs 5 substeps per 5 ms control period). The hot loop uses
-plain floats and ``math`` (numpy on 4-vectors costs about 1 us per call, far too slow at 1 kHz).
+plain floats and ``math`` (numpy on 4-vectors costs about 1 us per call, far too slow at 1 kHz);
+eqs. 7-9 and 12 come from the scalar forms in ``fourwia_model.kinematics``.
 """
 
 from dataclasses import dataclass, field
@@ -35,12 +36,16 @@ from typing import Callable, List, Sequence
 
 import numpy as np
 
-from fourwia_model.kinematics import V_MIN_MPS
+from fourwia_model.kinematics import (
+    V_MIN_MPS,
+    normal_loads_scalar,
+    rolling_resistance_scalar,
+    slip_angle_scalar,
+    slip_ratio_scalar,
+    wheel_velocities_scalar,
+)
 from fourwia_model.params import VehicleParams
 from fourwia_model.tire import TireModel
-
-ROLL_SIGN_EPS_MPS = 0.1
-"""Wheel surface speed (m/s) over which the rolling-resistance sign is smoothed to zero."""
 
 
 def _arr4(value) -> np.ndarray:
@@ -339,15 +344,12 @@ class VehicleModel:
         dxs = [tr.d_scale_long for tr in tires]
         dys = [tr.d_scale_lat for tr in tires]
         dist_fn = self.disturbance
+        rolling_resistance = rolling_resistance_scalar
+        slip_ratio = slip_ratio_scalar
+        slip_angle = slip_angle_scalar
         cd, sd = math.cos(delta), math.sin(delta)
         uc = [u_lo if v < u_lo else (u_hi if v > u_hi else v) for v in u]
-        # normal-load constants (eq.-free quasi-static transfer, see kinematics.normal_loads)
-        big_l = p.l_f_m + p.l_r_m
-        fz_f = 0.5 * m * p.g_mps2 * p.l_r_m / big_l
-        fz_r = 0.5 * m * p.g_mps2 * p.l_f_m / big_l
-        c_long = 0.5 * m * p.h_cg_m / big_l
-        c_lat = m * p.h_cg_m / (2.0 * p.l_s_m)
-        phi_f = p.lat_transfer_front_share
+        normal_loads = normal_loads_scalar
         last = self._last
         lfx, lfy, lfz, lsl, lal, lfr, ldi = (last['fx'], last['fy'], last['fz'], last['slip'],
                                              last['alpha'], last['froll'], last['dist'])
@@ -358,52 +360,29 @@ class VehicleModel:
         for _ in range(n):
             k = gains_fn(t)
             dist = dist_fn(t) if dist_fn is not None else (0.0, 0.0, 0.0, 0.0)
-            # normal loads from the previous accelerations
-            dl = c_long * ax
-            dlat = c_lat * ay
-            dlf = phi_f * dlat
-            dlr = dlat - dlf
-            fzs = (fz_f - dl - dlf, fz_f - dl + dlf, fz_r + dl - dlr, fz_r + dl + dlr)
+            # normal loads from the previous accelerations (quasi-static transfer, >= 0)
+            fzs = normal_loads(p, ax, ay)
             fxb = 0.0
             fyb = 0.0
             mz = 0.0
             dvx_prev = ax + vy * r  # d(vx)/dt of the previous substep (eq. 1)
             dvy_prev = ay - vx * r  # d(vy)/dt of the previous substep (eq. 1)
+            # wheel-centre velocities in the wheel frames (eq. 8)
+            vls, vts = wheel_velocities_scalar(xs, ys, vx, vy, r, cd, sd)
             for i in range(4):
                 fz = fzs[i]
-                if fz < 0.0:
-                    fz = 0.0
                 # motor (eq. 4 + first-order response)
                 ti = tq[i] + (k[i] * uc[i] - tq[i]) * a_mot
                 tq[i] = ti
-                xi = xs[i]
-                yi = ys[i]
-                vbx = vx - r * yi  # wheel-centre velocity, body frame (eq. 8)
-                vby = vy + r * xi
-                if i < 2:
-                    vl = vbx * cd + vby * sd
-                    vt = -vbx * sd + vby * cd
-                else:
-                    vl = vbx
-                    vt = vby
-                avl = vl if vl >= 0.0 else -vl
+                vl = vls[i]
                 wi = om[i]
                 vr = wi * rad
-                avr = vr if vr >= 0.0 else -vr
-                den = avl if avl > avr else avr
-                if den < vmin:
-                    den = vmin
-                s = (vr - vl) / den  # eq. 9
-                alpha = math.atan(vt / (avl if avl > vmin else vmin))  # eq. 7 (derived)
+                s, den = slip_ratio(vr, vl, vmin)  # eq. 9
+                alpha = slip_angle(vts[i], vl, vmin)  # eq. 7 (derived)
                 mu_i = mus[i]
                 fx, fy = forces_fns[i](s, alpha, fz, mu_i)  # eq. 10, combined slip
                 fx += dist[i]
-                roll_sign = vr / ROLL_SIGN_EPS_MPS
-                if roll_sign > 1.0:
-                    roll_sign = 1.0
-                elif roll_sign < -1.0:
-                    roll_sign = -1.0
-                froll = fz * (ra + rb * vl * vl) * roll_sign  # eq. 12
+                froll = rolling_resistance(fz, vl, vr, ra, rb)  # eq. 12
                 # wheel spin, eq. 11, linearised-implicit
                 f = (ti - rad * (fx + froll)) / iw
                 kscale = 1.0 if mu_i >= mu_floors[i] else mu_i / mu_floors[i]
@@ -443,7 +422,7 @@ class VehicleModel:
                     fby = fy
                 fxb += fbx
                 fyb += fby
-                mz += xi * fby - yi * fbx
+                mz += xs[i] * fby - ys[i] * fbx
                 lfx[i] = fx
                 lfy[i] = fy
                 lfz[i] = fz

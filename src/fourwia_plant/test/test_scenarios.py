@@ -56,7 +56,7 @@ def test_profiles():
 
 def test_bad_file(tmp_path):
     p = tmp_path / 'x.yaml'
-    p.write_text('/plant_node:\n  ros__parameters:\n    scenario:\n      name: x\n      mu: 0.5\n'
+    p.write_text('/**:\n  ros__parameters:\n    scenario:\n      name: x\n      mu: 0.5\n'
                  '      v0_mps: 1.0\n      duration_s: -1.0\n')
     with pytest.raises(ValueError):
         load_scenario(str(p))

@@ -1,4 +1,4 @@
-"""Map the cores' data to standard ROS messages and back, with the input checks of every node.
+"""Map the cores' data to ROS messages and back: every wire encode/decode of the nodes, once.
 
 Topics and types (wheel order fl, fr, rl, rr; ISO 8855; SI):
 
@@ -9,24 +9,15 @@ Topics and types (wheel order fl, fr, rl, rr; ISO 8855; SI):
 * ``imu`` (sensor_msgs/Imu): linear acceleration ax, ay (m/s^2), angular velocity z (rad/s).
 * ``wheel_torque_cmd`` (sensor_msgs/JointState): joints ``wheel_fl..wheel_rr``, effort = commanded
   motor torque k0 * u_i, N m; header.stamp = stamp of the sensor sample the command answers.
+* ``driver/reference`` (fourwia_msgs/DriverReference): desired speed (m/s), road-wheel angle (rad).
+* ``fault_diagnosis`` (fourwia_msgs/FaultDiagnosis) -> the core's DiagnosisOutput.
 
-Decoding never lets a bad number through: a message that fails a check raises
-:class:`InvalidInputError`, whose ``kind`` names the rule (counted, reported once per episode).
+Decoders read each value once and apply the content rules of :mod:`fourwia_ros.gate` to it
+as they go (finite, lengths, joint names, plausibility); a message that fails one raises
+:class:`fourwia_ros.gate.InvalidInputError`. Stamps are not checked here: the node base checks
+each message's stamp once, before decoding
+(:meth:`fourwia_ros.base_node.FourwiaNode.input_stamp`).
 This module imports message types but not rclpy.
-
-Input rules (each refuses the whole message or sample; the kind is in brackets):
-
-* every value the nodes use is finite [non_finite];
-* JointState arrays as long as ``name`` [bad_length]; each expected joint exactly once
-  [bad_names]; no joint the topic does not define [unknown_names];
-* header stamps with nanosec < 1e9 and sec >= 0 [bad_stamp]; per node (:class:`SampleGate`):
-  a stamp equal to the newest one already taken [stamp_repeated], older [stamp_backwards], or
-  more than ``future_tolerance_s`` ahead of the node's clock [stamp_future];
-* absolute plausibility, :data:`LIMITS` [implausible]; odometry orientation a unit
-  quaternion [implausible];
-* change since the last accepted sample within what the vehicle can do in the elapsed time plus
-  a noise margin, :data:`RATE_LIMITS` [implausible_jump]: a glitch (one or a few samples) never
-  reaches an estimator, a real change is followed once the elapsed-time allowance covers it.
 """
 
 from __future__ import annotations
@@ -41,58 +32,14 @@ import numpy as np
 from sensor_msgs.msg import Imu, JointState
 
 from fourwia_model import WHEELS
-from fourwia_model.contracts import SensorSample
+from fourwia_model.contracts import DiagnosisOutput, SensorSample
+from fourwia_msgs.msg import DriverReference, FaultDiagnosis
+from fourwia_ros.gate import LIMITS, InvalidInputError, check_stamp, finite, joint_index, within
 
 _NO_ORIENTATION = (-1.0,) + (0.0,) * 8    # Imu.orientation_covariance[0] = -1: not provided
 WHEEL_JOINTS = tuple(f'wheel_{w}' for w in WHEELS)
 STEER_JOINT = 'front_steer'
 SENSOR_JOINTS = WHEEL_JOINTS + (STEER_JOINT,)
-
-# Plausibility limits: beyond these a reading is a sensor or bus fault, not vehicle motion.
-LIMITS = {
-    'omega_radps': 400.0,      # 400 rad/s * 0.33 m = 132 m/s wheel surface speed
-    'speed_mps': 100.0,        # 360 km/h
-    'yaw_rate_radps': 5.0,     # well past any tire-limited yaw rate
-    'accel_mps2': 30.0,        # 3 g
-    'delta_rad': 0.7,          # 40 deg road-wheel angle
-    'torque_nm': 5000.0,       # far above any motor here: a corrupted command
-}
-
-# Rate plausibility (SampleGate): |x_k - x_ref| <= margin + rate * (t_k - t_ref), x_ref the last
-# accepted sample. The rates are physical bounds of this vehicle, the margins cover sensor noise
-# (config/sensors.yaml std) with a wide factor. Over the six scenarios (closed loop, 200 Hz,
-# default noise) the largest sample-to-sample changes seen were: wheel speed 0.14 rad/s, vx
-# 0.25 m/s, yaw rate 0.010 rad/s, road-wheel angle 0.0026 rad: all far inside the bounds.
-RATE_LIMITS = {
-    # wheel: motor limit k0 u_max = 300 N m over I_w = 3 kg m^2 is 100 rad/s^2; drive-only
-    # motors and the tire force (which pulls the wheel toward road speed) do not exceed it in
-    # the scenarios. Margin: 0.3 rad/s = 10 sigma of the difference of two samples (0.02 rad/s
-    # encoder noise). At 200 Hz a single sample may move 0.8 rad/s. A one-sample wheel-speed
-    # glitch of 1.5 rad/s made the diagnoser declare a false fault on j-turn (measured), so the
-    # bound must stay below that.
-    'omega_radps2': 100.0, 'omega_margin_radps': 0.3,
-    # vx: 3 g of acceleration; margin 0.5 m/s = 7 sigma of the difference (0.05 m/s GPS noise).
-    'vx_mps2': 30.0, 'vx_margin_mps': 0.5,
-    # yaw rate: the tires' largest yaw moment (mu 1.2, 7650 N, 0.8 m arm) over I_z 590 kg m^2 is
-    # 12.5 rad/s^2 -> 20; margin 0.05 rad/s = 18 sigma (0.002 rad/s gyro noise).
-    'yaw_accel_radps2': 20.0, 'yaw_margin_radps': 0.05,
-    # road-wheel angle: 2 rad/s steering rate; margin 0.01 rad (0.0005 rad noise).
-    'delta_rate_radps': 2.0, 'delta_margin_rad': 0.01,
-}
-
-
-class InvalidInputError(ValueError):
-    """A message refused by an input check.
-
-    :param kind: short rule name ('non_finite', 'bad_length', 'bad_names', 'implausible', ...).
-    :param detail: human-readable reason.
-    """
-
-    def __init__(self, kind: str, detail: str) -> None:
-        super().__init__(f'{kind}: {detail}')
-        self.kind = kind
-        self.detail = detail
-
 
 def stamp_to_s(stamp: Time) -> float:
     """builtin_interfaces/Time -> seconds (float)."""
@@ -122,43 +69,6 @@ def yaw_to_quaternion(yaw_rad: float) -> Quaternion:
 
 def quaternion_to_yaw(q: Quaternion) -> float:
     return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
-
-
-def _finite(kind_where: str, values: Sequence[float]) -> None:
-    for v in values:
-        if not math.isfinite(v):
-            raise InvalidInputError('non_finite', f'{kind_where} holds {v}')
-
-
-def _limit(where: str, value: float, limit: float) -> None:
-    if abs(value) > limit:
-        raise InvalidInputError('implausible', f'{where} = {value:.4g} beyond +/-{limit:g}')
-
-
-def _joint_index(msg: JointState, joints: Sequence[str]) -> list[int]:
-    names = list(msg.name)
-    if len(set(names)) != len(names):
-        raise InvalidInputError('bad_names', f'repeated joint names {names}')
-    try:
-        idx = [names.index(j) for j in joints]
-    except ValueError:
-        missing = [j for j in joints if j not in names]
-        raise InvalidInputError('bad_names', f'joints {missing} missing from {names}') from None
-    if len(names) != len(joints):
-        unknown = [n for n in names if n not in joints]
-        raise InvalidInputError('unknown_names', f'unknown joints {unknown}; expected only '
-                                                 f'{list(joints)}')
-    return idx
-
-
-def check_stamp(stamp: Time) -> int:
-    """A header stamp -> integer nanoseconds, refusing malformed ones.
-
-    :raises InvalidInputError: [bad_stamp] negative seconds or nanosec >= 1e9.
-    """
-    if stamp.sec < 0 or not 0 <= stamp.nanosec < 1_000_000_000:
-        raise InvalidInputError('bad_stamp', f'stamp sec={stamp.sec} nanosec={stamp.nanosec}')
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 # ---------------------------------------------------------------- sensor sample <-> messages
@@ -206,18 +116,18 @@ def decode_wheel_states(msg: JointState) -> tuple[np.ndarray, float]:
 
     :raises InvalidInputError: missing/repeated joints, wrong lengths, non-finite, implausible.
     """
-    idx = _joint_index(msg, SENSOR_JOINTS)
+    idx = joint_index(msg.name, SENSOR_JOINTS)
     n = len(msg.name)
     if len(msg.velocity) != n or len(msg.position) != n:
         raise InvalidInputError('bad_length', f'{n} joints but {len(msg.position)} positions and '
                                          f'{len(msg.velocity)} velocities')
     omega = [float(msg.velocity[i]) for i in idx[:4]]
     delta = float(msg.position[idx[4]])
-    _finite('wheel speed', omega)
-    _finite('road-wheel angle', [delta])
+    finite('wheel speed', omega)
+    finite('road-wheel angle', [delta])
     for w, v in zip(WHEELS, omega):
-        _limit(f'wheel speed {w}', v, LIMITS['omega_radps'])
-    _limit('road-wheel angle', delta, LIMITS['delta_rad'])
+        within(f'wheel speed {w}', v, LIMITS['omega_radps'])
+    within('road-wheel angle', delta, LIMITS['delta_rad'])
     return np.array(omega), delta
 
 
@@ -230,14 +140,14 @@ def decode_odometry(msg: Odometry) -> tuple[float, float, float, float, float, f
     q = msg.pose.pose.orientation
     t = msg.twist.twist
     values = [p.x, p.y, q.x, q.y, q.z, q.w, t.linear.x, t.linear.y, t.angular.z]
-    _finite('odometry', values)
+    finite('odometry', values)
     norm_sq = q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w
     if abs(norm_sq - 1.0) > 0.02:
         raise InvalidInputError('implausible', f'orientation quaternion of norm '
                                                f'{math.sqrt(norm_sq):.4g}, not 1')
-    _limit('vx', t.linear.x, LIMITS['speed_mps'])
-    _limit('vy', t.linear.y, LIMITS['speed_mps'])
-    _limit('yaw rate', t.angular.z, LIMITS['yaw_rate_radps'])
+    within('vx', t.linear.x, LIMITS['speed_mps'])
+    within('vy', t.linear.y, LIMITS['speed_mps'])
+    within('yaw rate', t.angular.z, LIMITS['yaw_rate_radps'])
     return p.x, p.y, quaternion_to_yaw(q), t.linear.x, t.linear.y, t.angular.z
 
 
@@ -247,10 +157,10 @@ def decode_imu(msg: Imu) -> tuple[float, float]:
     :raises InvalidInputError: non-finite or implausible.
     """
     a = msg.linear_acceleration
-    _finite('imu acceleration', [a.x, a.y, msg.angular_velocity.z])
-    _limit('ax', a.x, LIMITS['accel_mps2'])
-    _limit('ay', a.y, LIMITS['accel_mps2'])
-    _limit('imu yaw rate', msg.angular_velocity.z, LIMITS['yaw_rate_radps'])
+    finite('imu acceleration', [a.x, a.y, msg.angular_velocity.z])
+    within('ax', a.x, LIMITS['accel_mps2'])
+    within('ay', a.y, LIMITS['accel_mps2'])
+    within('imu yaw rate', msg.angular_velocity.z, LIMITS['yaw_rate_radps'])
     return a.x, a.y
 
 
@@ -258,10 +168,9 @@ def decode_part(part: str, msg) -> tuple:
     """Decode one part of a sensor sample ('wheel_states', 'odom' or 'imu').
 
     :return: the decode_* tuple of that part.
-    :raises InvalidInputError: the part fails a check (its stamp included).
+    :raises InvalidInputError: the part fails a content rule (the stamp is the node base's).
     :raises KeyError: an unknown part name.
     """
-    check_stamp(msg.header.stamp)
     return _PART_DECODERS[part](msg)
 
 
@@ -282,95 +191,14 @@ def sample_from_parts(t_ns: int, wheels: tuple, odom: tuple, imu: tuple) -> Sens
 def decode_sensors(js: JointState, odom: Odometry, imu: Imu) -> SensorSample:
     """Three messages of one stamp -> SensorSample (t_s from the JointState stamp).
 
-    :raises InvalidInputError: any check failing, or stamps that differ.
+    :raises InvalidInputError: any rule failing (the JointState stamp's too), or stamps that
+        differ [stamp_mismatch].
     """
     t_ns = check_stamp(js.header.stamp)
     if stamp_to_ns(odom.header.stamp) != t_ns or stamp_to_ns(imu.header.stamp) != t_ns:
         raise InvalidInputError('stamp_mismatch', 'wheel_states, odom and imu stamps differ')
     return sample_from_parts(t_ns, decode_wheel_states(js), decode_odometry(odom),
                              decode_imu(imu))
-
-
-class SampleGate:
-    """Per-node checks of a stream of samples: stamp order, stamps from the future, rates.
-
-    Pure Python; the node feeds it the stamp of each message (:meth:`check_stamp`) and each
-    complete sample (:meth:`check_sample`, then :meth:`accept` if it is used).
-
-    :param future_tolerance_s: how far a stamp may be ahead of the node's clock, s.
-    :param limits: rate bounds (default :data:`RATE_LIMITS`).
-    """
-
-    def __init__(self, future_tolerance_s: float = 0.5,
-                 limits: dict | None = None) -> None:
-        if not (math.isfinite(future_tolerance_s) and future_tolerance_s > 0.0):
-            raise ValueError(f'future_tolerance_s must be > 0, got {future_tolerance_s!r}')
-        self.future_tolerance_ns = int(future_tolerance_s * 1e9)
-        self.limits = dict(RATE_LIMITS if limits is None else limits)
-        self.newest_ns: int | None = None     # newest stamp taken (valid or not)
-        self._ref: tuple | None = None        # (t_s, omega, vx, r, delta) last accepted
-
-    def check_stamp(self, t_ns: int, now_ns: int) -> None:
-        """Refuse a stamp at or before the newest one taken, or too far in the future.
-
-        :param now_ns: the node's clock; 0 = unknown (sim time before the first /clock): the
-            future check is skipped.
-        :raises InvalidInputError: stamp_repeated, stamp_backwards or stamp_future.
-        """
-        if self.newest_ns is not None and t_ns <= self.newest_ns:
-            if t_ns == self.newest_ns:
-                raise InvalidInputError('stamp_repeated', f'stamp {t_ns * 1e-9:.3f} s again')
-            raise InvalidInputError('stamp_backwards', f'stamp {t_ns * 1e-9:.3f} s is before '
-                                                       f'{self.newest_ns * 1e-9:.3f} s')
-        if now_ns > 0 and t_ns > now_ns + self.future_tolerance_ns:
-            raise InvalidInputError('stamp_future', f'stamp {t_ns * 1e-9:.3f} s is '
-                                                    f'{(t_ns - now_ns) * 1e-9:.3f} s ahead of '
-                                                    'the clock')
-
-    def take(self, t_ns: int) -> None:
-        """Record that the sample stamped t_ns was taken (valid or not): later stamps only."""
-        self.newest_ns = t_ns
-
-    def check_sample(self, sample: SensorSample) -> None:
-        """Refuse a sample that changed faster than the vehicle can since the last accepted.
-
-        :raises InvalidInputError: implausible_jump.
-        """
-        ref = self._ref
-        if ref is None:
-            return
-        lim = self.limits
-        dt = max(sample.t_s - ref[0], 0.0)
-        bound = lim['omega_margin_radps'] + lim['omega_radps2'] * dt
-        omega = sample.omega_radps
-        for i in range(4):
-            jump = float(omega[i]) - ref[1][i]
-            if abs(jump) > bound:
-                raise InvalidInputError(
-                    'implausible_jump', f'wheel speed {WHEELS[i]} moved {jump:+.3g} rad/s in '
-                    f'{dt * 1e3:.0f} ms (bound {bound:.3g})')
-        for name, value, old, rate, margin, unit in (
-                ('vx', sample.vx_mps, ref[2], 'vx_mps2', 'vx_margin_mps', 'm/s'),
-                ('yaw rate', sample.yaw_rate_radps, ref[3], 'yaw_accel_radps2',
-                 'yaw_margin_radps', 'rad/s'),
-                ('road-wheel angle', sample.delta_rad, ref[4], 'delta_rate_radps',
-                 'delta_margin_rad', 'rad')):
-            bound = lim[margin] + lim[rate] * dt
-            if abs(value - old) > bound:
-                raise InvalidInputError(
-                    'implausible_jump', f'{name} moved {value - old:+.3g} {unit} in '
-                    f'{dt * 1e3:.0f} ms (bound {bound:.3g})')
-
-    def accept(self, sample: SensorSample) -> None:
-        """The sample is used: it becomes the reference of the rate checks."""
-        self._ref = (float(sample.t_s), [float(w) for w in sample.omega_radps],
-                     float(sample.vx_mps), float(sample.yaw_rate_radps),
-                     float(sample.delta_rad))
-
-    def reset(self) -> None:
-        """Forget the stamp order and the rate reference."""
-        self.newest_ns = None
-        self._ref = None
 
 
 # ---------------------------------------------------------------- torque command
@@ -394,13 +222,94 @@ def decode_command(msg: JointState) -> np.ndarray:
 
     :raises InvalidInputError: missing joints, wrong length, non-finite or implausible effort.
     """
-    check_stamp(msg.header.stamp)
-    idx = _joint_index(msg, WHEEL_JOINTS)
+    idx = joint_index(msg.name, WHEEL_JOINTS)
     if len(msg.effort) != len(msg.name):
         raise InvalidInputError('bad_length',
                                 f'{len(msg.name)} joints but {len(msg.effort)} efforts')
     torque = [float(msg.effort[i]) for i in idx]
-    _finite('torque command', torque)
+    finite('torque command', torque)
     for w, v in zip(WHEELS, torque):
-        _limit(f'torque command {w}', v, LIMITS['torque_nm'])
+        within(f'torque command {w}', v, LIMITS['torque_nm'])
     return np.array(torque)
+
+
+# ---------------------------------------------------------------- driver reference, diagnosis
+
+def decode_reference(msg: DriverReference) -> tuple[float, float]:
+    """DriverReference -> (desired speed m/s, road-wheel angle rad).
+
+    :raises InvalidInputError: non_finite or implausible.
+    """
+    v_des, delta = float(msg.desired_speed), float(msg.road_wheel_angle)
+    if not (math.isfinite(v_des) and math.isfinite(delta)):
+        raise InvalidInputError('non_finite', 'driver/reference holds non-finite values')
+    if abs(v_des) > LIMITS['speed_mps'] or abs(delta) > LIMITS['delta_rad']:
+        raise InvalidInputError('implausible', f'driver/reference speed {v_des:.4g} m/s, '
+                                               f'angle {delta:.4g} rad')
+    return v_des, delta
+
+
+def decode_diagnosis(msg: FaultDiagnosis, k0: float) -> DiagnosisOutput:
+    """FaultDiagnosis -> the core's DiagnosisOutput (what the controller takes), refusing one
+    the controller must not use.
+
+    :param k0: nominal motor gain, N m per unit control (the k_hat bound is 10 k0).
+    :raises InvalidInputError: non_finite (mu_hat, k_hat), implausible (mu_hat outside [0, 2],
+        |k_hat| > 10 k0, isolated_wheel outside -1..3).
+    """
+    if not all(math.isfinite(v) for arr in (msg.mu_hat, msg.k_hat) for v in arr):
+        raise InvalidInputError('non_finite', 'fault_diagnosis holds non-finite estimates')
+    if not all(0.0 <= v <= 2.0 for v in msg.mu_hat):
+        raise InvalidInputError('implausible', f'mu_hat {list(msg.mu_hat)} outside [0, 2]')
+    if not all(abs(v) <= 10.0 * k0 for v in msg.k_hat):
+        raise InvalidInputError('implausible', f'k_hat {list(msg.k_hat)} beyond 10 k0')
+    if not -1 <= msg.isolated_wheel <= 3:
+        raise InvalidInputError('implausible', f'isolated_wheel {msg.isolated_wheel}')
+
+    def arr(values) -> np.ndarray:
+        return np.array([float(v) for v in values])
+
+    return DiagnosisOutput(
+        t_s=stamp_to_ns(msg.header.stamp) * 1e-9, mu_hat=arr(msg.mu_hat), k_hat=arr(msg.k_hat),
+        phi_nm=arr(msg.phi), e_k=arr(msg.e_k), threshold=arr(msg.threshold),
+        faulty=np.array([bool(v) for v in msg.faulty]),
+        excited=np.array([bool(v) for v in msg.excited]), omega_hat_radps=arr(msg.omega_hat),
+        isolated_wheel=int(msg.isolated_wheel),
+        detection_time_s=float(msg.detection_time) if msg.isolated_wheel >= 0 else math.nan,
+        mu_bar=float(msg.mu_bar))
+
+
+def encode_diagnosis(t_ns: int, k0: float, out: DiagnosisOutput | None,
+                     inputs_valid: bool = True,
+                     new: Callable[[type], Any] | None = None) -> FaultDiagnosis:
+    """A diagnosis -> FaultDiagnosis stamped ``t_ns`` (the sample it diagnosed).
+
+    :param k0: nominal motor gain (``k_nominal``), N m per unit control.
+    :param out: the estimates; None: only the header, ``k_nominal``, ``excited`` and
+        ``inputs_valid`` are set (the caller fills the estimates it holds).
+    :param inputs_valid: False: the sample could not be used ("cannot tell"): every wheel
+        ``excited = false``, the estimates in ``out`` are the held ones.
+    :param new: as encode_sensors'
+    """
+    msg = new(FaultDiagnosis) if new else FaultDiagnosis()
+    msg.header.stamp = ns_to_stamp(t_ns)
+    msg.header.frame_id = 'base_link'
+    msg.k_nominal = [float(k0)] * 4
+    msg.inputs_valid = bool(inputs_valid)
+    msg.excited = ([bool(v) for v in out.excited] if inputs_valid and out is not None
+                   else [False] * 4)
+    if out is None:
+        return msg
+    msg.mu_hat = [float(v) for v in out.mu_hat]
+    msg.mu_bar = float(out.mu_bar) if math.isfinite(out.mu_bar) else 0.0
+    msg.k_hat = [float(v) for v in out.k_hat]
+    msg.phi = [float(v) for v in out.phi_nm]
+    msg.e_k = [float(v) for v in out.e_k]
+    msg.threshold = [float(v) for v in out.threshold]
+    msg.detectable = [2.0 * float(v) for v in out.threshold]   # eq. 39 = 2 x eq. 36
+    msg.omega_hat = [float(v) for v in out.omega_hat_radps]
+    msg.faulty = [bool(v) for v in out.faulty]
+    msg.isolated_wheel = int(out.isolated_wheel)
+    msg.detection_time = (float(out.detection_time_s)
+                          if math.isfinite(out.detection_time_s) else 0.0)
+    return msg

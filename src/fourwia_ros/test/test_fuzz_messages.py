@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 
+from builtin_interfaces.msg import Time
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from nav_msgs.msg import Odometry
@@ -14,6 +15,7 @@ from sensor_msgs.msg import Imu, JointState
 
 from fourwia_model.contracts import SensorSample
 from fourwia_model.tire import load_tire_model
+from fourwia_ros import gate as g
 from fourwia_ros import messages as m
 from fourwia_ros.sync import StampSync
 
@@ -27,7 +29,7 @@ anything = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
                      st.floats(-500.0, 500.0))
 names = st.lists(st.sampled_from(list(m.SENSOR_JOINTS) + ['wheel_xx', '', 'rear_steer']),
                  max_size=7)
-stamps = st.builds(lambda s, n: m.Time(sec=s, nanosec=n),
+stamps = st.builds(lambda s, n: Time(sec=s, nanosec=n),
                    st.integers(-2**31, 2**31 - 1), st.integers(0, 2**32 - 1))
 
 
@@ -49,16 +51,16 @@ def finite_and_within(values, limit) -> bool:
 @given(joint_states)
 def test_wheel_states_decode_refuses_or_returns_plausible(msg):
     try:
-        t_ns = m.check_stamp(msg.header.stamp)
+        t_ns = g.check_stamp(msg.header.stamp)
         omega, delta = m.decode_wheel_states(msg)
-    except m.InvalidInputError as err:
+    except g.InvalidInputError as err:
         assert err.kind in {'non_finite', 'bad_length', 'bad_names', 'unknown_names',
                             'implausible', 'bad_stamp'}
         return
     assert t_ns >= 0
     assert sorted(msg.name) == sorted(m.SENSOR_JOINTS)
-    assert finite_and_within(omega, m.LIMITS['omega_radps'])
-    assert finite_and_within([delta], m.LIMITS['delta_rad'])
+    assert finite_and_within(omega, g.LIMITS['omega_radps'])
+    assert finite_and_within([delta], g.LIMITS['delta_rad'])
 
 
 @FUZZ
@@ -66,13 +68,14 @@ def test_wheel_states_decode_refuses_or_returns_plausible(msg):
 def test_command_decode_refuses_or_returns_plausible(msg):
     msg.name = [n if n != 'front_steer' else 'wheel_rr' for n in msg.name]
     try:
+        g.check_stamp(msg.header.stamp)
         torque = m.decode_command(msg)
-    except m.InvalidInputError as err:
+    except g.InvalidInputError as err:
         assert err.kind in {'non_finite', 'bad_length', 'bad_names', 'unknown_names',
                             'implausible', 'bad_stamp'}
         return
     assert sorted(msg.name) == sorted(m.WHEEL_JOINTS) and len(torque) == 4
-    assert finite_and_within(torque, m.LIMITS['torque_nm'])
+    assert finite_and_within(torque, g.LIMITS['torque_nm'])
 
 
 @FUZZ
@@ -87,18 +90,18 @@ def test_odometry_and_imu_decode_refuse_or_return_plausible(v, stamp):
     imu.linear_acceleration.x, imu.linear_acceleration.y, imu.angular_velocity.z = v[9:12]
     for decode, msg in ((m.decode_odometry, odom), (m.decode_imu, imu)):
         try:
-            m.check_stamp(msg.header.stamp)
+            g.check_stamp(msg.header.stamp)
             out = decode(msg)
-        except m.InvalidInputError as err:
+        except g.InvalidInputError as err:
             assert err.kind in {'non_finite', 'implausible', 'bad_stamp'}
             continue
         assert all(math.isfinite(x) for x in out)
         if decode is m.decode_odometry:
-            assert finite_and_within(out[3:5], m.LIMITS['speed_mps'])
-            assert finite_and_within(out[5:], m.LIMITS['yaw_rate_radps'])
+            assert finite_and_within(out[3:5], g.LIMITS['speed_mps'])
+            assert finite_and_within(out[5:], g.LIMITS['yaw_rate_radps'])
             assert -math.pi <= out[2] <= math.pi
         else:
-            assert finite_and_within(out, m.LIMITS['accel_mps2'])
+            assert finite_and_within(out, g.LIMITS['accel_mps2'])
 
 
 samples = st.builds(
@@ -113,19 +116,19 @@ samples = st.builds(
 @given(st.lists(st.tuples(st.integers(0, 10**12), st.integers(0, 10**12), samples),
                 max_size=30))
 def test_sample_gate_only_refuses_with_its_kinds_and_keeps_order(stream):
-    gate = m.SampleGate(0.5)
+    gate = g.SampleGate(0.5)
     taken = []
     for t_ns, now_ns, sample in stream:
         try:
             gate.check_stamp(t_ns, now_ns)
-        except m.InvalidInputError as err:
+        except g.InvalidInputError as err:
             assert err.kind in {'stamp_repeated', 'stamp_backwards', 'stamp_future'}
             continue
         gate.take(t_ns)
         taken.append(t_ns)
         try:
             gate.check_sample(sample)
-        except m.InvalidInputError as err:
+        except g.InvalidInputError as err:
             assert err.kind == 'implausible_jump'
             continue
         gate.accept(sample)

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from fourwia_model.contracts import SensorSample
+from fourwia_ros import gate as g
 from fourwia_ros import messages as m
 from fourwia_ros.sync import StampSync
 
@@ -55,7 +56,7 @@ def test_bad_wheel_states_are_refused(mutate, kind):
     js.velocity = list(js.velocity)
     js.position = list(js.position)
     mutate(js)
-    with pytest.raises(m.InvalidInputError) as err:
+    with pytest.raises(g.InvalidInputError) as err:
         m.decode_wheel_states(js)
     assert err.value.kind == kind
 
@@ -63,14 +64,14 @@ def test_bad_wheel_states_are_refused(mutate, kind):
 def test_bad_odometry_imu_and_stamp_mismatch_are_refused():
     js, odom, imu = m.encode_sensors(sample(), 5, [0.0] * 4)
     odom.twist.twist.angular.z = 50.0
-    with pytest.raises(m.InvalidInputError, match='implausible'):
+    with pytest.raises(g.InvalidInputError, match='implausible'):
         m.decode_odometry(odom)
     imu.linear_acceleration.x = math.nan
-    with pytest.raises(m.InvalidInputError, match='non_finite'):
+    with pytest.raises(g.InvalidInputError, match='non_finite'):
         m.decode_imu(imu)
     js2, odom2, imu2 = m.encode_sensors(sample(), 5, [0.0] * 4)
     imu2.header.stamp = m.ns_to_stamp(6)
-    with pytest.raises(m.InvalidInputError, match='stamp_mismatch'):
+    with pytest.raises(g.InvalidInputError, match='stamp_mismatch'):
         m.decode_sensors(js2, odom2, imu2)
 
 
@@ -79,10 +80,10 @@ def test_command_round_trip_and_checks():
     assert m.stamp_to_ns(msg.header.stamp) == 123_456_789
     assert list(m.decode_command(msg)) == [90.0, 91.0, 92.0, 93.0]
     msg.effort = [90.0, math.nan, 0.0, 0.0]
-    with pytest.raises(m.InvalidInputError, match='non_finite'):
+    with pytest.raises(g.InvalidInputError, match='non_finite'):
         m.decode_command(msg)
     msg.effort = [90.0, 0.0, 0.0]
-    with pytest.raises(m.InvalidInputError, match='bad_length'):
+    with pytest.raises(g.InvalidInputError, match='bad_length'):
         m.decode_command(msg)
 
 
@@ -119,3 +120,58 @@ def test_stamp_sync_valid_part_wins_and_a_bad_part_completes_only_when_resent():
     assert sync.add('a', 30, 'other', valid=False) is None    # a different bad copy
     assert sync.add('a', 30, 'bad1', valid=False) == {'a': 'bad1', 'b': 'b30'}
     assert sync.invalid_parts == ('a',)
+
+
+def diagnosis_output(t_s: float = 1.5):
+    from fourwia_model.contracts import DiagnosisOutput
+
+    return DiagnosisOutput(
+        t_s=t_s, mu_hat=np.array([0.8, 0.8, 0.79, 0.81]), k_hat=np.array([30.0, 29.5, 30.0, 9.0]),
+        phi_nm=np.array([1.0, -2.0, 0.5, 3.0]), e_k=np.array([0.0, -0.02, 0.0, -0.7]),
+        threshold=np.array([0.1, 0.1, 0.12, 0.1]), faulty=np.array([False, False, False, True]),
+        excited=np.array([True, True, False, True]),
+        omega_hat_radps=np.array([33.0, 33.1, 33.2, 33.3]), isolated_wheel=3,
+        detection_time_s=1.25, mu_bar=0.8)
+
+
+def test_diagnosis_round_trip_and_cannot_tell():
+    out = diagnosis_output()
+    msg = m.encode_diagnosis(m.s_to_ns(out.t_s), 30.0, out)
+    assert msg.inputs_valid and list(msg.k_nominal) == [30.0] * 4
+    assert list(msg.detectable) == [0.2, 0.2, 0.24, 0.2]          # eq. 39 = 2 x eq. 36
+    back = m.decode_diagnosis(msg, 30.0)
+    assert back.t_s == out.t_s and back.isolated_wheel == 3 and back.detection_time_s == 1.25
+    for key in ('mu_hat', 'k_hat', 'phi_nm', 'e_k', 'threshold', 'faulty', 'excited',
+                'omega_hat_radps'):
+        assert list(getattr(back, key)) == list(getattr(out, key)), key
+    held = m.encode_diagnosis(7, 30.0, out, inputs_valid=False)
+    assert not held.inputs_valid and list(held.excited) == [False] * 4
+    assert list(held.k_hat) == list(out.k_hat) and list(held.faulty) == list(out.faulty)
+    empty = m.encode_diagnosis(7, 30.0, None, inputs_valid=False)
+    assert m.stamp_to_ns(empty.header.stamp) == 7 and list(empty.excited) == [False] * 4
+
+
+@pytest.mark.parametrize('mutate,kind', [
+    (lambda d: setattr(d, 'k_hat', [30.0, math.nan, 30.0, 30.0]), 'non_finite'),
+    (lambda d: setattr(d, 'mu_hat', [5.0] * 4), 'implausible'),
+    (lambda d: setattr(d, 'k_hat', [30.0, 301.0, 30.0, 30.0]), 'implausible'),
+    (lambda d: setattr(d, 'isolated_wheel', 7), 'implausible'),
+])
+def test_bad_diagnosis_is_refused(mutate, kind):
+    msg = m.encode_diagnosis(0, 30.0, diagnosis_output())
+    mutate(msg)
+    with pytest.raises(g.InvalidInputError) as err:
+        m.decode_diagnosis(msg, 30.0)
+    assert err.value.kind == kind
+
+
+def test_reference_decode_and_checks():
+    from fourwia_msgs.msg import DriverReference
+
+    assert m.decode_reference(DriverReference(desired_speed=12.0, road_wheel_angle=0.1)) == (
+        12.0, 0.1)
+    for speed, angle, kind in ((math.nan, 0.0, 'non_finite'), (150.0, 0.0, 'implausible'),
+                               (10.0, 0.9, 'implausible')):
+        with pytest.raises(g.InvalidInputError) as err:
+            m.decode_reference(DriverReference(desired_speed=speed, road_wheel_angle=angle))
+        assert err.value.kind == kind

@@ -1,7 +1,7 @@
-"""FourwiaNode's wire: decoded raw subscriptions, views published as CDR, FOURWIA_WIRE=rclpy.
+"""FourwiaNode's wire: decoded raw subscriptions, views published as CDR, the `wire` parameter.
 
 One process, one rclpy context of its own, spun by the nodes' default executor
-(fourwia_ros.base_node.make_executor); messages go through DDS as between the nodes.
+(fourwia_ros.run.make_executor); messages go through DDS as between the nodes.
 """
 
 from __future__ import annotations
@@ -13,12 +13,15 @@ import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 
 from fourwia_msgs.msg import PlantTruth
 from fourwia_ros import cdr
-from fourwia_ros.base_node import SENSOR_QOS, FourwiaNode, make_executor
+from fourwia_ros.base_node import DEFAULT_EXECUTOR, FourwiaNode
+from fourwia_ros.qos import SENSOR_QOS
+from fourwia_ros.run import make_executor
 
 
 @pytest.fixture
@@ -49,7 +52,7 @@ def _joint_state(stamp_s: int) -> JointState:
 def test_decoded_subscription_reads_views_and_refuses_malformed_bytes(ctx):
     node = FourwiaNode('wire_test', context=ctx)
     sender = Node('wire_sender', context=ctx)
-    executor = make_executor(context=ctx)
+    executor = make_executor(DEFAULT_EXECUTOR, context=ctx)
     executor.add_node(node)
     executor.add_node(sender)
     got = []
@@ -74,11 +77,12 @@ def test_decoded_subscription_reads_views_and_refuses_malformed_bytes(ctx):
 
 
 @pytest.mark.parametrize('wire', ['cdr', 'rclpy'])
-def test_published_views_arrive_as_the_message(ctx, monkeypatch, wire):
-    monkeypatch.setenv('FOURWIA_WIRE', wire)
-    node = FourwiaNode('wire_pub', context=ctx)
+def test_published_views_arrive_as_the_message(ctx, wire):
+    node = FourwiaNode('wire_pub', context=ctx,
+                       parameter_overrides=[Parameter('wire', value=wire)])
+    assert node.get_parameter('wire').value == wire
     listener = Node('wire_listener', context=ctx)
-    executor = make_executor(context=ctx)
+    executor = make_executor(DEFAULT_EXECUTOR, context=ctx)
     executor.add_node(node)
     executor.add_node(listener)
     got = []

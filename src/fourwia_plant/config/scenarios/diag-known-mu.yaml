@@ -1,5 +1,5 @@
 # Paper Sec. 5.1.1 / Fig. 3: diagnosis with accurate model and known friction.
-/plant_node:
+/**:
   ros__parameters:
     scenario:
       name: diag-known-mu         # scenario name (= file name)

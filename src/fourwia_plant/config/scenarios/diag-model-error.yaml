@@ -1,5 +1,5 @@
 # Paper Sec. 5.1.2 / Fig. 5: diagnosis with a bounded tire-force modelling error.
-/plant_node:
+/**:
   ros__parameters:
     scenario:
       name: diag-model-error         # scenario name (= file name)

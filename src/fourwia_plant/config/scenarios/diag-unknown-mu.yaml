@@ -1,5 +1,5 @@
 # Paper Sec. 5.1.1 / Fig. 4: diagnosis with unknown friction (estimated per wheel).
-/plant_node:
+/**:
   ros__parameters:
     scenario:
       name: diag-unknown-mu         # scenario name (= file name)

@@ -1,5 +1,5 @@
 # Paper Sec. 5.2.1 / Figs. 6-10: J-turn during acceleration.
-/plant_node:
+/**:
   ros__parameters:
     scenario:
       name: j-turn         # scenario name (= file name)

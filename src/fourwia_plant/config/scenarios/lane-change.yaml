@@ -1,5 +1,5 @@
 # Paper Sec. 5.2.2 / Figs. 11-16: single lane change at 80 km/h on mu 0.5.
-/plant_node:
+/**:
   ros__parameters:
     scenario:
       name: lane-change         # scenario name (= file name)

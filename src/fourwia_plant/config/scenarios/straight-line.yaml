@@ -1,5 +1,5 @@
 # Paper Sec. 5.2.3 / Fig. 17: straight-line acceleration, driver corrective steering with a lag.
-/plant_node:
+/**:
   ros__parameters:
     scenario:
       name: straight-line         # scenario name (= file name)

@@ -11,7 +11,7 @@ import osqp
 import pytest
 from scipy import sparse
 
-from fourwia_ftc.active_set import (
+from fourwia_eval.active_set import (
     ActiveSetSolver,
     kkt_violation,
     random_case,

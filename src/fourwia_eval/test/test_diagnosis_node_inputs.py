@@ -1,7 +1,8 @@
 """diagnosis_node's input rules, run in-process: callbacks fed directly, publications captured.
 
 The node is created on an rclpy context of its own (no spinning, no other process); each test
-calls its subscription callbacks with encoded messages and reads what it would publish.
+calls its subscription callbacks with encoded messages and reads what it would publish. The
+streams come from the simulator and the controller core, hence this lives with the evaluation.
 """
 
 from __future__ import annotations

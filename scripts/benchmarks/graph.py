@@ -1,0 +1,302 @@
+"""One run of the node graph, measured from outside: the harness of parts lockstep and realtime.
+
+The three node processes are started with scripts/bringup.py's command lines
+(fourwia_bringup.options.build_parser + node_commands: executor and wire format reach the nodes
+as their ``executor`` / ``wire`` parameters), in a ROS domain of their own. This process runs one
+probe node: optionally bringup's Monitor (the subscriptions of scripts/bringup.py, so the load
+is that of a bringup run, and its log gives the run's summary) and/or raw subscriptions that
+record each sample's and command's header stamp with its receive time (latency figures). CPU
+per process comes from /proc/<pid>/stat, resident memory (max) from /proc/<pid>/status.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+import shutil
+import statistics
+import struct
+import tempfile
+import time
+from typing import Any
+
+from .common import SCENARIO, cpu_s, pct, say, vmrss_kb
+
+
+def default_executor() -> str:
+    """The executor the nodes spin on when bringup is not told otherwise."""
+    from fourwia_bringup.options import build_parser
+
+    return build_parser().parse_args([]).executor
+
+
+def _stamp_ns_from_cdr(data: bytes) -> int:
+    # CDR: 4-byte encapsulation header, then std_msgs/Header.stamp (int32 sec, uint32 nanosec)
+    little = data[1] == 1
+    sec, nsec = struct.unpack('<iI' if little else '>iI', data[4:12])
+    return sec * 1_000_000_000 + nsec
+
+
+class Probe:
+    """This process's ROS node: raw sample / command stamps with receive times, plant/done.
+
+    :param listen: record (stamp, receive ns) of /wheel_states and /wheel_torque_cmd
+    :param executor: 'events' (least load of the measuring process on the machine) or
+        'single' (as scripts/bringup.py's monitor spins)
+    """
+
+    def __init__(self, domain_id: int, listen: bool, executor: str = 'events') -> None:
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.node import Node
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Bool
+
+        from fourwia_ros.qos import LATCHED_QOS
+        from fourwia_ros.run import make_executor
+
+        self.ctx = Context()
+        rclpy.init(context=self.ctx, domain_id=domain_id)
+        self.node = Node('bench_probe', context=self.ctx)
+        self.executor = make_executor(executor, self.ctx)
+        self.executor.add_node(self.node)
+        self.samples: list[tuple[int, int]] = []
+        self.commands: list[tuple[int, int]] = []
+        self.done = False
+        # deep: the probe must not lose a stamp when it falls behind for a moment
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+        if listen:
+            now, stamp = time.time_ns, _stamp_ns_from_cdr
+            samples, commands = self.samples, self.commands
+            self.node.create_subscription(
+                JointState, '/wheel_states', lambda d: samples.append((stamp(d), now())), qos,
+                raw=True)
+            self.node.create_subscription(
+                JointState, '/wheel_torque_cmd', lambda d: commands.append((stamp(d), now())),
+                qos, raw=True)
+
+        def on_done(msg):
+            self.done = self.done or bool(msg.data)
+        self.node.create_subscription(Bool, '/plant/done', on_done, LATCHED_QOS)
+
+    def spin_once(self, timeout_s: float) -> None:
+        self.executor.spin_once(timeout_sec=timeout_s)
+
+    def close(self) -> None:
+        import rclpy
+
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.ctx)
+
+
+def _start_plant(probe: Probe, graph: Any, res: dict[str, Any]) -> None:
+    """Call /plant_node/start; ask again after 5 s without an answer (rmw can drop a response
+    to a client reader not matched yet); a plant that did start says 'already started'."""
+    from std_srvs.srv import Trigger
+
+    client = probe.node.create_client(Trigger, '/plant_node/start')
+    if not client.wait_for_service(timeout_sec=30.0):
+        raise RuntimeError('plant_node/start service not available')
+    deadline = time.monotonic() + 30.0
+    future = client.call_async(Trigger.Request())
+    asked = time.monotonic()
+    while not future.done():
+        probe.spin_once(0.01)
+        graph.check_alive()
+        now = time.monotonic()
+        if now > deadline:
+            raise RuntimeError('plant_node did not answer ~/start within 30 s')
+        if now - asked > 5.0:
+            future = client.call_async(Trigger.Request())
+            asked = now
+            res['start_retries'] = res.get('start_retries', 0) + 1
+    reply = future.result()
+    if not (reply.success or reply.message == 'already started'):
+        raise RuntimeError(f'plant refused to start: {reply.message}')
+
+
+def run_graph(rate_hz: int, clock: str, duration_s: float, listen: bool, monitor: bool = False,
+              executor: str | None = None, wire: str | None = None) -> dict[str, Any]:
+    """Start the three nodes, run j-turn to plant/done, stop; measure.
+
+    :param listen: record raw stamps of /wheel_states and /wheel_torque_cmd (latency figures)
+    :param monitor: also run bringup's Monitor in this process (the load of scripts/bringup.py);
+        its log gives the run's summary (``summary``)
+    :param executor: the nodes' executor ('single' / 'events'; None: bringup's default)
+    :param wire: the nodes' wire format ('cdr' / 'rclpy'; None: bringup's default)
+    """
+    from fourwia_bringup.bringup import GRAPH_ENDPOINTS, Monitor, read_counts
+    from fourwia_bringup.graph import ProcessGraph
+    from fourwia_bringup.options import build_parser, node_commands
+    from fourwia_bringup.ready import wait_for_endpoints
+    from fourwia_bringup.runlog import score
+    from fourwia_plant.scenarios import load_scenario
+
+    from .common import bench_domain_id
+
+    argv = ['--scenario', SCENARIO, '--duration', f'{duration_s:g}', '--rate', str(rate_hz),
+            '--clock', clock, '--quiet']
+    argv += ['--executor', executor] if executor else []
+    argv += ['--wire', wire] if wire else []
+    opts = build_parser().parse_args(argv)
+    scenario = load_scenario(opts.scenario)
+    domain = bench_domain_id()
+    log_dir = Path(tempfile.mkdtemp(prefix='fourwia-bench-'))
+    graph = ProcessGraph(log_dir, domain_id=domain)
+    probe = Probe(domain, listen, executor='single' if monitor else 'events')
+    mon = Monitor(probe.node) if monitor else None
+    res: dict[str, Any] = {'rate_hz': rate_hz, 'clock': clock, 'duration_s': duration_s,
+                           'executor': opts.executor, 'wire': opts.wire, 'monitor': monitor}
+    rss: dict[str, int] = {}
+    ok = False
+    try:
+        t0 = time.monotonic()
+        for name, pkg, exe, args in node_commands(opts, scenario):
+            graph.start_node(name, pkg, exe, args)
+        expected = dict(GRAPH_ENDPOINTS)
+        extra: dict[str, int] = {}
+        if listen:
+            extra.update({'/wheel_states': 1, '/wheel_torque_cmd': 1})
+        if monitor:
+            for topic in ('/truth/plant', '/wheel_torque_cmd', '/fault_diagnosis',
+                          '/driver/reference'):
+                extra[topic] = extra.get(topic, 0) + 1
+        for topic, n in extra.items():
+            pubs, subs = expected.get(topic, (1, 0))
+            expected[topic] = (pubs, subs + n)
+        wait_for_endpoints(probe.node, expected, timeout_s=60.0, check=graph.check_alive)
+        res['ready_s'] = time.monotonic() - t0
+        pids = {name: proc.popen.pid for name, proc in graph.processes.items()}
+        cpu0 = {name: cpu_s(pid) for name, pid in pids.items()}
+        cpu0_self = time.process_time()
+        _start_plant(probe, graph, res)
+        t_run = time.monotonic()
+        next_rss = t_run + 0.5
+        limit = t_run + 30.0 + 20.0 * duration_s
+        # realtime: a plant that cannot keep its rate would stretch the run; stop it here
+        wall_cap = t_run + duration_s + 6.0 if clock == 'realtime' else math.inf
+        res['stopped_at_wall_cap'] = False
+        done = (lambda: mon.done) if mon is not None else (lambda: probe.done)
+        while not done():
+            probe.spin_once(0.05)
+            now = time.monotonic()
+            if now > wall_cap:
+                res['stopped_at_wall_cap'] = True
+                break
+            if now >= next_rss:
+                next_rss = now + 1.0
+                graph.check_alive()
+                for name, pid in pids.items():
+                    rss[name] = max(rss.get(name, 0), vmrss_kb(pid))
+            if now > limit:
+                raise RuntimeError(f'{clock} {rate_hz} Hz run did not finish in time')
+        res['wall_s'] = time.monotonic() - t_run
+        cpu = {name: cpu_s(pid) - cpu0[name] for name, pid in pids.items()}
+        cpu['bench_probe' + ('_and_monitor' if monitor else '')] = (time.process_time()
+                                                                   - cpu0_self)
+        for name, pid in pids.items():
+            rss[name] = max(rss.get(name, 0), vmrss_kb(pid))
+        settle = time.monotonic() + 0.3
+        while time.monotonic() < settle:
+            probe.spin_once(0.02)
+        res['vmrss_max_kb'] = rss
+        steps = max(int(round(duration_s * rate_hz)), 1)
+        res['cpu_s'] = cpu
+        res['cpu_us_per_step'] = {k: 1e6 * v / steps for k, v in cpu.items()}
+        res['cpu_share_of_wall'] = {k: v / res['wall_s'] for k, v in cpu.items()}
+        codes = graph.stop()
+        res['exit_codes'] = codes
+        res['tracebacks'] = sorted(graph.tracebacks())
+        res['warnings'] = {name: [ln for ln in p.stderr_text().splitlines()
+                                  if ln.startswith(('[WARN]', '[ERROR]'))
+                                  and 'FAULT on wheel' not in ln][:5]
+                           for name, p in graph.processes.items()}
+        if mon is not None:
+            res['messages'] = read_counts(graph)
+            res['summary'] = score(mon.log(), opts, scenario, duration_s, res['wall_s'])
+            res['monitor_lost'] = {t: res['messages'].get(t, 0) - n
+                                   for t, n in mon.received.items()
+                                   if res['messages'].get(t, 0) != n}
+        ok = not res['tracebacks'] and all(c == 0 for c in codes.values())
+    finally:
+        graph.stop()
+        probe.close()
+        if ok and not os.environ.get('FOURWIA_BENCH_KEEP_LOGS'):
+            shutil.rmtree(log_dir, ignore_errors=True)
+        else:
+            say(f'node logs kept in {log_dir}')
+    res['log_dir'] = str(log_dir)
+    res['realtime_factor'] = duration_s / res['wall_s']
+    if listen and clock == 'realtime':
+        # simulated time reached = samples stepped (one per tick) x period
+        res['sim_s_reached'] = len({st for st, _ in probe.samples}) / rate_hz
+        res['realtime_factor'] = res['sim_s_reached'] / res['wall_s']
+        res.update(latency_figures(probe.samples, probe.commands, 1.0 / rate_hz))
+    elif listen:
+        res['turnaround'] = turnaround_figures(probe.samples, probe.commands)
+    return res
+
+
+def _first(pairs: list) -> dict[int, int]:
+    """stamp -> earliest receive time."""
+    out: dict[int, int] = {}
+    for s, r in pairs:
+        if s not in out or r < out[s]:
+            out[s] = r
+    return out
+
+
+def turnaround_figures(samples: list, commands: list) -> dict[str, Any]:
+    """Lockstep step split, as this process receives the messages: sample k -> its command
+    (the controller's part) and command k -> sample k+1 (the plant's part), ms."""
+    first_s, first_c = _first(samples), _first(commands)
+    stamps = sorted(first_s)
+    ctrl = [(first_c[a] - first_s[a]) * 1e-6 for a in stamps if a in first_c]
+    plant = [(first_s[b] - first_c[a]) * 1e-6 for a, b in zip(stamps, stamps[1:])
+             if a in first_c]
+    step = [(first_s[b] - first_s[a]) * 1e-6 for a, b in zip(stamps, stamps[1:])]
+    total = sum(step)
+    return {'sample_to_command_ms': {'p50': pct(ctrl, 50), 'p99': pct(ctrl, 99)},
+            'command_to_next_sample_ms': {'p50': pct(plant, 50), 'p99': pct(plant, 99)},
+            'step_ms': {'p10': pct(step, 10), 'p50': pct(step, 50), 'p90': pct(step, 90),
+                        'p99': pct(step, 99), 'max': max(step) if step else math.nan,
+                        'mean': statistics.fmean(step) if step else math.nan},
+            'share_of_time_in_steps_over_5ms': (sum(x for x in step if x > 5.0) / total
+                                                if total else math.nan),
+            'steps': len(stamps)}
+
+
+def latency_figures(samples: list, commands: list, period_s: float) -> dict[str, Any]:
+    """Latency stamp -> command received, and missed deadlines (no command received before the
+    next sample's stamp), from (stamp, receive) pairs."""
+    from .common import stats_ms
+
+    stamps = sorted({s for s, _ in samples})
+    cmd = _first(commands)
+    # stamp -> this process receiving the sample itself: one hop, plus this process's own lag
+    hop = sorted((r - s) * 1e-6 for s, r in _first(samples).items())
+    missed = no_cmd = 0
+    for k in range(len(stamps) - 1):
+        r = cmd.get(stamps[k])
+        if r is None:
+            no_cmd += 1
+            missed += 1
+        elif r > stamps[k + 1]:
+            missed += 1
+    gaps = [(b - a) * 1e-6 for a, b in zip(stamps, stamps[1:])]
+    period = stats_ms(gaps)
+    period['nominal'] = period_s * 1e3
+    return {
+        'samples': len(stamps), 'commands': len(cmd),
+        'latency_ms': stats_ms((r - s) * 1e-6 for s, r in cmd.items()),
+        'sample_to_probe_ms': {'p50': pct(hop, 50), 'p99': pct(hop, 99),
+                               'max': hop[-1] if hop else math.nan},
+        'missed': missed, 'missed_no_command': no_cmd,
+        'missed_fraction': missed / max(len(stamps) - 1, 1),
+        'sample_period_ms': period,
+    }

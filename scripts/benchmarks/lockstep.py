@@ -1,0 +1,141 @@
+"""Part lockstep: the graph in lockstep with scripts/bringup.py's monitor load, x real time.
+
+At 100, 200, 500 and 1000 Hz (1 s simulated with --quick, else 3 s; at 200 Hz as long as the
+inprocess part's run, whose summary it is compared with: detections, tracking figures), beside
+the in-process loop; CPU per step of each process. Then A/B at 200 Hz, interleaved rounds: the
+nodes' executor (single / events) x wire format (rclpy / cdr), chosen by bringup's
+``--executor`` / ``--wire`` options.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+from typing import Any
+
+from . import inprocess
+from .common import dig, say
+from .graph import default_executor, run_graph
+
+RATES = (100, 200, 500, 1000)
+AB_COMBOS = (('single', 'rclpy'), ('events', 'rclpy'), ('single', 'cdr'), ('events', 'cdr'))
+_KEEP = ('rate_hz', 'duration_s', 'executor', 'wire', 'wall_s', 'ready_s', 'realtime_factor',
+         'cpu_us_per_step', 'cpu_share_of_wall', 'vmrss_max_kb', 'warnings', 'exit_codes',
+         'tracebacks', 'messages', 'monitor_lost')
+
+
+def _entry(g: dict[str, Any]) -> dict[str, Any]:
+    return {k: g[k] for k in _KEEP if k in g}
+
+
+def equivalence(graph: dict[str, Any], inproc: dict[str, Any]) -> dict[str, Any]:
+    """Graph run's summary against the in-process one: detections and tracking figures."""
+    def det(summary):
+        return [(d['wheel'], round(d['time_s'], 6)) for d in summary['diagnosis']['detected']]
+
+    diffs = {k: abs(v - inproc['tracking'][k]) for k, v in graph['tracking'].items()
+             if isinstance(v, float) and isinstance(inproc['tracking'].get(k), float)}
+    k_g = graph['diagnosis']['final']['k_hat']
+    k_i = inproc['diagnosis']['final']['k_hat']
+    out = {'detected_graph': det(graph), 'detected_inprocess': det(inproc),
+           'same_detections': det(graph) == det(inproc),
+           'tracking_max_abs_diff': max(diffs.values()) if diffs else math.nan,
+           'tracking_diffs': diffs,
+           'final_k_hat_max_abs_diff': max(abs(a - b) for a, b in zip(k_g, k_i)),
+           'lateral_error_max_m': graph['tracking'].get('lateral_error_max_m')}
+    out['equivalent'] = bool(out['same_detections'] and out['tracking_max_abs_diff'] < 1e-6)
+    return out
+
+
+def run(quick: bool, results: dict[str, Any]) -> dict[str, Any]:
+    short = 1.0 if quick else 3.0
+    reference = results.get('inprocess')
+    ref_duration = reference['duration_s'] if reference else inprocess.duration(quick)
+    kind = default_executor()
+    out: dict[str, Any] = {'duration_s': short, 'executor': kind, 'rates': {},
+                           'source': 'bench harness: bringup node command lines + bringup.Monitor'
+                           ' subscriptions in this process (the load of scripts/bringup.py)'}
+    for rate in RATES:
+        dur = ref_duration if rate == 200 else short
+        say(f'lockstep: {rate} Hz, {dur:g} s simulated ({kind} executor)')
+        g = run_graph(rate, 'lockstep', dur, listen=False, monitor=True)
+        entry = _entry(g)
+        if rate == 200 and reference is not None:
+            entry['equivalence'] = eq = equivalence(g['summary'], reference['summary'])
+            say(f'   equivalence with in-process: detections {eq["detected_graph"]} vs '
+                f'{eq["detected_inprocess"]}, tracking max diff {eq["tracking_max_abs_diff"]:.1e}')
+        out['rates'][str(rate)] = entry
+        cpu = ', '.join(f'{k} {v:.0f}' for k, v in g['cpu_us_per_step'].items())
+        say(f'   {g["realtime_factor"]:.2f}x real time, ready in {g["ready_s"]:.1f} s; CPU us '
+            f'per step: {cpu}')
+    rounds = 1 if quick else 2
+    ab: dict[str, list] = {f'{e}+{w}': [] for e, w in AB_COMBOS}
+    for r in range(rounds):
+        for (ex, wire), key in zip(AB_COMBOS, ab):
+            say(f'lockstep: A/B round {r + 1}, 200 Hz {short:g} s, {key}')
+            g = run_graph(200, 'lockstep', short, listen=False, monitor=True, executor=ex,
+                          wire=wire)
+            ab[key].append(_entry(g))
+            say(f'   {g["realtime_factor"]:.2f}x real time, CPU us/step '
+                f'{sum(g["cpu_us_per_step"].values()):.0f}')
+    out['ab_200hz'] = {
+        k: {'realtime_factor': [e['realtime_factor'] for e in v],
+            'realtime_factor_median': statistics.median(e['realtime_factor'] for e in v),
+            'cpu_us_per_step_median': {
+                name: statistics.median(e['cpu_us_per_step'][name] for e in v)
+                for name in v[0]['cpu_us_per_step']},
+            'cpu_us_per_step_total_median': statistics.median(
+                sum(e['cpu_us_per_step'].values()) for e in v),
+            'runs': v} for k, v in ab.items()}
+    return out
+
+
+def headline(fig: dict[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {f'lockstep_realtime_factor_{rate}hz':
+                           dig(fig, 'rates', str(rate), 'realtime_factor') for rate in RATES}
+    out['lockstep_200hz_equivalent_to_inprocess'] = dig(fig, 'rates', '200', 'equivalence',
+                                                        'equivalent', default=None)
+    for key, val in fig.get('ab_200hz', {}).items():
+        out[f'lockstep_realtime_factor_200hz_{key.replace("+", "_")}'] = val[
+            'realtime_factor_median']
+    return out
+
+
+def rows(fig: dict[str, Any], results: dict[str, Any]) -> list[tuple]:
+    rf_in = dig(results, 'inprocess', 'inprocess_realtime_factor')
+    out = []
+    for rate, e in fig.get('rates', {}).items():
+        out.append((f'graph lockstep {rate} Hz ({e["duration_s"]:g} s), x real time',
+                    f'{e["realtime_factor"]:.2f}x', f'in-process {rf_in:.1f}x',
+                    f'{e["realtime_factor"] / rf_in:.3f}'))
+        cpu = e.get('cpu_us_per_step', {})
+        if cpu and rate == '200':
+            out.append(('  CPU per step at 200 Hz, us: ' + ' / '.join(cpu),
+                        ' / '.join(f'{v:.0f}' for v in cpu.values()),
+                        f'total {sum(cpu.values()):.0f}', ''))
+        if e.get('monitor_lost'):
+            out.append((f'  lockstep {rate} Hz: messages the monitor did not get',
+                        str(e['monitor_lost']), '', ''))
+        eq = e.get('equivalence')
+        if eq:
+            out.append(('  lockstep 200 Hz = in-process: detections; max tracking difference',
+                        f'{eq["detected_graph"]}; {eq["tracking_max_abs_diff"]:.1e}',
+                        f'in-process {eq["detected_inprocess"]}',
+                        'equal' if eq['equivalent'] else 'DIFFERENT'))
+    ab = fig.get('ab_200hz', {})
+    if ab:
+        base_k, base_v = next(iter(ab.items()))
+        b_rf, b_cpu = base_v['realtime_factor_median'], base_v['cpu_us_per_step_total_median']
+        for k, v in ab.items():
+            cpu = v['cpu_us_per_step_median']
+            rf, tot = v['realtime_factor_median'], v['cpu_us_per_step_total_median']
+            out.append((f'  A/B lockstep 200 Hz, {k}: x real time (median of '
+                        f'{len(v["realtime_factor"])}); CPU us/step plant / diagnosis / '
+                        'controller / monitor',
+                        f'{rf:.2f}x; ' + ' / '.join(f'{x:.0f}' for x in cpu.values()),
+                        f'{base_k} {b_rf:.2f}x; {b_cpu:.0f} total',
+                        f'{rf / b_rf:.2f}x; {tot / b_cpu:.2f}'))
+            lost = [r.get('monitor_lost') for r in v['runs'] if r.get('monitor_lost')]
+            if lost:
+                out.append((f'    {k}: messages the monitor did not get', str(lost), '', ''))
+    return out

@@ -1,0 +1,203 @@
+"""The options of a graph run: command line, validation, node parameters, run description.
+
+One place for what ``scripts/bringup.py`` accepts and what it means for each node:
+
+- :func:`build_parser` and :func:`validate`: the command line and the checks argparse cannot do;
+- :func:`node_commands`: the ``--ros-args`` of ``plant_node``, ``diagnosis_node`` and
+  ``controller_node`` for these options (also how executor, wire format and profiling reach
+  the nodes: as the node-base parameters ``executor``, ``wire``, ``profile_dir``,
+  ``profile_clock``);
+- the run description stored in a bag (``bringup --record`` puts it in metadata.yaml
+  ``custom_data`` under :data:`RUN_INFO_KEY`) and read back by the report and re-diagnosis:
+  :func:`run_info_from_opts`, :func:`opts_from_run_info`, :func:`run_options_of_bag`.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Mapping
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+from fourwia_bringup.bag import read_metadata_yaml
+from fourwia_bringup.graph import ros_args
+from fourwia_plant.motors import parse_faults
+from fourwia_plant.scenarios import Scenario, load_scenario
+from fourwia_ros.base_node import DEFAULT_EXECUTOR, EXECUTORS, PROFILE_CLOCKS, WIRES
+
+# The node base's defaults of its ``wire`` and ``profile_clock`` parameters (test_options checks
+# them against a FourwiaNode): options at these values are not passed to the nodes.
+DEFAULT_WIRE = 'cdr'
+DEFAULT_PROFILE_CLOCK = 'cpu'
+
+# bringup --record stores its options in the bag's metadata.yaml custom_data under this key
+# (a JSON object), so a bag can be scored and re-diagnosed with the run's own settings.
+RUN_INFO_KEY = 'fourwia_run'
+RUN_INFO_FIELDS = ('scenario', 'mu', 'fault', 'controller', 'driver_lag', 'duration', 'clock',
+                   'rate', 'seed', 'executor', 'wire')
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``scripts/bringup.py`` (dest names are the option names used here)."""
+    ap = argparse.ArgumentParser(
+        prog='bringup.py', description='Run a fourwia scenario through the node graph (three '
+        'processes over DDS) and score it like scripts/simulate.py.')
+    ap.add_argument('--scenario', default='j-turn', help='scenario name (default j-turn)')
+    ap.add_argument('--mu', type=float, default=None, help='true friction override')
+    ap.add_argument('--fault', action='append', default=None, metavar='WHEEL:FACTOR@SECONDS',
+                    help="replaces the scenario's faults (repeatable); 'none' = fault-free")
+    ap.add_argument('--controller', default='ftc', choices=('ftc', 'no-reconfig', 'open-loop'))
+    ap.add_argument('--driver-lag', type=float, default=None, metavar='SECONDS',
+                    help='driver corrective steering (eq. 47) with this lag; default: none')
+    ap.add_argument('--duration', type=float, default=None, metavar='SECONDS')
+    ap.add_argument('--summary', default=None, metavar='FILE.json')
+    ap.add_argument('--plot', default=None, metavar='DIR')
+    ap.add_argument('--clock', default='lockstep', choices=('lockstep', 'realtime'))
+    ap.add_argument('--rate', type=float, default=200.0, metavar='HZ',
+                    help='sensor and control rate (default 200)')
+    ap.add_argument('--executor', default=DEFAULT_EXECUTOR, choices=EXECUTORS,
+                    help=f'executor the nodes spin on (default {DEFAULT_EXECUTOR})')
+    ap.add_argument('--wire', default=DEFAULT_WIRE, choices=WIRES,
+                    help='how the nodes encode and decode messages: their own CDR codecs or '
+                    f"rclpy's generated classes (default {DEFAULT_WIRE})")
+    ap.add_argument('--profile', default=None, metavar='DIR',
+                    help='each node writes a cProfile of its spinning thread to DIR/<node>.prof '
+                    '(default: no profiling)')
+    ap.add_argument('--profile-clock', default=DEFAULT_PROFILE_CLOCK, choices=PROFILE_CLOCKS,
+                    help="with --profile: count the spinning thread's CPU time or wall time "
+                    f'(default {DEFAULT_PROFILE_CLOCK})')
+    ap.add_argument('--domain-id', type=int, default=None, metavar='N',
+                    help='ROS_DOMAIN_ID (default: one picked for this run)')
+    ap.add_argument('--record', default=None, metavar='DIR',
+                    help='record every topic to a rosbag2-layout MCAP bag: DIR is the bag '
+                    'directory to create (as ros2 bag record -o); it must not exist')
+    ap.add_argument('--log-dir', default=None, metavar='DIR',
+                    help='where node logs go (default: a temporary folder, kept on failure)')
+    ap.add_argument('--timeout', type=float, default=None, metavar='SECONDS',
+                    help='wall-time limit of the run (default: 30 s + 20 x duration)')
+    ap.add_argument('--seed', type=int, default=0, help='sensor-noise seed')
+    ap.add_argument('--quiet', action='store_true', help='no progress lines')
+    return ap
+
+
+def validate(opts: argparse.Namespace) -> None:
+    """Check option values the parser cannot; raise ValueError with a one-line reason."""
+    load_scenario(opts.scenario)
+    if opts.fault:
+        parse_faults([f for f in opts.fault])
+    if opts.mu is not None and not (0.05 <= opts.mu <= 1.5):
+        raise ValueError(f'--mu {opts.mu} outside [0.05, 1.5]')
+    if opts.driver_lag is not None and not (0.0 <= opts.driver_lag <= 30.0):
+        raise ValueError(f'--driver-lag {opts.driver_lag} outside [0, 30] s')
+    if opts.duration is not None and not (0.0 < opts.duration <= 3600.0):
+        raise ValueError(f'--duration {opts.duration} outside (0, 3600] s')
+    if not 10.0 <= opts.rate <= 2000.0:
+        raise ValueError(f'--rate {opts.rate} outside [10, 2000] Hz')
+    if abs(1e3 / opts.rate - round(1e3 / opts.rate)) > 1e-9:
+        raise ValueError(f'--rate {opts.rate}: the period must be a whole number of ms')
+    if opts.domain_id is not None and not 0 <= opts.domain_id <= 232:
+        raise ValueError(f'--domain-id {opts.domain_id} outside [0, 232]')
+    if opts.record is not None and Path(opts.record).exists():
+        raise ValueError(f'--record {opts.record}: exists (the bag directory is created by the '
+                         'recorder; bags are never overwritten)')
+    if opts.profile is not None and Path(opts.profile).exists() and \
+            not Path(opts.profile).is_dir():
+        raise ValueError(f'--profile {opts.profile}: exists and is not a directory')
+
+
+def node_base_params(opts: argparse.Namespace) -> dict[str, Any]:
+    """The node-base parameters (fourwia_ros) every node gets for these options.
+
+    Only values that differ from the node base's defaults are given, so a default run starts
+    the nodes with exactly the parameters it always had.
+
+    :return: parameter name -> value (``executor``, ``wire``, ``profile_dir``,
+        ``profile_clock``).
+    """
+    params: dict[str, Any] = {}
+    if opts.executor != DEFAULT_EXECUTOR:
+        params['executor'] = opts.executor
+    if opts.wire != DEFAULT_WIRE:
+        params['wire'] = opts.wire
+    if opts.profile:
+        params['profile_dir'] = os.path.abspath(opts.profile)
+        if opts.profile_clock != DEFAULT_PROFILE_CLOCK:
+            params['profile_clock'] = opts.profile_clock
+    return params
+
+
+def node_commands(opts: argparse.Namespace,
+                  scenario: Scenario) -> list[tuple[str, str, str, list[str]]]:
+    """(name, package, executable, args) of each node for these options.
+
+    :param opts: options as :func:`build_parser` gives them (validated).
+    :param scenario: the scenario ``opts.scenario`` names (load_scenario).
+    """
+    lockstep = opts.clock == 'lockstep'
+    faults = 'scenario' if not opts.fault else ','.join(opts.fault)
+    base = node_base_params(opts)
+    plant = {'scenario': opts.scenario, 'clock_mode': opts.clock, 'rate_hz': opts.rate,
+             'faults': faults, 'autostart': False, 'seed': opts.seed}
+    if opts.mu is not None:
+        plant['mu'] = opts.mu
+    if opts.driver_lag is not None:
+        plant['driver_lag_s'] = opts.driver_lag
+    if opts.duration is not None:
+        plant['duration_s'] = opts.duration
+    diag = {'rate_hz': opts.rate, 'use_sim_time': lockstep}
+    ctrl = {'rate_hz': opts.rate, 'use_sim_time': lockstep, 'mode': opts.controller}
+    if scenario.k0_override is not None:
+        diag['k0'] = ctrl['k0'] = float(scenario.k0_override)
+    if scenario.known_mu:
+        diag['friction.known_mu'] = True
+        diag['friction.mu_known'] = float(opts.mu if opts.mu is not None else scenario.mu)
+    if scenario.constant_torque_nm is not None:
+        ctrl['constant_torque_nm'] = float(scenario.constant_torque_nm)
+    return [('plant_node', 'fourwia_plant', 'plant_node', ros_args(params={**plant, **base})),
+            ('diagnosis_node', 'fourwia_diagnosis', 'diagnosis_node',
+             ros_args(params={**diag, **base})),
+            ('controller_node', 'fourwia_ftc', 'controller_node',
+             ros_args(params={**ctrl, **base}))]
+
+
+# ------------------------------------------------------------------ run description in a bag
+
+def run_info_from_opts(opts: Any) -> dict[str, Any]:
+    """The options that define a run (:func:`build_parser`'s dest names)."""
+    return {name: getattr(opts, name) for name in RUN_INFO_FIELDS}
+
+
+def opts_from_run_info(info: Mapping[str, Any]) -> argparse.Namespace:
+    """Options (every default of :func:`build_parser`) for a stored run description.
+
+    :raises ValueError: on a key the parser does not know.
+    """
+    opts = build_parser().parse_args([])
+    unknown = sorted(set(info) - set(vars(opts)))
+    if unknown:
+        raise ValueError(f'run info has unknown keys {unknown}')
+    for key, value in info.items():
+        setattr(opts, key, value)
+    return opts
+
+
+def run_options_of_bag(bag: str) -> argparse.Namespace:
+    """The options of a recorded run (from the bag's custom_data).
+
+    :param bag: bag directory or its .mcap file.
+    :raises ValueError: if the bag has no run description (not recorded by bringup --record).
+    :raises FileNotFoundError: if there is no such bag.
+    """
+    if not os.path.exists(bag):
+        raise FileNotFoundError(f'{bag}: no such bag directory or file')
+    bag_dir = bag if os.path.isdir(bag) else os.path.dirname(bag)
+    try:
+        custom = read_metadata_yaml(bag_dir).get('custom_data') or {}
+    except FileNotFoundError:
+        custom = {}
+    if RUN_INFO_KEY not in custom:
+        raise ValueError(f'{bag}: no {RUN_INFO_KEY!r} in metadata.yaml custom_data (not '
+                         'recorded by bringup --record?): give the run options')
+    return opts_from_run_info(json.loads(custom[RUN_INFO_KEY]))

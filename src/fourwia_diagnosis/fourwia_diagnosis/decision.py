@@ -1,0 +1,143 @@
+"""The fault decision of paper Sec. 3: excitation, common-slip rejection, debounce, isolation.
+
+Per wheel and sample: the residual (k_hat - k0) u = e_k T0 (N m) is tested against 2 R d0 (the
+eq. 36 threshold |e_k| > 2 R d0 / |T0|), only on *excited* samples (otherwise "cannot tell":
+counters hold, nothing is raised or cleared). A residual above the bound on ``debounce_s`` of
+consecutive excited samples raises the flag; with ``latch`` it stays until reset, otherwise
+``clear_s`` of excited samples inside the bound clear it. Single-fault isolation: the first
+wheel through the debounce (largest residual / bound on a tie) is the isolated wheel.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+from typing import Sequence
+
+
+@dataclass(frozen=True)
+class DecisionRules:
+    """The decision's rules, counted in samples.
+
+    :param n_debounce: consecutive excited samples above the bound that raise a flag.
+    :param n_clear: consecutive excited samples inside it that clear one (without latch).
+    :param latch: True: a raised flag stays until reset.
+    :param single_fault: True: only the isolated wheel is flagged, others are ``exceeding``.
+    """
+
+    n_debounce: int
+    n_clear: int
+    latch: bool
+    single_fault: bool
+
+    @staticmethod
+    def for_period(debounce_s: float, clear_s: float, latch: bool, single_fault: bool,
+                   dt_s: float) -> DecisionRules:
+        """Rules for a sample period dt_s (s): the times rounded to >= 1 sample."""
+        return DecisionRules(max(1, int(round(debounce_s / dt_s))),
+                             max(1, int(round(clear_s / dt_s))), bool(latch),
+                             bool(single_fault))
+
+
+@dataclass
+class WheelDecision:
+    """Decision state of one wheel: consecutive excited samples above / inside the bound."""
+
+    above: int = 0
+    below: int = 0
+    faulty: bool = False
+
+
+@dataclass
+class DecisionState:
+    """Decision state of the four wheels and the isolation result."""
+
+    wheels: list[WheelDecision] = field(
+        default_factory=lambda: [WheelDecision() for _ in range(4)])
+    isolated: int = -1            # isolated wheel, -1 if none
+    t_detect_s: float = math.nan  # when the isolated wheel's flag was raised, nan if none
+
+    @property
+    def faulty(self) -> list[bool]:
+        """The four fault flags."""
+        return [w.faulty for w in self.wheels]
+
+
+def excited_wheels(warm: bool, reference_ok: bool, abs_t0_nm: Sequence[float],
+                   u: Sequence[float], min_torque_nm: float) -> list[bool]:
+    """Per wheel: can a decision be made (False = "cannot tell")?
+
+    :param warm: the warm-up after reset is over.
+    :param reference_ok: mu_bar has converged (known friction: always True).
+    :param abs_t0_nm: |k0 u| per wheel (N m).
+    :param u: applied control signals (-).
+    :param min_torque_nm: least |T0| that excites (N m).
+    """
+    return [warm and reference_ok and abs_t0_nm[i] >= min_torque_nm and abs(u[i]) > 1e-9
+            for i in range(len(u))]
+
+
+def reject_common_slip(resid_nm: Sequence[float], k_slip_nm: Sequence[float]) -> list[float]:
+    """Remove from each residual the slip offset common to the other three wheels.
+
+    A vehicle-speed error shifts all four slips by the same ds and each residual by about
+    R K_i ds (K_i = dFx/ds at small slip, ``k_slip_nm`` = R K_i). The median of the other three
+    residuals, expressed as slip offsets, estimates ds (single-fault assumption).
+
+    :param resid_nm: residuals (k_hat - k0) u (N m).
+    :param k_slip_nm: small-slip stiffness R dFx/ds per wheel (N m per unit slip), > 0.
+    :return: the residuals minus R K_i times the median offset of the others (N m).
+    """
+    n = len(resid_nm)
+    offs = [resid_nm[i] / k_slip_nm[i] for i in range(n)]
+    return [resid_nm[i] - k_slip_nm[i] * sorted(offs[j] for j in range(n) if j != i)[1]
+            for i in range(n)]
+
+
+def decide(state: DecisionState, rules: DecisionRules, t_s: float, ratio: Sequence[float],
+           excited: Sequence[bool]) -> list[bool]:
+    """Debounce, latch / clear and isolate (updates ``state``).
+
+    :param state: the decision state (modified).
+    :param rules: the rules.
+    :param t_s: sample time (s), recorded as the detection time.
+    :param ratio: |residual| / (2 R d0) per wheel: > 1 exceeds eq. 36.
+    :param excited: per wheel, False = "cannot tell" (the counters hold).
+    :return: the debounced ``exceeding`` flags (flagged or not).
+    """
+    wheels = state.wheels
+    n = len(wheels)
+    for i in range(n):
+        if not excited[i]:
+            continue                       # cannot tell: hold the counters
+        w = wheels[i]
+        if ratio[i] > 1.0:
+            w.above += 1
+            w.below = 0
+        else:
+            w.below += 1
+            w.above = 0
+    exceeding = [w.above >= rules.n_debounce for w in wheels]
+    if not rules.latch:
+        for i in range(n):
+            w = wheels[i]
+            if w.faulty and w.below >= rules.n_clear:
+                w.faulty = False
+                if state.isolated == i:
+                    state.isolated = -1
+                    state.t_detect_s = math.nan
+    candidates = [i for i in range(n) if exceeding[i] and not wheels[i].faulty]
+    if candidates:
+        if rules.single_fault:
+            if state.isolated < 0:
+                best = max(candidates, key=lambda j: ratio[j] if excited[j] else 0.0)
+                wheels[best].faulty = True
+                state.isolated = best
+                state.t_detect_s = t_s
+        else:
+            for i in candidates:
+                wheels[i].faulty = True
+            if state.isolated < 0:
+                state.isolated = max(candidates, key=lambda j: ratio[j] if excited[j] else 0.0)
+                state.t_detect_s = t_s
+    return exceeding

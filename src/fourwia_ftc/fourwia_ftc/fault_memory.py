@@ -1,0 +1,109 @@
+"""The controller's fault memory: a wheel once flagged faulty stays flagged (with its last k_hat)
+until the diagnosis gives it a healthy verdict for clear_s.
+
+A restarted diagnosis starts with no flags and says "cannot tell" while it warms up; without the
+memory the controller would drive a failed motor again until the fault is found anew. While the
+diagnosis has not found a remembered fault again, a fault it declares on another wheel is not
+used (its single-fault isolation does not know of the first one), and the remembered wheel is
+probed again (``reprobe``: the caller restarts its controller core, so that the wheel gets the
+probe torque and the diagnosis can see it). With the diagnosis' latched flags nothing of this
+happens in a normal run: the diagnosis output passes unchanged.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+import math
+
+from fourwia_model.contracts import DiagnosisOutput
+
+
+@dataclass
+class MemoryEvent:
+    """Something the caller should log once.
+
+    :ivar key: event key (for rate-limited logging)
+    :ivar text: the message
+    :ivar level: 'info' or 'warning'
+    """
+
+    key: str
+    text: str
+    level: str = 'warning'
+
+
+@dataclass
+class FaultMemory:
+    """Fault memory of the controller (see the module doc).
+
+    :ivar clear_s: time a remembered wheel must be healthy (excited, |e_k| <= threshold) in the
+        diagnosis before it is forgotten, s (>= 0)
+    :ivar remembered: wheel index -> last k_hat while flagged, N m per unit u
+    :ivar healthy_since: per wheel, diagnosis time the healthy verdict began (None: not healthy)
+    :ivar forgotten: the diagnosis does not flag a remembered fault (at the last update)
+    :ivar reprobe: the caller should restart its controller core (set when the diagnosis
+        forgets a remembered fault; the caller clears it)
+    """
+
+    clear_s: float = 0.5
+    remembered: dict[int, float] = field(default_factory=dict)
+    healthy_since: list[float | None] = field(default_factory=lambda: [None] * 4)
+    forgotten: bool = False
+    reprobe: bool = False
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.clear_s) and self.clear_s >= 0.0):
+            raise ValueError(f'clear_s must be >= 0, got {self.clear_s!r}')
+
+    def apply(self, diag: DiagnosisOutput) -> tuple[DiagnosisOutput, list[MemoryEvent]]:
+        """The diagnosis as the controller uses it, and the events to log.
+
+        :param diag: the diagnosis output of one stamp (not modified)
+        :return: (diag itself when the memory changes nothing, else a corrected copy with
+            faulty, k_hat and isolated_wheel from the memory; events)
+        """
+        events: list[MemoryEvent] = []
+        if not self.remembered and not diag.faulty.any():
+            return diag, events
+        faulty = diag.faulty.copy()
+        k_hat = diag.k_hat.copy()
+        isolated = int(diag.isolated_wheel)
+        own = isolated
+        memory = self.remembered
+        forgot = [i for i in memory if not faulty[i]]
+        for i in range(4):
+            if faulty[i] and not (forgot and i not in memory):
+                memory[i] = float(k_hat[i])
+                self.healthy_since[i] = None
+            elif i in memory:
+                healthy = bool(diag.excited[i]) and abs(diag.e_k[i]) <= diag.threshold[i]
+                if healthy:
+                    if self.healthy_since[i] is None:
+                        self.healthy_since[i] = diag.t_s
+                    if diag.t_s - self.healthy_since[i] >= self.clear_s:
+                        del memory[i]
+                        self.healthy_since[i] = None
+                        events.append(MemoryEvent(
+                            f'cleared{i}', f'wheel {i}: healthy per the diagnosis for '
+                            f'{self.clear_s:g} s; fault memory cleared', 'info'))
+                        continue
+                else:
+                    self.healthy_since[i] = None
+                faulty[i] = True
+                k_hat[i] = memory[i]
+        if forgot and own >= 0 and own not in memory:
+            faulty[own] = False           # not used: see the module doc
+            events.append(MemoryEvent('ignored', f'diagnosis flags wheel {own} but has not '
+                                      f'found the remembered fault of wheel {forgot[0]} again: '
+                                      'not used'))
+        if forgot and not self.forgotten:
+            self.reprobe = True
+            events.append(MemoryEvent('forgot', f'diagnosis no longer flags wheel {forgot[0]} '
+                                      '(restarted?): kept from memory, probed again'))
+        self.forgotten = bool(forgot)
+        if memory and (isolated < 0 or isolated not in memory):
+            isolated = min(memory)
+        if (isolated == diag.isolated_wheel and (faulty == diag.faulty).all()
+                and (k_hat == diag.k_hat).all()):
+            return diag, events
+        return replace(diag, faulty=faulty, k_hat=k_hat, isolated_wheel=isolated), events

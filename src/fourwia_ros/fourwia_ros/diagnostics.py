@@ -1,0 +1,38 @@
+"""/diagnostics helpers: diagnostic_msgs statuses with key-values formatted as text."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+
+def diagnostic_status(name: str, level: int, message: str, hardware_id: str = '',
+                      values: dict[str, Any] | None = None) -> DiagnosticStatus:
+    """A DiagnosticStatus with key-values formatted as text (floats with 6 significant digits).
+
+    :param level: DiagnosticStatus.OK / WARN / ERROR / STALE (an int or the message's bytes).
+    """
+    status = DiagnosticStatus(level=bytes([level]) if isinstance(level, int) else level,
+                              name=name, message=message, hardware_id=hardware_id)
+    for key, value in (values or {}).items():
+        if isinstance(value, float):
+            text = f'{value:.6g}'
+        else:
+            text = str(value)
+        status.values.append(KeyValue(key=key, value=text))
+    return status
+
+
+def diagnostic_array(stamp: Any, statuses: list[DiagnosticStatus]) -> DiagnosticArray:
+    """A DiagnosticArray stamped ``stamp`` (builtin_interfaces/Time) holding ``statuses``."""
+    msg = DiagnosticArray()
+    msg.header.stamp = stamp
+    msg.status = statuses
+    return msg
+
+
+def refused_values(input_errors: dict[str, int]) -> dict[str, int]:
+    """The node's refused-input counts as /diagnostics key-values: ``refused_<kind>`` per kind
+    (kinds sorted; see fourwia_ros.gate for what each kind means)."""
+    return {f'refused_{k}': v for k, v in sorted(input_errors.items())}
