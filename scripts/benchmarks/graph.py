@@ -94,32 +94,6 @@ class Probe:
         rclpy.try_shutdown(context=self.ctx)
 
 
-def _start_plant(probe: Probe, graph: Any, res: dict[str, Any]) -> None:
-    """Call /plant_node/start; ask again after 5 s without an answer (rmw can drop a response
-    to a client reader not matched yet); a plant that did start says 'already started'."""
-    from std_srvs.srv import Trigger
-
-    client = probe.node.create_client(Trigger, '/plant_node/start')
-    if not client.wait_for_service(timeout_sec=30.0):
-        raise RuntimeError('plant_node/start service not available')
-    deadline = time.monotonic() + 30.0
-    future = client.call_async(Trigger.Request())
-    asked = time.monotonic()
-    while not future.done():
-        probe.spin_once(0.01)
-        graph.check_alive()
-        now = time.monotonic()
-        if now > deadline:
-            raise RuntimeError('plant_node did not answer ~/start within 30 s')
-        if now - asked > 5.0:
-            future = client.call_async(Trigger.Request())
-            asked = now
-            res['start_retries'] = res.get('start_retries', 0) + 1
-    reply = future.result()
-    if not (reply.success or reply.message == 'already started'):
-        raise RuntimeError(f'plant refused to start: {reply.message}')
-
-
 def run_graph(rate_hz: int, clock: str, duration_s: float, listen: bool, monitor: bool = False,
               executor: str | None = None, wire: str | None = None) -> dict[str, Any]:
     """Start the three nodes, run j-turn to plant/done, stop; measure.
@@ -133,7 +107,7 @@ def run_graph(rate_hz: int, clock: str, duration_s: float, listen: bool, monitor
     from fourwia_bringup.bringup import GRAPH_ENDPOINTS, Monitor, read_counts
     from fourwia_bringup.graph import ProcessGraph
     from fourwia_bringup.options import build_parser, node_commands
-    from fourwia_bringup.ready import wait_for_endpoints
+    from fourwia_bringup.ready import start_plant, wait_for_endpoints
     from fourwia_bringup.runlog import score
     from fourwia_plant.scenarios import load_scenario
 
@@ -174,7 +148,7 @@ def run_graph(rate_hz: int, clock: str, duration_s: float, listen: bool, monitor
         pids = {name: proc.popen.pid for name, proc in graph.processes.items()}
         cpu0 = {name: cpu_s(pid) for name, pid in pids.items()}
         cpu0_self = time.process_time()
-        _start_plant(probe, graph, res)
+        res['start_retries'] = start_plant(probe.node, probe.spin_once, graph.check_alive)
         t_run = time.monotonic()
         next_rss = t_run + 0.5
         limit = t_run + 30.0 + 20.0 * duration_s

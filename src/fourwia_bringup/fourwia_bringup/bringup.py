@@ -32,7 +32,6 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
-from std_srvs.srv import Trigger
 
 from fourwia_bringup.graph import GraphError, ProcessGraph, pick_domain_id
 from fourwia_bringup.options import (
@@ -42,7 +41,7 @@ from fourwia_bringup.options import (
     run_info_from_opts,
     validate,
 )
-from fourwia_bringup.ready import spin_once, wait_for_endpoints, wait_for_matched
+from fourwia_bringup.ready import spin_once, start_plant, wait_for_endpoints, wait_for_matched
 from fourwia_bringup.runlog import RunRecords, score
 from fourwia_eval.plots import plot_log
 from fourwia_msgs.msg import ControllerStatus, DriverReference, FaultDiagnosis, PlantTruth
@@ -227,28 +226,8 @@ def run(opts: argparse.Namespace, progress: Any = None,
         wait_for_endpoints(node, expected, timeout_s=60.0, check=graph.check_alive)
         wait_for_matched(node, monitor.subscriptions, timeout_s=30.0, check=graph.check_alive)
         t_ready = time.monotonic() - t_start
-        client = node.create_client(Trigger, '/plant_node/start')
-        if not client.wait_for_service(timeout_sec=30.0):
-            raise GraphError('plant_node/start service not available after 30 s')
-        # A service reply can be lost right after discovery (seen once): the plant has started
-        # when its first truth sample arrives, answered or not; unanswered, ask again (the plant
-        # says 'already started' when the first request did reach it).
-        future = client.call_async(Trigger.Request())
-        deadline = time.monotonic() + 30.0
-        retry_at = time.monotonic() + 5.0
-        while not future.done() and not monitor.records.truth:
-            spin_once(node, 0.05)
-            graph.check_alive()
-            now = time.monotonic()
-            if now > deadline:
-                raise GraphError('plant_node did not answer ~/start within 30 s')
-            if now > retry_at:
-                say('no answer to ~/start after 5 s: asking again')
-                future = client.call_async(Trigger.Request())
-                retry_at = now + 5.0
-        if future.done() and not future.result().success and \
-                future.result().message != 'already started':
-            raise GraphError(f'plant_node refused to start: {future.result().message}')
+        start_plant(node, lambda t: spin_once(node, t), graph.check_alive,
+                    started=lambda: bool(monitor.records.truth), say=say)
         say(f'graph ready in {t_ready:.1f} s; running {scenario.name} for {duration:g} s '
             f'({opts.clock}, {opts.rate:g} Hz, {opts.controller})')
         t_run0 = time.monotonic()
