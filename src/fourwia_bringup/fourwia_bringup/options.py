@@ -149,7 +149,7 @@ def node_commands(opts: argparse.Namespace,
     diag = {'rate_hz': opts.rate, 'use_sim_time': lockstep}
     ctrl = {'rate_hz': opts.rate, 'use_sim_time': lockstep, 'mode': opts.controller}
     if scenario.k0_override is not None:
-        diag['k0'] = ctrl['k0'] = float(scenario.k0_override)
+        diag['vehicle.k0'] = ctrl['vehicle.k0'] = float(scenario.k0_override)
     if scenario.known_mu:
         diag['friction.known_mu'] = True
         diag['friction.mu_known'] = float(opts.mu if opts.mu is not None else scenario.mu)

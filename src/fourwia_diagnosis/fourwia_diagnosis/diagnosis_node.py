@@ -67,8 +67,6 @@ class DiagnosisNode(FourwiaNode):
         p = self.param
         rate = p('rate_hz', 200.0, 'sample rate the observer is discretised for, Hz', lo=10.0,
                  hi=2000.0, read_only=True)
-        k0 = p('k0', 0.0, 'nominal motor gain k0, N m per unit control; 0 keeps vehicle.yaml',
-               lo=0.0, hi=1000.0, read_only=True)
         self.diag_rate = p('diagnostics_rate_hz', 2.0, '/diagnostics publish rate, Hz',
                            lo=0.1, hi=100.0)
         future_tol = p('future_tolerance_s', 0.5, "a message stamped further ahead of this "
@@ -95,7 +93,7 @@ class DiagnosisNode(FourwiaNode):
         except ValueError as err:
             raise ParameterError(str(err)) from None
         self.values = values
-        params = self.vehicle_params(k0)
+        params = self.vehicle_params()
         self.k0 = params.k0
         self.u_min, self.u_max = params.u_min, params.u_max
         try:

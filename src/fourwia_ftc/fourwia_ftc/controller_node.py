@@ -81,8 +81,6 @@ class ControllerNode(FourwiaNode):
         super().__init__('controller_node')
         p = self.param
         rate = p('rate_hz', 200.0, 'control rate, Hz', lo=10.0, hi=2000.0, read_only=True)
-        k0 = p('k0', 0.0, 'nominal motor gain k0, N m per unit control; 0 keeps vehicle.yaml',
-               lo=0.0, hi=1000.0, read_only=True)
         self.state_timeout_s = p('state_timeout_s', 0.05, 'realtime: a sample older than '
                                  'this on arrival is answered with the safe command, s',
                                  lo=0.001, hi=10.0)
@@ -124,7 +122,7 @@ class ControllerNode(FourwiaNode):
         except (ValueError, TypeError) as err:
             raise ParameterError(str(err)) from None
         self.values = values
-        params = self.vehicle_params(k0)
+        params = self.vehicle_params()
         self.k0 = params.k0
         self.dt = 1.0 / rate
         try:

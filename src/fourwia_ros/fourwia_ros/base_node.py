@@ -127,11 +127,11 @@ class FourwiaNode(Node):
                 return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)
 
-    def vehicle_params(self, k0: float = 0.0) -> Any:
+    def vehicle_params(self) -> Any:
         """Declare ``vehicle.<field>`` (read-only; defaults from config/vehicle.yaml) and
-        return the validated VehicleParams (the nominal model of this node).
+        return the validated VehicleParams (the nominal model of this node). The nominal motor
+        gain is ``vehicle.k0``, the same parameter in every node.
 
-        :param k0: > 0 replaces vehicle.k0 (the node's own ``k0`` parameter).
         :raises ParameterError: a value VehicleParams refuses (e.g. a negative mass), with why.
         """
         base = load_vehicle_params()
@@ -143,8 +143,6 @@ class FourwiaNode(Node):
                                         'fourwia_model config/vehicle.yaml)', read_only=True)
         try:
             params = replace(base, **values)
-            if k0 > 0:
-                params = replace(params, k0=k0)
         except (TypeError, ValueError) as err:
             raise ParameterError(str(err)) from None
         return params
