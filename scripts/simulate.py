@@ -12,7 +12,7 @@ scenario's constant ones and --controller does not apply. --plot DIR writes PNG 
 paper's Figs. 6-17; for closed-loop scenarios it also runs the other two controllers for
 comparison (and, for straight-line, open-loop with 1 s and 2 s driver lag as in Fig. 17).
 The summary JSON (stdout when --summary is not given) is described in the fourwia_ftc README and
-fourwia_ftc/closed_loop.py. Progress goes to stderr. Bad options: one-line error, exit status 2.
+fourwia_eval/closed_loop.py. Progress goes to stderr. Bad options: one-line error, exit status 2.
 """
 
 import argparse
