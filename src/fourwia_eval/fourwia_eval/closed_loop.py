@@ -45,6 +45,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from fourwia_diagnosis.config import load_diagnosis_config
 from fourwia_diagnosis.estimator import FaultDiagnoser
 from fourwia_diagnosis.pairing import CommandPairing
 from fourwia_ftc.config import MODES, ControllerConfig, load_controller_config
@@ -54,7 +55,7 @@ from fourwia_ftc.pairing import DiagnosisPairing
 from fourwia_ftc.reference import ReferenceModel
 from fourwia_ftc.safe_command import SafeCommand
 from fourwia_model import WHEELS
-from fourwia_model.actuators import SafeRamp, torque_to_u
+from fourwia_model.actuators import SAFE_HOLD_S, SAFE_RAMP_NM_PER_S, SafeRamp, torque_to_u
 from fourwia_model.params import load_vehicle_params, with_overrides
 from fourwia_model.tire import load_tire_model
 from fourwia_plant.motors import FaultSchedule, parse_fault
@@ -134,10 +135,6 @@ def _flag_events(t: np.ndarray, faulty: np.ndarray, k_true: np.ndarray, k_hat: n
     return detected, false_alarms
 
 
-NODE_DEFAULTS = {'fault_memory_clear_s': 0.5, 'safe_hold_s': 0.05, 'safe_ramp_nm_per_s': 2000.0}
-"""controller_node's defaults of the settings the in-process loop shares with it."""
-
-
 def run_scenario(scenario: Scenario | str, controller: str = 'ftc', faults: Any = None,
                  driver_lag_s: float | None = None, duration_s: float | None = None,
                  mu: float | None = None, *, rng_seed: int = 0, sensors: Any = None,
@@ -198,7 +195,6 @@ def run_scenario(scenario: Scenario | str, controller: str = 'ftc', faults: Any 
                    driver_lag_s=driver_lag_s)
     true_mu = sim.mu
     if diagnosis_config is None:
-        from fourwia_diagnosis.config import load_diagnosis_config
         diagnosis_config = load_diagnosis_config()
         if scn.known_mu:
             diagnosis_config = dataclasses.replace(diagnosis_config, known_mu=True,
@@ -207,11 +203,10 @@ def run_scenario(scenario: Scenario | str, controller: str = 'ftc', faults: Any 
     ctrl = None if constant else FaultTolerantController(nom, tire_nom, cfg, control_dt,
                                                          mode=controller)
     scoring_ref = ReferenceModel(nom, tire_nom, cfg, control_dt)
-    memory = FaultMemory(NODE_DEFAULTS['fault_memory_clear_s'])
+    memory = FaultMemory()   # controller_node's defaults, as the graph runs them
     pairing = DiagnosisPairing(lockstep=True)
     command_pairing = CommandPairing()   # each sample with the command applied before it
-    safe = SafeCommand(SafeRamp(NODE_DEFAULTS['safe_ramp_nm_per_s'],
-                                NODE_DEFAULTS['safe_hold_s']), nom.k0)
+    safe = SafeCommand(SafeRamp(SAFE_RAMP_NM_PER_S, SAFE_HOLD_S), nom.k0)
 
     n = int(round(duration / control_dt))
     n1 = n + 1
@@ -277,7 +272,7 @@ def run_scenario(scenario: Scenario | str, controller: str = 'ftc', faults: Any 
         log['e_k_threshold'][step] = diag_now.threshold
         log['faulty'][step] = diag_now.faulty
         log['excited'][step] = diag_now.excited
-        log['mu_bar'][step] = getattr(diag_now, 'mu_bar', math.nan)
+        log['mu_bar'][step] = diag_now.mu_bar
         if step == n:
             break
         log['u'][step] = u
@@ -321,8 +316,7 @@ def _control(ctrl: FaultTolerantController, pairing: DiagnosisPairing, memory: F
     safe command for a refused sample, last good command remembered)."""
     sample = pending.sample
     v_des, delta = pending.reference
-    if memory.reprobe:
-        memory.reprobe = False
+    if memory.take_reprobe():
         ctrl.reset()
     try:
         out = ctrl.update(sample, v_des, delta, pairing.diagnosis_for(pending))

@@ -55,7 +55,13 @@ from fourwia_ftc.controller import FaultTolerantController
 from fourwia_ftc.fault_memory import FaultMemory
 from fourwia_ftc.pairing import DiagnosisPairing, PendingSample
 from fourwia_ftc.safe_command import SafeCommand
-from fourwia_model.actuators import SafeRamp, clip_torque, torque_to_u
+from fourwia_model.actuators import (
+    SAFE_HOLD_S,
+    SAFE_RAMP_NM_PER_S,
+    SafeRamp,
+    clip_torque,
+    torque_to_u,
+)
 from fourwia_model.tire import load_tire_model
 from fourwia_msgs.msg import ControllerStatus, DriverReference, FaultDiagnosis
 from fourwia_ros.base_node import FourwiaNode
@@ -84,15 +90,15 @@ class ControllerNode(FourwiaNode):
         self.state_timeout_s = p('state_timeout_s', 0.05, 'realtime: a sample older than '
                                  'this on arrival is answered with the safe command, s',
                                  lo=0.001, hi=10.0)
-        safe_hold_s = p('safe_hold_s', 0.05, 'safe command: the last good command is '
+        safe_hold_s = p('safe_hold_s', SAFE_HOLD_S, 'safe command: the last good command is '
                         'held this long after the last good sample, s', lo=0.0, hi=10.0)
-        safe_ramp = p('safe_ramp_nm_per_s', 2000.0, 'safe command: then every torque '
+        safe_ramp = p('safe_ramp_nm_per_s', SAFE_RAMP_NM_PER_S, 'safe command: then every torque '
                       'ramps to zero at this rate, N m/s', lo=1.0, hi=1e6)
         future_tol = p('future_tolerance_s', 0.5, "a message stamped further ahead of this "
                        "node's clock is refused, s", lo=0.001, hi=60.0, read_only=True)
-        memory_clear_s = p('fault_memory_clear_s', 0.5, 'a wheel flagged faulty once '
-                           'stays flagged until the diagnosis calls it healthy while '
-                           'excited for this long, s', lo=0.0, hi=60.0)
+        memory_clear_s = p('fault_memory_clear_s', FaultMemory.clear_s, 'a wheel flagged '
+                           'faulty once stays flagged until the diagnosis calls it healthy '
+                           'while excited for this long, s', lo=0.0, hi=60.0)
         self.diag_timeout_s = p('diagnosis_timeout_s', 0.1, 'diagnosis age beyond which the '
                                 'controller says it runs on its last estimates, s', lo=0.001,
                                 hi=60.0)
@@ -193,11 +199,6 @@ class ControllerNode(FourwiaNode):
             self.log_event(ev.key, ev.text, ev.level)
         if self.pairing.add_diagnosis(t_ns, diag):
             self.run_waiting(self.pairing.pop())
-
-    @property
-    def latest_diag(self):
-        """The newest diagnosis (as the controller uses it: fault memory applied), or None."""
-        return self.pairing.latest
 
     def on_part(self, part: str, msg) -> None:
         t_ns = self.input_stamp(part, msg)
@@ -301,8 +302,7 @@ class ControllerNode(FourwiaNode):
                                             f'{state_age * 1e3:.0f} ms old')
             out = self.safe_command(sample.t_s, f'state {state_age * 1e3:.0f} ms old')
         else:
-            if self.memory.reprobe:
-                self.memory.reprobe = False
+            if self.memory.take_reprobe():
                 self.ctrl.reset()
             good = self.safe.last_good
             if self.safe.active and good is not None and \

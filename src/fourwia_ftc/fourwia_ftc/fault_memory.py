@@ -45,7 +45,7 @@ class FaultMemory:
         forgets a remembered fault; the caller clears it)
     """
 
-    clear_s: float = 0.5
+    clear_s: float = 0.5   # also the default of controller_node fault_memory_clear_s
     remembered: dict[int, float] = field(default_factory=dict)
     healthy_since: list[float | None] = field(default_factory=lambda: [None] * 4)
     forgotten: bool = False
@@ -54,6 +54,12 @@ class FaultMemory:
     def __post_init__(self) -> None:
         if not (math.isfinite(self.clear_s) and self.clear_s >= 0.0):
             raise ValueError(f'clear_s must be >= 0, got {self.clear_s!r}')
+
+    def take_reprobe(self) -> bool:
+        """True once after the diagnosis forgot a remembered fault: the caller restarts its
+        controller core so that the wheel is probed again."""
+        reprobe, self.reprobe = self.reprobe, False
+        return reprobe
 
     def apply(self, diag: DiagnosisOutput) -> tuple[DiagnosisOutput, list[MemoryEvent]]:
         """The diagnosis as the controller uses it, and the events to log.

@@ -204,7 +204,7 @@ def test_bad_diagnosis_is_refused_and_a_stale_one_is_said(lockstep, samples):
     for d in bad:
         n.on_diagnosis(d)
     assert n.input_errors == {'non_finite': 1, 'implausible': 2, 'stamp_future': 1}
-    assert n.latest_diag.t_s == pytest.approx(t0 * 1e-9)
+    assert n.pairing.latest.t_s == pytest.approx(t0 * 1e-9)
     # No new diagnosis for 0.3 s of samples: the controller goes on, and says so.
     for k in range(1, 61):
         n.wait_diag_s = 0.0
@@ -231,16 +231,16 @@ def test_fault_memory_survives_a_restarted_diagnosis(lockstep, samples):
     t0 = 3_000_000_000
     rr = (False, False, False, True)
     n.on_diagnosis(diagnosis(t0, faulty=rr, k_hat=(30.0, 30.0, 30.0, 2.0), isolated=3))
-    assert n.latest_diag.faulty[3] and n.memory.remembered == {3: 2.0}
+    assert n.pairing.latest.faulty[3] and n.memory.remembered == {3: 2.0}
     # The diagnosis node restarted: no flags, "cannot tell" while it warms up, then a false
     # flag on fr (its single-fault isolation does not know rr is out).
     n.on_diagnosis(diagnosis(t0 + DT_NS, excited=(False,) * 4))
-    d = n.latest_diag
+    d = n.pairing.latest
     assert list(d.faulty) == list(rr) and d.k_hat[3] == 2.0 and d.isolated_wheel == 3
     assert n.memory.reprobe
     n.on_diagnosis(diagnosis(t0 + 2 * DT_NS, faulty=(False, True, False, False), isolated=1,
                              e_k=(0.0, -0.5, 0.0, -0.9)))
-    d = n.latest_diag
+    d = n.pairing.latest
     assert list(d.faulty) == list(rr) and d.isolated_wheel == 3      # fr not used
     # It finds rr again: its own flag and estimate are used from then on.
     n.on_diagnosis(diagnosis(t0 + 3 * DT_NS, faulty=rr, k_hat=(30.0, 30.0, 30.0, 0.5),
@@ -268,12 +268,12 @@ def test_fault_memory_clears_on_a_healthy_verdict_only(lockstep):
     for _ in range(200):
         n.on_diagnosis(diagnosis(t0 + k * DT_NS, e_k=(-0.6, 0.0, 0.0, 0.0)))
         k += 1
-    assert 0 in n.memory.remembered and n.latest_diag.faulty[0]
+    assert 0 in n.memory.remembered and n.pairing.latest.faulty[0]
     # healthy and excited for fault_memory_clear_s (0.5 s): cleared
     for _ in range(101):
         n.on_diagnosis(diagnosis(t0 + k * DT_NS))
         k += 1
-    assert n.memory.remembered == {} and not n.latest_diag.faulty[0]
+    assert n.memory.remembered == {} and not n.pairing.latest.faulty[0]
 
 
 def test_the_packaged_yaml_as_params_file_sets_the_node(tmp_path):

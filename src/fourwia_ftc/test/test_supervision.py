@@ -45,7 +45,7 @@ def test_memory_keeps_a_fault_a_restarted_diagnosis_forgot_and_ignores_other_fla
     assert out.isolated_wheel == 3 and mem.reprobe and mem.forgotten
     assert [e.key for e in events] == ['forgot']
     assert not fresh.faulty[3] and fresh.k_hat[3] == K0           # the input is not modified
-    mem.reprobe = False
+    assert mem.take_reprobe() and not mem.take_reprobe()   # consumed once
     out, events = mem.apply(diag(0.01, faulty=(False, True, False, False), isolated=1,
                                  e_k=(0.0, -0.5, 0.0, -0.9)))
     assert list(out.faulty) == [False, False, False, True] and out.isolated_wheel == 3

@@ -56,6 +56,13 @@ def clip_torque(torque_nm, k0: float, u_min: float, u_max: float) -> np.ndarray:
     return np.clip(torque_nm, k0 * u_min, k0 * u_max)
 
 
+SAFE_RAMP_NM_PER_S = 2000.0
+"""Default rate of the safe torque ramp, N m/s (300 N m to zero in 0.15 s)."""
+
+SAFE_HOLD_S = 0.05
+"""Default time the controller holds its last good command before the ramp, s."""
+
+
 def _toward_zero(x: np.ndarray, amount: float) -> np.ndarray:
     """Each |x| reduced by amount (>= 0), sign kept, stopping at zero."""
     return np.sign(x) * np.maximum(np.abs(x) - amount, 0.0)

@@ -42,7 +42,7 @@ from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 from fourwia_model import WHEELS
-from fourwia_model.actuators import SafeRamp, applied_u
+from fourwia_model.actuators import SAFE_RAMP_NM_PER_S, SafeRamp, applied_u
 from fourwia_model.params import load_vehicle_params
 from fourwia_msgs.msg import DriverReference, PlantTruth
 from fourwia_msgs.srv import InjectFault
@@ -104,8 +104,8 @@ class PlantNode(FourwiaNode):
                     choices=('default', 'perfect'), read_only=True)
         self.command_timeout_s = p('command_timeout_s', 0.05, 'realtime: command age after '
                                    'which the safe command applies, s', lo=0.001, hi=10.0)
-        self.safe_ramp = p('safe_ramp_nm_per_s', 2000.0, 'realtime safe command: torque ramp '
-                           'to zero, N m/s', lo=1.0, hi=1e6)
+        self.safe_ramp = p('safe_ramp_nm_per_s', SAFE_RAMP_NM_PER_S, 'realtime safe command: '
+                           'torque ramp to zero, N m/s', lo=1.0, hi=1e6)
         self.resend_timeout_s = p('resend_timeout_s', 1.0, 'lockstep: wall time without the '
                                   'answering command before the sample is published again, s',
                                   lo=0.01, hi=60.0)
