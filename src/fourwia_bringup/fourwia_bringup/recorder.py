@@ -81,6 +81,7 @@ class Recorder(Node):
         self._failed: set[str] = set()
         self._pending_channel: dict[str, str] = {}
         self._received: dict[str, int] = {}
+        self._matched: dict[str, int] = {}      # publishers each subscription has matched
         self._closed = False
         for topic, type_name in (topic_types or {}).items():
             name = self.resolve_topic_name(topic)
@@ -130,6 +131,17 @@ class Recorder(Node):
             if not publishers:
                 continue  # subscribe once a publisher offers its QoS
             self._subscribe(topic, full_type_name(types[0]), publishers)
+        self._log_matches()
+
+    def _log_matches(self) -> None:
+        """Log each subscription whose matched-publisher count rose: from then on its reader
+        gets what those publishers send (DDS matches the two sides separately, so a publisher
+        seeing the recorder does not mean the recorder sees it yet)."""
+        for topic, sub in self._topic_subs.items():
+            n = sub.get_publisher_count()
+            if n > self._matched.get(topic, 0):
+                self.get_logger().info(f'{topic}: matched {n} publisher(s)')
+            self._matched[topic] = n
 
     def _subscribe(self, topic: str, type_name: str, publishers: list[Any]) -> None:
         try:

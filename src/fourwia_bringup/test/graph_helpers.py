@@ -1,6 +1,6 @@
 """Processes for the graph tests (run as scripts): publisher, subscriber, lockstep echo node.
 
-    graph_helpers.py pub N RATE_HZ [config]   publish N JointState on /wheel_speeds after
+    graph_helpers.py pub N RATE_HZ [config] [gate]   publish N JointState on /wheel_speeds after
                                               matching (and /config, latched, if 'config')
     graph_helpers.py sub N             count /wheel_speeds, /vehicle_state and /clock; print JSON
     graph_helpers.py echo              answer each /sample JointState on /answer, same stamp,
@@ -28,8 +28,9 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
 RELIABLE = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 
 
-def publish(node: Node, n: int, rate_hz: float, wait_config: bool) -> None:
-    """Publish the latched config, wait for matches, then n wheel-speed samples."""
+def publish(node: Node, n: int, rate_hz: float, wait_config: bool, gate: bool = False) -> None:
+    """Publish the latched config, wait for matches, then n wheel-speed samples; with gate,
+    after 'matched' wait for a line on stdin first (the reader side's readiness)."""
     config = node.create_publisher(String, '/config', LATCHED)
     config.publish(String(data='mu=0.8'))
     pub = node.create_publisher(JointState, '/wheel_speeds', 10)
@@ -39,6 +40,8 @@ def publish(node: Node, n: int, rate_hz: float, wait_config: bool) -> None:
            and time.monotonic() < deadline):
         rclpy.spin_once(node, timeout_sec=0.02)
     print('matched', flush=True)
+    if gate:
+        sys.stdin.readline()
     msg = JointState()
     msg.name = ['wheel_fl', 'wheel_fr', 'wheel_rl', 'wheel_rr']
     t_next = time.monotonic()
@@ -109,7 +112,8 @@ def main() -> int:
     node = Node('graph_helper_' + sys.argv[1])
     try:
         if sys.argv[1] == 'pub':
-            publish(node, int(sys.argv[2]), float(sys.argv[3]), sys.argv[4:] == ['config'])
+            publish(node, int(sys.argv[2]), float(sys.argv[3]), 'config' in sys.argv[4:],
+                    'gate' in sys.argv[4:])
         elif sys.argv[1] == 'sub':
             subscribe(node, int(sys.argv[2]))
         else:

@@ -49,17 +49,20 @@ def _start(args: list, env: dict) -> subprocess.Popen:
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
-def _read_line(proc: subprocess.Popen, want: str, timeout_s: float = 30.0) -> str:
-    """Read stdout lines until one starts with want (the readiness signal of a helper)."""
+def _read_line(proc: subprocess.Popen, want: str, timeout_s: float = 30.0,
+               stream: str = 'stdout', contains: str = '') -> str:
+    """Read lines of a stream until one starts with want and holds contains (a readiness
+    signal of a helper or a log line of a node)."""
     deadline = time.monotonic() + timeout_s
+    pipe = getattr(proc, stream)
     while time.monotonic() < deadline:
-        line = proc.stdout.readline()
+        line = pipe.readline()
         if not line:
             break
-        if line.startswith(want):
+        if line.startswith(want) and contains in line:
             return line
     proc.kill()
-    raise AssertionError(f'no {want!r} from {proc.args}: {proc.stderr.read()}')
+    raise AssertionError(f'no {want + contains!r} from {proc.args}: {proc.stderr.read()}')
 
 
 def _stop(proc: subprocess.Popen) -> None:
@@ -349,9 +352,14 @@ def test_recorder_cli_declared_type_and_custom_data(tmp_path):
     recorder = _start(['-m', 'fourwia_bringup.recorder', '--type',
                        '/wheel_speeds=sensor_msgs/msg/JointState', '-o', bag_dir,
                        '--custom-data', 'run={"scenario": "j-turn"}', 'note=a=b'], env)
-    publisher = _start([HELPERS, 'pub', '50', '200'], env)
+    publisher = _start([HELPERS, 'pub', '50', '200', 'gate'], env)
     try:
         _read_line(publisher, 'matched')
+        # the recorder's reader has matched the publisher too: nothing sent is lost
+        _read_line(recorder, '', timeout_s=30.0, stream='stderr',
+                   contains='/wheel_speeds: matched 1 publisher(s)')
+        publisher.stdin.write('go\n')
+        publisher.stdin.flush()
         assert json.loads(_read_line(publisher, '{')) == {'published': 50, 'acked': True}
         assert publisher.wait(timeout=20) == 0
         recorder.send_signal(signal.SIGINT)
