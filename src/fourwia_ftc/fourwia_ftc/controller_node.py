@@ -153,8 +153,12 @@ class ControllerNode(FourwiaNode):
         self.create_decoded_subscription(Imu, 'imu', lambda m: self.on_part('imu', m), SENSOR_QOS)
         self.create_decoded_subscription(DriverReference, 'driver/reference',
                                          lambda m: self.on_part('reference', m), SENSOR_QOS)
+        # Lockstep takes the diagnosis history too (nothing published before this reader matched
+        # is lost: the runs are repeatable); realtime only live ones (a late joiner would get the
+        # history oldest first and control on a second-old diagnosis): the newest comes from
+        # the latched reader below.
         self.create_decoded_subscription(FaultDiagnosis, 'fault_diagnosis', self.on_diagnosis,
-                                         DIAGNOSIS_QOS)
+                                         DIAGNOSIS_QOS if self.lockstep else SENSOR_QOS)
         # A late joiner gets the diagnosis history (up to 100) oldest first, one message per
         # executor round: a one-shot depth-1 transient-local reader hands it the newest at once.
         self.latest_sub = self.create_subscription(FaultDiagnosis, 'fault_diagnosis',
