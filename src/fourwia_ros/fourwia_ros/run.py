@@ -13,9 +13,11 @@ import os
 import signal
 import sys
 import threading
+import time
 from typing import Any, Callable, Sequence
 
 import rclpy
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
@@ -57,7 +59,6 @@ def start_profiler(clock: str) -> Any:
     """cProfile of the spinning thread (started after set-up: imports and parameters are not
     profiled). ``clock`` 'cpu' counts the thread's CPU time, 'wall' wall time."""
     import cProfile
-    import time
 
     profiler = cProfile.Profile(time.perf_counter if clock == 'wall' else time.thread_time)
     profiler.enable()
@@ -69,6 +70,26 @@ def stop_profiler(profiler: Any, folder: str, name: str) -> None:
     profiler.disable()
     os.makedirs(folder, exist_ok=True)
     profiler.dump_stats(os.path.join(folder, f'{name}.prof'))
+
+
+def flush_publishers(node: Any, timeout_s: float = 1.0) -> None:
+    """Before a node goes away, let its reliable publishers get their last messages
+    acknowledged (bounded by timeout_s in all): a sample still in the writer's queue when the
+    process exits is lost to every reader (seen: the last two /clock messages of a run missing
+    from its bag).
+
+    :param node: the node whose publishers to flush
+    :param timeout_s: longest total wait, s
+    """
+    deadline = time.monotonic() + timeout_s
+    for pub in list(node.publishers):
+        left = deadline - time.monotonic()
+        if left <= 0.0:
+            return
+        try:
+            pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
+        except Exception:  # noqa: BLE001  (a best-effort publisher or one already destroyed)
+            continue
 
 
 def run_node(make_node: Callable[[], FourwiaNode], args: Sequence[str] | None = None) -> int:
@@ -122,6 +143,7 @@ def run_node(make_node: Callable[[], FourwiaNode], args: Sequence[str] | None = 
             stop_profiler(profiler, profile_dir, node.get_name())
         if node is not None:
             node.report_counts()
+            flush_publishers(node)
             if executor is not None:
                 executor.remove_node(node)
             node.destroy_node()
