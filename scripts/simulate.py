@@ -3,7 +3,8 @@
 
     scripts/simulate.py --scenario NAME [--mu X] [--fault WHEEL:FACTOR@SECONDS ...]
         [--controller ftc|no-reconfig|open-loop] [--driver-lag SECONDS] [--duration SECONDS]
-        [--summary FILE.json] [--plot DIR] [--seed N]
+        [--summary FILE.json] [--plot DIR] [--seed N] [--plant-tire KEY=FACTOR,...]
+        [--sensor-fault WHEEL:KIND:VALUE@SECONDS ...]
 
 --fault replaces the scenario's default faults (repeatable, or comma-separated); --fault none runs
 fault-free. --driver-lag switches on the driver's corrective steering (paper eq. 47) with that
@@ -60,6 +61,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--duration', type=_positive, metavar='SECONDS')
     p.add_argument('--summary', metavar='FILE.json', help='write the summary JSON here')
     p.add_argument('--plot', metavar='DIR', help='write PNG figures into DIR')
+    p.add_argument('--plant-tire', metavar='KEY=FACTOR[,KEY=FACTOR...]',
+                   help="the plant's true tire: factors on its Magic Formula B, C, D, E, all "
+                        "wheels or per axle (front.B=0.8,rear.D=1.2); the diagnosis and the "
+                        'controller keep the nominal tire')
+    p.add_argument('--sensor-fault', action='append', metavar='WHEEL:KIND:VALUE@SECONDS',
+                   help='wheel-speed sensor fault, KIND bias [rad/s], scale [-], stuck '
+                        '[rad/s or hold], dropout [probability]; repeatable')
     p.add_argument('--seed', type=int, default=0, help='sensor-noise seed (default 0)')
     p.add_argument('--quiet', action='store_true', help='no progress on stderr')
     return p
@@ -82,7 +90,8 @@ def main(argv=None) -> int:
     def run(controller, lag=None, fault_arg=faults):
         label = f'{args.scenario} {controller}' + (f' lag {lag} s' if lag is not None else '')
         return run_scenario(scn, controller, fault_arg, lag, args.duration, args.mu,
-                            rng_seed=args.seed,
+                            rng_seed=args.seed, plant_tire=args.plant_tire,
+                            sensor_faults=args.sensor_fault,
                             progress=lambda t, d: progress(t, d, label))
 
     try:

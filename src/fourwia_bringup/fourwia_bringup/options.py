@@ -23,6 +23,8 @@ from typing import Any
 
 from fourwia_bringup.bag import read_metadata_yaml
 from fourwia_bringup.graph import ros_args
+from fourwia_model.tire import load_tire_model
+from fourwia_plant.mismatch import parse_sensor_faults, plant_tires
 from fourwia_plant.motors import parse_faults
 from fourwia_plant.scenarios import Scenario, load_scenario
 from fourwia_ros.base_node import DEFAULT_EXECUTOR, EXECUTORS, PROFILE_CLOCKS, WIRES
@@ -36,7 +38,7 @@ DEFAULT_PROFILE_CLOCK = 'cpu'
 # (a JSON object), so a bag can be scored and re-diagnosed with the run's own settings.
 RUN_INFO_KEY = 'fourwia_run'
 RUN_INFO_FIELDS = ('scenario', 'mu', 'fault', 'controller', 'driver_lag', 'duration', 'clock',
-                   'rate', 'seed', 'executor', 'wire')
+                   'rate', 'seed', 'executor', 'wire', 'plant_tire', 'sensor_fault')
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -78,6 +80,14 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument('--timeout', type=float, default=None, metavar='SECONDS',
                     help='wall-time limit of the run (default: 30 s + 20 x duration)')
     ap.add_argument('--seed', type=int, default=0, help='sensor-noise seed')
+    ap.add_argument('--plant-tire', default=None, metavar='KEY=FACTOR[,KEY=FACTOR...]',
+                    help="the plant's true tire: factors on its Magic Formula B, C, D, E, all "
+                         'wheels or per axle (front.B=0.8,rear.D=1.2); diagnosis and controller '
+                         'keep the nominal tire')
+    ap.add_argument('--sensor-fault', action='append', default=None,
+                    metavar='WHEEL:KIND:VALUE@SECONDS',
+                    help='wheel-speed sensor fault (bias rad/s, scale, stuck rad/s|hold, '
+                         'dropout probability); repeatable')
     ap.add_argument('--quiet', action='store_true', help='no progress lines')
     return ap
 
@@ -87,6 +97,8 @@ def validate(opts: argparse.Namespace) -> None:
     load_scenario(opts.scenario)
     if opts.fault:
         parse_faults([f for f in opts.fault])
+    plant_tires(opts.plant_tire, load_tire_model())
+    parse_sensor_faults(opts.sensor_fault)
     if opts.mu is not None and not (0.05 <= opts.mu <= 1.5):
         raise ValueError(f'--mu {opts.mu} outside [0.05, 1.5]')
     if opts.driver_lag is not None and not (0.0 <= opts.driver_lag <= 30.0):
@@ -146,6 +158,10 @@ def node_commands(opts: argparse.Namespace,
         plant['driver_lag_s'] = opts.driver_lag
     if opts.duration is not None:
         plant['duration_s'] = opts.duration
+    if opts.plant_tire:
+        plant['plant_tire'] = opts.plant_tire
+    if opts.sensor_fault:
+        plant['sensor_faults'] = ','.join(opts.sensor_fault)
     diag = {'rate_hz': opts.rate, 'use_sim_time': lockstep}
     ctrl = {'rate_hz': opts.rate, 'use_sim_time': lockstep, 'mode': opts.controller}
     if scenario.k0_override is not None:

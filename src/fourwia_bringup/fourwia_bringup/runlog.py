@@ -128,4 +128,5 @@ def score(log: dict[str, Any], opts: Any, scenario: Any, duration: float,
     return summarize(log, scenario, controller=opts.controller,
                      faults=opts.fault, mu=opts.mu, driver_lag_s=opts.driver_lag,
                      duration_s=duration, wall_s=wall_s, rng_seed=opts.seed,
-                     control_dt=1.0 / opts.rate)
+                     control_dt=1.0 / opts.rate, plant_tire=getattr(opts, 'plant_tire', None),
+                     sensor_faults=getattr(opts, 'sensor_fault', None))

@@ -28,8 +28,21 @@
       mu_min: 0.05                # -, lower clamp (the tire model's own shape floor is 0.05)
       mu_max: 1.2                 # -, upper clamp: above dry asphalt (~1.0-1.1)
       mu_init: 0.05               # -, mu_hat after reset: the lower bound, as the paper's Fig. 4 (0)
+      observable_sensitivity_nm: 30.0  # N m per unit mu: mu_observable where R |dFx/dmu| >= this
       known_mu: false             # true: mu_hat fixed, phi alone diagnoses (paper Fig. 3)
       mu_known: 0.8               # -, friction used when known_mu (the runner passes the scenario mu)
+    stiffness:
+      # The common tire-stiffness factor kappa (fourwia_diagnosis.stiffness; not in the paper):
+      # Fx = Fx_nominal(kappa s, kappa alpha, Fz, mu). mu cannot absorb a slope error (at small slip
+      # the curves for all mu merge), so kappa is adapted where mu is not observable, by the median
+      # of the wheels' gradient steps (one faulty wheel does not move it; flagged wheels are left
+      # out). rate 2 /s: kappa settles in about 1.5 s, before the 2-2.3 s faults of the paper's
+      # cases; with the plant tire's B, C, D at 0.8-1.2x (one at a time) detection stays within
+      # 0.1 s of the accurate-model case (see the README's diagnosis section for the grid).
+      adaptation_rate_per_s: 2.0  # 1/s; 0 = the paper's accurate-model diagnoser (kappa = 1)
+      factor_min: 0.5             # -, B C D each 0.8x combined = 0.51x
+      factor_max: 2.0             # -, B C D each 1.2x combined = 1.73x
+      sensitivity_floor_nm: 20.0  # N m per unit kappa: where R |dFx/dkappa| << this the update fades
     model:
       # d0 bounds |d_i| of eq. 30: the tire-force model error (diag-model-error injects
       # |d| <= 15 + 10 = 25 N) and what the sensors add to Fx_hat. 25 N also covers the sensor part:

@@ -26,6 +26,11 @@ _KEY_TO_FIELD = {
     'friction.mu_init': 'mu_init',
     'friction.known_mu': 'known_mu',
     'friction.mu_known': 'mu_known',
+    'stiffness.adaptation_rate_per_s': 'stiffness_rate_per_s',
+    'stiffness.factor_min': 'stiffness_min',
+    'stiffness.factor_max': 'stiffness_max',
+    'stiffness.sensitivity_floor_nm': 'stiffness_floor_nm',
+    'friction.observable_sensitivity_nm': 'mu_observable_nm',
     'model.d0_n': 'd0_n',
     'inputs.filter_tau_s': 'input_filter_tau_s',
     'inputs.speed_fusion_tau_s': 'speed_fusion_tau_s',
@@ -60,6 +65,13 @@ class DiagnosisConfig:
     :param mu_init: mu_hat after reset() when no mu0 is given (-).
     :param known_mu: True: mu_hat is fixed (no eq. 24), phi alone diagnoses (paper Fig. 3).
     :param mu_known: the friction used when known_mu is True and reset() gets no mu0 (-).
+    :param stiffness_rate_per_s: convergence rate of the common tire-stiffness factor kappa
+        (1/s; 0: kappa stays 1, the paper's accurate-model case); see the estimator docstring.
+    :param stiffness_min: lower bound of kappa (-).
+    :param stiffness_max: upper bound of kappa (-).
+    :param stiffness_floor_nm: sensitivity floor of the kappa update (N m per unit kappa).
+    :param mu_observable_nm: |S| = R |dFx/dmu| (N m per unit mu) above which a wheel's mu_hat is
+        reported observable (``mu_observable``).
     :param d0_n: modelling-error bound d0 of eq. 30 (N).
     :param input_filter_tau_s: first-order low-pass time constant on slip, slip angle, normal
         load and wheel-centre speed fed to the tire model (s); 0 disables.
@@ -92,6 +104,11 @@ class DiagnosisConfig:
     mu_init: float = 0.05
     known_mu: bool = False
     mu_known: float = 0.8
+    stiffness_rate_per_s: float = 2.0
+    stiffness_min: float = 0.5
+    stiffness_max: float = 2.0
+    stiffness_floor_nm: float = 20.0
+    mu_observable_nm: float = 30.0
     d0_n: float = 25.0
     input_filter_tau_s: float = 0.02
     speed_fusion_tau_s: float = 0.5
@@ -114,14 +131,15 @@ class DiagnosisConfig:
                 raise ValueError(f'diagnosis config: {f.name} must be a finite number, '
                                  f'got {value!r}')
         positive = ('l_nms_per_rad', 'gamma_nm_per_rad', 'friction_rate_per_s', 'd0_n',
-                    'mu_max', 'sensitivity_floor_nm')
+                    'mu_max', 'sensitivity_floor_nm', 'stiffness_min', 'stiffness_floor_nm',
+                    'mu_observable_nm')
         for name in positive:
             if getattr(self, name) <= 0.0:
                 raise ValueError(f'diagnosis config: {name} must be > 0, '
                                  f'got {getattr(self, name)}')
         non_negative = ('mu_min', 'input_filter_tau_s', 'speed_fusion_tau_s',
                         'k_hat_filter_tau_s', 'min_torque_nm', 'warmup_s', 'debounce_s',
-                        'clear_s', 'reference_residual_max')
+                        'clear_s', 'reference_residual_max', 'stiffness_rate_per_s')
         for name in non_negative:
             if getattr(self, name) < 0.0:
                 raise ValueError(f'diagnosis config: {name} must be >= 0, '
@@ -129,6 +147,9 @@ class DiagnosisConfig:
         if not self.mu_min < self.mu_max:
             raise ValueError(f'diagnosis config: need mu_min < mu_max, got {self.mu_min}, '
                              f'{self.mu_max}')
+        if not self.stiffness_min <= 1.0 <= self.stiffness_max:
+            raise ValueError('diagnosis config: need stiffness factor_min <= 1 <= factor_max, '
+                             f'got {self.stiffness_min}, {self.stiffness_max}')
         for name in ('mu_init', 'mu_known'):
             if not self.mu_min <= getattr(self, name) <= self.mu_max:
                 raise ValueError(f'diagnosis config: {name}={getattr(self, name)} outside '

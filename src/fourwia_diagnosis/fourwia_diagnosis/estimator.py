@@ -37,6 +37,7 @@ from fourwia_diagnosis.friction import (
 )
 from fourwia_diagnosis.gain import bounds, update_gains
 from fourwia_diagnosis.observer import WheelSpeedObservers
+from fourwia_diagnosis.stiffness import StiffnessLaw
 from fourwia_model.contracts import DiagnosisOutput, SensorSample
 from fourwia_model.kinematics import (
     V_MIN_MPS,
@@ -113,7 +114,11 @@ class FaultDiagnoser:
         self._wy = [float(y) for y in params.wheel_y_m]
         self._ks_per_fz = float(tire.slip_stiffness_per_fz)
         forces = tire.forces_scalar
-        self._fx = lambda s, a, fz, mu: forces(s, a, fz, mu)[0]
+        self._forces = forces
+        self._fx_unit = lambda s, a, fz, mu: forces(s, a, fz, mu)[0]
+        self._stiffness = StiffnessLaw(cfg.stiffness_rate_per_s, cfg.stiffness_floor_nm ** 2,
+                                       cfg.sensitivity_floor_nm ** 2, cfg.stiffness_min,
+                                       cfg.stiffness_max)
         self._observers = WheelSpeedObservers(self._i_w, cfg.l_nms_per_rad,
                                               cfg.gamma_nm_per_rad, dt_s)
         self._friction = FrictionLaw(cfg.friction_rate_per_s, cfg.sensitivity_floor_nm ** 2,
@@ -161,6 +166,8 @@ class FaultDiagnoser:
             if not np.isfinite(phi).all():
                 raise ValueError(f'reset: phi0 must be finite, got {phi0!r}')
         self._mu = [float(x) for x in mu]
+        self._kappa = 1.0
+        self._fx = self._fx_unit
         self._observers.reset([float(x) for x in phi])
         self._k_hat = [self._k0] * _N
         self._speed.reset()
@@ -231,6 +238,11 @@ class FaultDiagnoser:
         return self._core(t, *args)
 
     # ------------------------------------------------------------------ the estimator
+    def _scaled_fx(self, kappa: float):
+        """Fx of the nominal tire with its slope scaled by kappa (module .stiffness)."""
+        forces = self._forces
+        return lambda s, a, fz, mu: forces(kappa * s, kappa * a, fz, mu)[0]
+
     def _repeated(self, t: float) -> bool:
         """True for a repeated stamp (a held sample: nothing new); ValueError if time goes back."""
         if self._t_prev is None:
@@ -282,7 +294,7 @@ class FaultDiagnoser:
             fx_bar[i] = fh if mu_bar == mu[i] else fx(si, ai, fzi, mu_bar)
             # small-slip stiffness R dFx/ds at s = 0 (N m per unit slip, independent of mu):
             # expresses residuals as slip offsets for the common-slip rejection
-            kslip[i] = max(r * self._ks_per_fz * fzi, 1.0)
+            kslip[i] = max(r * self._ks_per_fz * self._kappa * fzi, 1.0)
             fr = rolling_resistance_scalar(fzi, vl[i], omega[i] * r, ra, rb)
             f_roll[i] = fr
             t0 = k0 * u[i]                        # nominal torque T0 (N m)
@@ -292,11 +304,18 @@ class FaultDiagnoser:
         w_dot = obs.step(step, b, omega, dt)     # eq. 13 + eq. 17
         phi = obs.phi
 
+        sens_mu = [0.0] * n
         if cfg.known_mu:
             new_mu = list(mu)
         else:                                    # eq. 24, scheduled gain, clamp
-            new_mu = self._friction.update(fx, s, al, fz, mu, fx_hat, phi, r, dt)
+            new_mu = self._friction.update(fx, s, al, fz, mu, fx_hat, phi, r, dt, sens_mu)
         self._mu = new_mu
+        # the common stiffness factor where mu is not observable (module .stiffness)
+        use = [not f for f in self._decision.faulty]
+        kappa = self._stiffness.update(self._kappa, fx_hat, phi, sens_mu, use, r, dt)
+        if kappa != self._kappa:
+            self._kappa = kappa
+            self._fx = self._scaled_fx(kappa)
 
         # gain estimate eq. 33 (low-passed, held where |k0 u| < min_torque_nm), e_k eq. 34,
         # bounds eq. 36 / 39
@@ -326,6 +345,9 @@ class FaultDiagnoser:
             isolated_wheel=state.isolated, detection_time_s=state.t_detect_s, mu_bar=mu_bar,
             reference_wheel=ref, exceeding=np.array(exceeding), detectability=np.array(det),
             omega_dot_hat_radps2=np.array(w_dot), slip=np.array(s),
-            residual_nm=np.array(resid), decision_ratio=np.array(ratio))
+            residual_nm=np.array(resid), decision_ratio=np.array(ratio),
+            stiffness_factor=self._kappa, mu_sensitivity_nm=np.array(sens_mu),
+            mu_observable=np.array([cfg.known_mu or abs(x) >= cfg.mu_observable_nm
+                                    for x in sens_mu]))
         self._last = out
         return out

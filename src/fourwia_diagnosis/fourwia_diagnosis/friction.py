@@ -37,7 +37,8 @@ class FrictionLaw:
 
     def update(self, fx: FxFunction, slip: Sequence[float], alpha_rad: Sequence[float],
                fz_n: Sequence[float], mu: Sequence[float], fx_at_mu: Sequence[float],
-               phi: Sequence[float], r_eff_m: float, dt_s: float) -> list[float]:
+               phi: Sequence[float], r_eff_m: float, dt_s: float,
+               sens_out: list[float] | None = None) -> list[float]:
         """One step of eq. 24 for every wheel: mu - L phi dt, L = rate S / (S^2 + S0^2), clamped.
 
         S = R dFx_hat/dmu is taken by forward difference (step :data:`DMU`) of the nominal tire.
@@ -51,12 +52,15 @@ class FrictionLaw:
         :param phi: adaptive term of each wheel's observer (N m).
         :param r_eff_m: rolling radius R (m).
         :param dt_s: sample period (s).
+        :param sens_out: when given, receives S per wheel (N m per unit mu) in place.
         :return: the new mu_hat per wheel (-).
         """
         rate, s0_sq, lo, hi = self.rate_per_s, self.s0_sq, self.mu_min, self.mu_max
         out = []
         for i in range(len(mu)):
             sens = r_eff_m * (fx(slip[i], alpha_rad[i], fz_n[i], mu[i] + DMU) - fx_at_mu[i]) / DMU
+            if sens_out is not None:
+                sens_out[i] = sens
             m = mu[i] - rate * sens / (sens * sens + s0_sq) * phi[i] * dt_s   # eq. 24
             out.append(lo if m < lo else (hi if m > hi else m))
         return out

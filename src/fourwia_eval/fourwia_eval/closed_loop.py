@@ -58,6 +58,7 @@ from fourwia_model import WHEELS
 from fourwia_model.actuators import SAFE_HOLD_S, SAFE_RAMP_NM_PER_S, SafeRamp, torque_to_u
 from fourwia_model.params import load_vehicle_params, with_overrides
 from fourwia_model.tire import load_tire_model
+from fourwia_plant.mismatch import parse_plant_tire, parse_sensor_faults, plant_tires
 from fourwia_plant.motors import FaultSchedule, parse_fault
 from fourwia_plant.scenarios import Scenario, load_scenario
 from fourwia_plant.sim import PlantSim
@@ -141,7 +142,8 @@ def run_scenario(scenario: Scenario | str, controller: str = 'ftc', faults: Any 
                  controller_config: ControllerConfig | None = None, diagnosis_config: Any = None,
                  params: Any = None, tire: Any = None, control_dt: float = 0.005,
                  reference_path: np.ndarray | None | str = 'auto',
-                 progress: Callable[[float, float], None] | None = None
+                 progress: Callable[[float, float], None] | None = None,
+                 plant_tire: str | None = None, sensor_faults: Any = None
                  ) -> tuple[dict, dict]:
     """Run one scenario in-process and score it.
 
@@ -164,6 +166,10 @@ def run_scenario(scenario: Scenario | str, controller: str = 'ftc', faults: Any 
     :param reference_path: 'auto' (see module docstring), None (no lateral scoring against a
         path: y = 0 line), or an (M, 2) array of x, y
     :param progress: callback(t_s, duration_s) called about every simulated second
+    :param plant_tire: the plant's true tire as scale factors on the nominal tire
+        (fourwia_plant.mismatch: 'B=0.8', 'front.D=1.2,rear.B=0.9'); the diagnoser and the
+        controller keep the nominal model. None: the plant's tire is the nominal one
+    :param sensor_faults: wheel-speed sensor faults ('rr:bias:1.5@3', a list of them)
     :return: (log dict of numpy arrays, summary dict)
     :raises ValueError: on bad options
     """
@@ -191,8 +197,10 @@ def run_scenario(scenario: Scenario | str, controller: str = 'ftc', faults: Any 
         nom = with_overrides(nom, k0=scn.k0_override)
     tire_nom = tire if tire is not None else load_tire_model()
     cfg = controller_config if controller_config is not None else load_controller_config()
-    sim = PlantSim(scn_run, None, None, sensors, rng_seed, control_dt, mu=mu, faults=schedule,
-                   driver_lag_s=driver_lag_s)
+    front, rear = plant_tires(plant_tire, load_tire_model())   # the plant's own tire, scaled
+    sensor_fault_list = parse_sensor_faults(sensor_faults)
+    sim = PlantSim(scn_run, None, front, sensors, rng_seed, control_dt, mu=mu, faults=schedule,
+                   driver_lag_s=driver_lag_s, tire_rear=rear, sensor_faults=sensor_fault_list)
     true_mu = sim.mu
     if diagnosis_config is None:
         diagnosis_config = load_diagnosis_config()
@@ -214,7 +222,7 @@ def run_scenario(scenario: Scenario | str, controller: str = 'ftc', faults: Any 
         't_s', 'x_m', 'y_m', 'psi_rad', 'vx_mps', 'vy_mps', 'yaw_rate_radps', 'v_des_mps',
         'delta_rad', 'delta_correction_rad', 'vx_ref_mps', 'vy_ref_mps', 'yaw_rate_ref_radps',
         'yaw_rate_score_ref_radps', 'mu_used', 'iterations', 'solve_time_s', 'update_time_s',
-        'residual', 'mu_bar')}
+        'residual', 'mu_bar', 'stiffness_factor')}
     for key in ('u', 'torque_nm', 'k_true', 'gains_used', 'mu_hat', 'k_hat', 'phi_nm', 'e_k',
                 'e_k_threshold', 'omega_radps'):
         log[key] = np.full((n1, 4), np.nan)
@@ -222,6 +230,7 @@ def run_scenario(scenario: Scenario | str, controller: str = 'ftc', faults: Any 
         log[key] = np.full((n1, 3), np.nan)
     log['faulty'] = np.zeros((n1, 4), dtype=bool)
     log['excited'] = np.zeros((n1, 4), dtype=bool)
+    log['mu_observable'] = np.zeros((n1, 4), dtype=bool)
     log['fallback'] = np.zeros(n1, dtype=bool)
     fallback_reasons: dict[str, int] = {}
 
@@ -273,6 +282,9 @@ def run_scenario(scenario: Scenario | str, controller: str = 'ftc', faults: Any 
         log['faulty'][step] = diag_now.faulty
         log['excited'][step] = diag_now.excited
         log['mu_bar'][step] = diag_now.mu_bar
+        log['stiffness_factor'][step] = diag_now.stiffness_factor
+        if diag_now.mu_observable is not None:
+            log['mu_observable'][step] = diag_now.mu_observable
         if step == n:
             break
         log['u'][step] = u
@@ -302,7 +314,8 @@ def run_scenario(scenario: Scenario | str, controller: str = 'ftc', faults: Any 
         log, scn, controller=controller, faults=sim.faults, mu=true_mu,
         driver_lag_s=driver_lag_s, duration_s=duration, wall_s=wall, rng_seed=rng_seed,
         control_dt=control_dt, sensors=sensors, controller_config=cfg, params=params, tire=tire,
-        reference_path=reference_path, fallback_reasons=fallback_reasons)
+        reference_path=reference_path, fallback_reasons=fallback_reasons,
+        plant_tire=plant_tire, sensor_faults=sensor_fault_list)
 
 
 def _remembered(memory: FaultMemory, diag):
@@ -333,7 +346,8 @@ def summarize(log: dict, scenario: Scenario | str, *, controller: str = 'ftc', f
               control_dt: float = 0.005, sensors: Any = None,
               controller_config: ControllerConfig | None = None, params: Any = None,
               tire: Any = None, reference_path: np.ndarray | None | str = 'auto',
-              fallback_reasons: dict | None = None) -> dict:
+              fallback_reasons: dict | None = None, plant_tire: str | None = None,
+              sensor_faults: Any = None) -> dict:
     """Score a run from its log: the summary of scripts/simulate.py and scripts/bringup.py.
 
     The log is run_scenario's (in-process) or the graph monitor's (fourwia_bringup): one row per
@@ -345,6 +359,8 @@ def summarize(log: dict, scenario: Scenario | str, *, controller: str = 'ftc', f
     :param faults: the run's fault schedule (FaultSchedule, fault strings, None = scenario's)
     :param mu: true friction (None = scenario's)
     :param wall_s: wall time of the run, s (for performance.realtime_factor)
+    :param plant_tire: the run's plant-tire factors (the reference path is run with them)
+    :param sensor_faults: the run's wheel-speed sensor faults (recorded in the summary)
     :return: the summary dict (keys in the module docstring and the fourwia_ftc README)
     """
     scn = load_scenario(scenario) if isinstance(scenario, str) else scenario
@@ -380,17 +396,19 @@ def summarize(log: dict, scenario: Scenario | str, *, controller: str = 'ftc', f
             ref_xy = None
         else:
             key = (repr(scn), true_mu, duration, rng_seed, control_dt, id(sensors), cfg,
-                   id(params), id(tire))
+                   id(params), id(tire), plant_tire)
             ref_xy = _REFERENCE_CACHE.get(key)
             if ref_xy is None and controller == 'ftc' and not constant and \
-                    driver_lag_s is None and not schedule.faults and cfg.mode == 'ftc':
+                    driver_lag_s is None and not schedule.faults and cfg.mode == 'ftc' \
+                    and not sensor_faults:
                 ref_xy = path.copy()  # this run is the fault-free ftc run itself
                 _REFERENCE_CACHE[key] = ref_xy
             if ref_xy is None:
                 ref_log, _ = run_scenario(scn, 'ftc', 'none', None, duration, true_mu,
                                           rng_seed=rng_seed, sensors=sensors,
                                           controller_config=cfg, params=params, tire=tire,
-                                          control_dt=control_dt, reference_path=None)
+                                          control_dt=control_dt, reference_path=None,
+                                          plant_tire=plant_tire)
                 ref_xy = np.column_stack([ref_log['x_m'], ref_log['y_m']])
                 if len(_REFERENCE_CACHE) >= 64:
                     _REFERENCE_CACHE.clear()
@@ -426,6 +444,8 @@ def summarize(log: dict, scenario: Scenario | str, *, controller: str = 'ftc', f
         'faults': [{'wheel': WHEELS[f.wheel] if isinstance(f.wheel, int) else str(f.wheel),
                     'factor': float(f.factor), 'onset_s': float(f.onset_s)}
                    for f in schedule.faults],
+        'plant_tire': parse_plant_tire(plant_tire),   # per axle: factors on B, C, D, E
+        'sensor_faults_injected': [f.spec for f in parse_sensor_faults(sensor_faults)],
         'diagnosis': {
             'detected': detected,
             'false_alarms': false_alarms,
@@ -435,6 +455,10 @@ def summarize(log: dict, scenario: Scenario | str, *, controller: str = 'ftc', f
                 'phi': [float(x) for x in log['phi_nm'][-1]],
                 'e_k': [float(x) for x in log['e_k'][-1]],
                 'faulty': [bool(x) for x in log['faulty'][-1]],
+                'mu_observable': ([bool(x) for x in log['mu_observable'][-1]]
+                                  if 'mu_observable' in log else None),
+                'stiffness_factor': (float(log['stiffness_factor'][-1])
+                                     if 'stiffness_factor' in log else None),
             },
         },
         'tracking': {

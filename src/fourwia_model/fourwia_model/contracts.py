@@ -72,3 +72,6 @@ class DiagnosisOutput:
     slip: np.ndarray | None = None           # filtered slip ratio fed to the tire model (-)
     residual_nm: np.ndarray | None = None    # decision residual (k_hat - k0) u after rejection
     decision_ratio: np.ndarray | None = None  # |residual| / (2 R d0): > 1 exceeds eq. 36
+    stiffness_factor: float = 1.0            # common tire-stiffness factor kappa (-)
+    mu_sensitivity_nm: np.ndarray | None = None  # R dFx/dmu per wheel (N m per unit mu)
+    mu_observable: np.ndarray | None = None  # bool: mu_hat is backed by enough slip

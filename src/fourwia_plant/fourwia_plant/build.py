@@ -10,6 +10,10 @@ from __future__ import annotations
 import dataclasses
 from typing import Sequence
 
+from fourwia_model.params import VehicleParams
+from fourwia_model.tire import load_tire_model
+
+from .mismatch import plant_tires
 from .motors import FaultSchedule, parse_faults
 from .scenarios import Scenario, load_scenario
 from .sensors import load_sensor_model
@@ -20,7 +24,9 @@ def build_plant_sim(scenario: str | Scenario, *, mu: float | None = None,
                     faults: str | Sequence[str] | FaultSchedule | None = None,
                     driver_lag_s: float | None = None, control_dt: float = 0.005,
                     integration_dt: float = 0.001, seed: int = 0,
-                    sensor_preset: str = 'default') -> PlantSim:
+                    sensor_preset: str = 'default', plant_tire: str | None = None,
+                    sensor_faults: str | Sequence[str] | None = None,
+                    params: VehicleParams | None = None) -> PlantSim:
     """Build a PlantSim for a scenario with the command-line options of the project's scripts.
 
     :param scenario: a scenario name, a scenario YAML path, or a Scenario.
@@ -33,7 +39,12 @@ def build_plant_sim(scenario: str | Scenario, *, mu: float | None = None,
     :param integration_dt: plant integration step, s.
     :param seed: sensor-noise seed.
     :param sensor_preset: 'default' (noisy) or 'perfect'.
-    :raises ValueError: unknown scenario, bad fault spec, inconsistent steps, bad preset.
+    :param plant_tire: the plant's true tire as scale factors on the nominal one
+        (fourwia_plant.mismatch, e.g. 'B=0.8,rear.D=1.2'); None: the nominal tire.
+    :param sensor_faults: wheel-speed sensor faults ('rr:bias:1.5@3', a list of them).
+    :param params: the plant's vehicle parameters (None: config/vehicle.yaml).
+    :raises ValueError: unknown scenario, bad fault spec, inconsistent steps, bad preset, bad
+        tire factors or sensor faults.
     """
     scn = load_scenario(scenario) if isinstance(scenario, str) else scenario
     driver = dict(scn.driver or {})
@@ -51,5 +62,7 @@ def build_plant_sim(scenario: str | Scenario, *, mu: float | None = None,
         schedule = parse_faults(faults)
     sensors = load_sensor_model(preset=sensor_preset)
     sensors.rate_hz = 1.0 / control_dt
-    return PlantSim(scn, sensors=sensors, rng_seed=seed, control_dt=control_dt,
-                    integration_dt=integration_dt, mu=mu, faults=schedule)
+    front, rear = plant_tires(plant_tire, load_tire_model())
+    return PlantSim(scn, params=params, tire=front, tire_rear=rear, sensors=sensors, rng_seed=seed,
+                    control_dt=control_dt, integration_dt=integration_dt, mu=mu,
+                    faults=schedule, sensor_faults=sensor_faults)

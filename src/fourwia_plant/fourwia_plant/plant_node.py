@@ -47,9 +47,9 @@ from fourwia_model.params import load_vehicle_params
 from fourwia_msgs.msg import DriverReference, PlantTruth
 from fourwia_msgs.srv import InjectFault
 from fourwia_plant.build import build_plant_sim
+from fourwia_plant.mismatch import parse_plant_tire, parse_sensor_faults
 from fourwia_plant.motors import Fault, parse_faults
 from fourwia_plant.scenarios import list_scenarios, load_scenario
-from fourwia_plant.sim import PlantSim
 from fourwia_ros.base_node import FourwiaNode
 from fourwia_ros.diagnostics import diagnostic_array, diagnostic_status, refused_values
 from fourwia_ros.gate import InvalidInputError
@@ -62,6 +62,22 @@ from fourwia_ros.run import run_node
 def _scenario_check(name: str) -> str | None:
     try:
         load_scenario(name)
+    except ValueError as err:
+        return str(err)
+    return None
+
+
+def _tire_check(spec: str) -> str | None:
+    try:
+        parse_plant_tire(spec)
+    except ValueError as err:
+        return str(err)
+    return None
+
+
+def _sensor_fault_check(spec: str) -> str | None:
+    try:
+        parse_sensor_faults(spec)
     except ValueError as err:
         return str(err)
     return None
@@ -100,6 +116,12 @@ class PlantNode(FourwiaNode):
         integ_dt = p('integration_dt_s', 0.001, 'plant integration step, s (the control period '
                      'must be a whole multiple)', lo=1e-5, hi=0.01, read_only=True)
         seed = p('seed', 0, 'sensor-noise seed', lo=0, hi=2**31 - 1, read_only=True)
+        plant_tire = p('plant_tire', '', "the plant's true tire as factors on the nominal "
+                       "Magic Formula B, C, D, E ('B=0.8,rear.D=1.2'); '' = nominal",
+                       check=_tire_check, read_only=True)
+        sensor_faults = p('sensor_faults', '', "wheel-speed sensor faults, comma-separated "
+                          "'WHEEL:KIND:VALUE@SECONDS' (bias, scale, stuck, dropout); '' = none",
+                          check=_sensor_fault_check, read_only=True)
         sensors = p('sensor_preset', 'default', 'sensor model preset',
                     choices=('default', 'perfect'), read_only=True)
         self.command_timeout_s = p('command_timeout_s', 0.05, 'realtime: command age after '
@@ -123,13 +145,10 @@ class PlantNode(FourwiaNode):
                                        faults=None if faults == 'scenario' else faults,
                                        driver_lag_s=None if driver_lag < 0 else driver_lag,
                                        control_dt=dt, integration_dt=integ_dt, seed=seed,
-                                       sensor_preset=sensors)
-            if vehicle != load_vehicle_params():
-                # vehicle.* parameters given: the same plant with those parameters.
-                self.sim = PlantSim(self.sim.scenario, params=vehicle, sensors=self.sim.sensors,
-                                    rng_seed=seed, control_dt=dt, integration_dt=integ_dt,
-                                    mu=None if mu < 0 else mu,
-                                    faults=None if faults == 'scenario' else parse_faults(faults))
+                                       sensor_preset=sensors, plant_tire=plant_tire or None,
+                                       sensor_faults=sensor_faults or None,
+                                       params=None if vehicle == load_vehicle_params()
+                                       else vehicle)
         except ValueError as err:
             raise ParameterError(str(err)) from None
         self.dt_ns = s_to_ns(dt)

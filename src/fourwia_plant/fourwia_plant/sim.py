@@ -14,6 +14,7 @@ driver's corrective steering (eq. 47) computed from the state at the period star
 feeds the plant directly (the controller only allocates torques, as in the paper).
 """
 
+import dataclasses
 from typing import Any, Callable, Dict
 
 import numpy as np
@@ -24,6 +25,7 @@ from fourwia_model.params import VehicleParams, load_vehicle_params, with_overri
 from fourwia_model.tire import TireModel, load_tire_model
 
 from .driver import CorrectiveDriver
+from .mismatch import SensorFaultInjector, parse_sensor_faults
 from .motors import Fault, FaultSchedule
 from .scenarios import Scenario
 from .sensors import SensorModel, load_sensor_model
@@ -45,14 +47,18 @@ class PlantSim:
     :param driver_lag_s: driver response lag tau3 override (eq. 47).
     :param disturbance: tire-force disturbance override; 'scenario' uses the scenario's,
         None = none.
-    :raises ValueError: on inconsistent steps.
+    :param tire_rear: the plant's true rear tire (None: ``tire`` on all wheels).
+    :param sensor_faults: wheel-speed sensor faults (fourwia_plant.mismatch specs or
+        SensorFault), applied to the readings after the noise.
+    :raises ValueError: on inconsistent steps or a bad sensor fault.
     """
 
     def __init__(self, scenario: Scenario, params: VehicleParams | None = None,
                  tire: TireModel | None = None, sensors: SensorModel | None = None,
                  rng_seed: int = 0, control_dt: float = 0.005, integration_dt: float = 0.001,
                  mu: float | None = None, faults: FaultSchedule | None = None,
-                 driver_lag_s: float | None = None, disturbance: Any = 'scenario') -> None:
+                 driver_lag_s: float | None = None, disturbance: Any = 'scenario',
+                 tire_rear: TireModel | None = None, sensor_faults: Any = None) -> None:
         if not (control_dt > 0.0 and integration_dt > 0.0):
             raise ValueError('control_dt and integration_dt must be > 0')
         n_sub = control_dt / integration_dt
@@ -66,6 +72,8 @@ class PlantSim:
             params = with_overrides(params, k0=scenario.k0_override)
         self.params = params
         self.tire = tire if tire is not None else load_tire_model()
+        self.tire_rear = tire_rear if tire_rear is not None else self.tire
+        self.sensor_faults = SensorFaultInjector(parse_sensor_faults(sensor_faults), rng_seed)
         self.sensors = sensors if sensors is not None else load_sensor_model()
         self.rng_seed = int(rng_seed)
         self.control_dt = float(control_dt)
@@ -83,7 +91,8 @@ class PlantSim:
             else:
                 disturbance = None
         self.disturbance = disturbance
-        self.vehicle = VehicleModel(self.params, self.tire, self.mu, disturbance)
+        self.vehicle = VehicleModel(self.params, self.tire, self.mu, disturbance,
+                                    tire_rear=self.tire_rear)
         self.driver = CorrectiveDriver.from_config(scenario.driver, self.control_dt, driver_lag_s)
         self.reset()
 
@@ -95,6 +104,7 @@ class PlantSim:
         """
         self.faults = FaultSchedule(list(self._faults_init.faults))
         self.rng = np.random.default_rng(self.rng_seed)
+        self.sensor_faults.reset()
         self._k_step = 0
         state = VehicleState.rolling(self.scenario.v0_mps, self.params.r_eff_m)
         self._st = VehicleModel.pack(state)
@@ -127,7 +137,11 @@ class PlantSim:
         self._delta = self._delta_scn + self._delta_corr
 
     def _measure(self) -> SensorSample:
-        return self.sensors.sample(VehicleModel.unpack(self._st), self._delta, self.rng)
+        sample = self.sensors.sample(VehicleModel.unpack(self._st), self._delta, self.rng)
+        if self.sensor_faults:
+            sample = dataclasses.replace(
+                sample, omega_radps=self.sensor_faults.apply(sample.t_s, sample.omega_radps))
+        return sample
 
     # ------------------------------------------------------------------ stepping
     def driver_reference(self, t: float | None = None) -> tuple:
