@@ -76,6 +76,13 @@ def build_log(truth: Mapping[int, Any], diag: Mapping[int, Any], cmd: Mapping[in
                               for s in stamps], dtype=bool).reshape(n, 4)
     log['excited'] = np.array([list(diag[s].excited) if s in diag else [False] * 4
                                for s in stamps], dtype=bool).reshape(n, 4)
+    for key in ('mu_observable', 'sensor_fault'):
+        log[key] = np.array([list(getattr(diag[s], key)) if s in diag else [False] * 4
+                             for s in stamps], dtype=bool).reshape(n, 4)
+    last = diag[stamps[-1]] if stamps and stamps[-1] in diag else None
+    log['sensor_fault_kind'] = list(last.sensor_fault_kind) if last is not None else [''] * 4
+    col('stiffness_factor', [diag[s].stiffness_factor if s in diag else math.nan
+                             for s in stamps])
     log['torque_cmd_nm'] = np.array([list(cmd[s].effort) if s in cmd else nan4
                                      for s in stamps], dtype=float).reshape(n, 4)
     log['gains_used'] = np.array([list(status[s].gains_used) if s in status else nan4

@@ -69,7 +69,11 @@
       debounce_s: 0.1             # s, |e_k| > eq. 36 threshold for 20 consecutive excited samples
       latch: true                 # a raised flag stays until reset()
       clear_s: 0.5                # s, with latch false: 100 excited samples inside the bound clear
-      single_fault: true          # paper's assumption: flag only the first (largest) wheel
+      single_fault: false         # false: every wheel through the debounce is flagged (two motor
+                                  # faults at once); true: the paper's assumption, only the first
+      loss_only: true             # only a loss of torque ((k_hat - k0) u against u) is a motor fault:
+                                  # faults on other wheels pull the common-slip median towards loss,
+                                  # which shows on a healthy wheel as a gain, never as a loss
       common_slip_rejection: true # before the eq. 36 test remove from each wheel's residual the slip
-                                  # offset common to the other three (median): a vehicle-speed error
-                                  # shifts all four slips alike; one faulty wheel does not move the median
+                                  # offset common to the other unflagged wheels (median): a vehicle-speed
+                                  # error shifts all four slips alike; one faulty wheel does not move it

@@ -43,6 +43,7 @@ _KEY_TO_FIELD = {
     'decision.clear_s': 'clear_s',
     'decision.single_fault': 'single_fault',
     'decision.common_slip_rejection': 'common_slip_rejection',
+    'decision.loss_only': 'loss_only',
 }
 _FIELD_TO_KEY = {v: k for k, v in _KEY_TO_FIELD.items()}
 # ROS-only keys that the core accepts and ignores.
@@ -93,6 +94,8 @@ class DiagnosisConfig:
     :param common_slip_rejection: True: before the eq. 36 test, remove from each wheel's residual
         the slip offset common to the other three (median), the signature of a vehicle-speed
         error (see the estimator module docstring).
+    :param loss_only: True: only a residual that says the wheel lost torque ((k_hat - k0) u of
+        the sign of -u) can raise a motor-fault flag (fourwia_diagnosis.decision.loss_only).
     """
 
     l_nms_per_rad: float = 90.0
@@ -119,8 +122,9 @@ class DiagnosisConfig:
     debounce_s: float = 0.1
     latch: bool = True
     clear_s: float = 0.5
-    single_fault: bool = True
+    single_fault: bool = False
     common_slip_rejection: bool = True
+    loss_only: bool = True
 
     def __post_init__(self) -> None:
         for f in fields(self):

@@ -77,21 +77,46 @@ def excited_wheels(warm: bool, reference_ok: bool, abs_t0_nm: Sequence[float],
             for i in range(len(u))]
 
 
-def reject_common_slip(resid_nm: Sequence[float], k_slip_nm: Sequence[float]) -> list[float]:
-    """Remove from each residual the slip offset common to the other three wheels.
+def reject_common_slip(resid_nm: Sequence[float], k_slip_nm: Sequence[float],
+                       use: Sequence[bool] | None = None) -> list[float]:
+    """Remove from each residual the slip offset common to the other wheels.
 
     A vehicle-speed error shifts all four slips by the same ds and each residual by about
-    R K_i ds (K_i = dFx/ds at small slip, ``k_slip_nm`` = R K_i). The median of the other three
-    residuals, expressed as slip offsets, estimates ds (single-fault assumption).
+    R K_i ds (K_i = dFx/ds at small slip, ``k_slip_nm`` = R K_i). The median of the other
+    wheels' residuals, expressed as slip offsets, estimates ds. Wheels already flagged faulty
+    (``use`` False) are left out of the estimate: their residual carries their fault.
 
     :param resid_nm: residuals (k_hat - k0) u (N m).
     :param k_slip_nm: small-slip stiffness R dFx/ds per wheel (N m per unit slip), > 0.
-    :return: the residuals minus R K_i times the median offset of the others (N m).
+    :param use: per wheel, True: may enter the others' estimate (None: all).
+    :return: the residuals minus R K_i times the median offset of the others (N m); a wheel
+        with no usable other keeps its residual.
     """
     n = len(resid_nm)
     offs = [resid_nm[i] / k_slip_nm[i] for i in range(n)]
-    return [resid_nm[i] - k_slip_nm[i] * sorted(offs[j] for j in range(n) if j != i)[1]
-            for i in range(n)]
+    out = []
+    for i in range(n):
+        others = sorted(offs[j] for j in range(n) if j != i and (use is None or use[j]))
+        m = len(others)
+        if m == 0:
+            out.append(resid_nm[i])
+            continue
+        med = others[m // 2] if m % 2 else 0.5 * (others[m // 2 - 1] + others[m // 2])
+        out.append(resid_nm[i] - k_slip_nm[i] * med)
+    return out
+
+
+def loss_only(ratio: Sequence[float], resid_nm: Sequence[float],
+              u: Sequence[float]) -> list[float]:
+    """Keep the decision ratio only where the residual says the wheel lost torque.
+
+    A motor/driver fault lowers the gain (k <= k0, paper Sec. 2), so (k_hat - k0) u has the
+    sign of -u. A residual of the other sign (the wheel seems to give more than commanded) is a
+    model or sensor error, not a motor fault; it also is what a healthy wheel shows when faults
+    on other wheels pull the common-slip median (faults pull it towards loss, so the healthy
+    wheel's remainder points the other way): those wheels get ratio 0 here.
+    """
+    return [ratio[i] if resid_nm[i] * u[i] < 0.0 else 0.0 for i in range(len(ratio))]
 
 
 def decide(state: DecisionState, rules: DecisionRules, t_s: float, ratio: Sequence[float],
@@ -141,3 +166,23 @@ def decide(state: DecisionState, rules: DecisionRules, t_s: float, ratio: Sequen
                 state.isolated = max(candidates, key=lambda j: ratio[j] if excited[j] else 0.0)
                 state.t_detect_s = t_s
     return exceeding
+
+
+def withdraw_flags(state: DecisionState, wheels: Sequence[bool]) -> None:
+    """Clear the motor flags (and counters) of the given wheels, e.g. those with a sensor fault.
+
+    :param state: the decision state (modified)
+    :param wheels: per wheel, True: withdraw
+    """
+    for i, drop in enumerate(wheels):
+        if not drop:
+            continue
+        w = state.wheels[i]
+        w.faulty = False
+        w.above = w.below = 0
+        if state.isolated == i:
+            state.isolated = -1
+            state.t_detect_s = math.nan
+            flagged = [j for j, other in enumerate(state.wheels) if other.faulty]
+            if flagged:
+                state.isolated = flagged[0]

@@ -28,7 +28,9 @@ from fourwia_diagnosis.decision import (
     DecisionState,
     decide,
     excited_wheels,
+    loss_only,
     reject_common_slip,
+    withdraw_flags,
 )
 from fourwia_diagnosis.friction import (
     FrictionLaw,
@@ -37,6 +39,7 @@ from fourwia_diagnosis.friction import (
 )
 from fourwia_diagnosis.gain import bounds, update_gains
 from fourwia_diagnosis.observer import WheelSpeedObservers
+from fourwia_diagnosis.sensor_check import SensorCheckRules, SensorChecks
 from fourwia_diagnosis.stiffness import StiffnessLaw
 from fourwia_model.contracts import DiagnosisOutput, SensorSample
 from fourwia_model.kinematics import (
@@ -126,6 +129,9 @@ class FaultDiagnoser:
         self._rules = DecisionRules.for_period(cfg.debounce_s, cfg.clear_s, cfg.latch,
                                                cfg.single_fault, dt_s)
         self._rd0 = self._r * cfg.d0_n
+        self._sensor = SensorChecks(
+            SensorCheckRules.for_vehicle(self._k0, float(params.u_max), self._i_w, dt_s),
+            self._r, self._i_w, self._k0)
         self._speed = SpeedFusion(cfg.speed_fusion_tau_s)
         self._inputs = InputFilter(cfg.input_filter_tau_s)
         self.reset()
@@ -168,6 +174,8 @@ class FaultDiagnoser:
         self._mu = [float(x) for x in mu]
         self._kappa = 1.0
         self._fx = self._fx_unit
+        self._sensor.reset()
+        self._w_dot_prev = [0.0] * _N
         self._observers.reset([float(x) for x in phi])
         self._k_hat = [self._k0] * _N
         self._speed.reset()
@@ -265,6 +273,8 @@ class FaultDiagnoser:
         else:
             dt = t - self._t_prev
         step = obs.discretisation(dt)
+        # wheel-speed sensor checks on the raw readings (module .sensor_check)
+        sensor_bad = self._sensor.update(t, omega, v_long, u, self._w_dot_prev)
         filt = self._inputs.update(slip, alpha, fz_raw, v_long, dt)
         self._t_prev = t
         s, al, fz, vl = filt.slip, filt.alpha_rad, filt.fz_n, filt.v_long_mps
@@ -276,7 +286,7 @@ class FaultDiagnoser:
             mu_bar = mu[0]
             ref = largest_slip_wheel(s)
         else:
-            mu_bar, ref = select_mu_bar(mu, s)
+            mu_bar, ref = select_mu_bar(mu, s, [not bad for bad in sensor_bad])
 
         # nominal forces: tire (eq. 10) at mu_hat and mu_bar, rolling resistance (eq. 12)
         fx = self._fx
@@ -302,6 +312,7 @@ class FaultDiagnoser:
             b[i] = t0 - r * (fh + fr)             # known torque balance of eq. 13
 
         w_dot = obs.step(step, b, omega, dt)     # eq. 13 + eq. 17
+        self._w_dot_prev = w_dot
         phi = obs.phi
 
         sens_mu = [0.0] * n
@@ -311,7 +322,7 @@ class FaultDiagnoser:
             new_mu = self._friction.update(fx, s, al, fz, mu, fx_hat, phi, r, dt, sens_mu)
         self._mu = new_mu
         # the common stiffness factor where mu is not observable (module .stiffness)
-        use = [not f for f in self._decision.faulty]
+        use = [not (f or bad) for f, bad in zip(self._decision.faulty, sensor_bad)]
         kappa = self._stiffness.update(self._kappa, fx_hat, phi, sens_mu, use, r, dt)
         if kappa != self._kappa:
             self._kappa = kappa
@@ -332,12 +343,19 @@ class FaultDiagnoser:
         warm = (t - self._t_start) >= cfg.warmup_s
         ref_ok = cfg.known_mu or abs(phi[ref]) <= cfg.reference_residual_max * self._rd0
         excited = excited_wheels(warm, ref_ok, abs_t0, u, cfg.min_torque_nm)
+        for i in range(n):
+            if sensor_bad[i]:
+                excited[i] = False          # its sensor is faulty: cannot tell its motor
         resid = [(k_hat[i] - k0) * u[i] for i in range(n)]   # (k_hat - k0) u, N m
         if cfg.common_slip_rejection:
-            resid = reject_common_slip(resid, kslip)
+            resid = reject_common_slip(resid, kslip, use)
         ratio = [abs(resid[i]) / two_rd0 for i in range(n)]
+        if cfg.loss_only:
+            ratio = loss_only(ratio, resid, u)
         state = self._decision
         exceeding = decide(state, self._rules, t, ratio, excited)
+        if any(sensor_bad):
+            withdraw_flags(state, sensor_bad)   # the sensor explains what the motor test saw
         out = DiagnosisOutput(
             t_s=t, mu_hat=np.array(new_mu), k_hat=np.array(k_hat), phi_nm=np.array(phi),
             e_k=np.array(e_k), threshold=np.array(thr), faulty=np.array(state.faulty),
@@ -348,6 +366,8 @@ class FaultDiagnoser:
             residual_nm=np.array(resid), decision_ratio=np.array(ratio),
             stiffness_factor=self._kappa, mu_sensitivity_nm=np.array(sens_mu),
             mu_observable=np.array([cfg.known_mu or abs(x) >= cfg.mu_observable_nm
-                                    for x in sens_mu]))
+                                    for x in sens_mu]),
+            sensor_fault=np.array(sensor_bad), sensor_fault_kind=self._sensor.kinds,
+            sensor_fault_time_s=np.array(self._sensor.detected_at))
         self._last = out
         return out

@@ -66,14 +66,21 @@ class FrictionLaw:
         return out
 
 
-def select_mu_bar(mu_hat: Sequence[float], slip: Sequence[float]) -> tuple[float, int]:
+def select_mu_bar(mu_hat: Sequence[float], slip: Sequence[float],
+                  use: Sequence[bool] | None = None) -> tuple[float, int]:
     """mu_bar of eq. 33: the three estimates that agree best, then the largest-slip wheel's.
 
     :param mu_hat: four friction estimates.
     :param slip: four slip ratios (their magnitude ranks the wheels).
+    :param use: per wheel, False: never the reference (a wheel with a faulty speed sensor);
+        None: all may be.
     :return: (mu_bar, index of the wheel it came from).
     """
     n = len(mu_hat)
+    if use is not None and not all(use):
+        ok = [j for j in range(n) if use[j]] or list(range(n))
+        ref = max(ok, key=lambda j: abs(slip[j]))
+        return float(mu_hat[ref]), ref
     best_spread = math.inf
     best_excluded = 0
     for excluded in range(n):

@@ -118,6 +118,21 @@ def cross_track(path_xy: np.ndarray, ref_xy: np.ndarray) -> np.ndarray:
     return out
 
 
+def _sensor_events(log: dict) -> list[dict]:
+    """The summary's diagnosis.sensor_faults: per wheel the first sample its sensor was flagged."""
+    flags = log.get('sensor_fault')
+    if flags is None:
+        return []
+    kinds = log.get('sensor_fault_kind') or [''] * 4
+    out = []
+    for i, wheel in enumerate(WHEELS):
+        rows = np.flatnonzero(flags[:, i])
+        if len(rows):
+            out.append({'wheel': wheel, 'kind': str(kinds[i]),
+                        'time_s': float(log['t_s'][rows[0]])})
+    return out
+
+
 def _flag_events(t: np.ndarray, faulty: np.ndarray, k_true: np.ndarray, k_hat: np.ndarray,
                  k0: float) -> tuple[list, list]:
     detected, false_alarms = [], []
@@ -231,6 +246,7 @@ def run_scenario(scenario: Scenario | str, controller: str = 'ftc', faults: Any 
     log['faulty'] = np.zeros((n1, 4), dtype=bool)
     log['excited'] = np.zeros((n1, 4), dtype=bool)
     log['mu_observable'] = np.zeros((n1, 4), dtype=bool)
+    log['sensor_fault'] = np.zeros((n1, 4), dtype=bool)
     log['fallback'] = np.zeros(n1, dtype=bool)
     fallback_reasons: dict[str, int] = {}
 
@@ -285,6 +301,8 @@ def run_scenario(scenario: Scenario | str, controller: str = 'ftc', faults: Any 
         log['stiffness_factor'][step] = diag_now.stiffness_factor
         if diag_now.mu_observable is not None:
             log['mu_observable'][step] = diag_now.mu_observable
+        if diag_now.sensor_fault is not None:
+            log['sensor_fault'][step] = diag_now.sensor_fault
         if step == n:
             break
         log['u'][step] = u
@@ -309,6 +327,7 @@ def run_scenario(scenario: Scenario | str, controller: str = 'ftc', faults: Any 
             progress(sim.t_s, duration)
             next_progress += 1.0
     wall = time.perf_counter() - t_wall0
+    log['sensor_fault_kind'] = list(diag_now.sensor_fault_kind or [''] * 4)
 
     return log, summarize(
         log, scn, controller=controller, faults=sim.faults, mu=true_mu,
@@ -449,6 +468,7 @@ def summarize(log: dict, scenario: Scenario | str, *, controller: str = 'ftc', f
         'diagnosis': {
             'detected': detected,
             'false_alarms': false_alarms,
+            'sensor_faults': _sensor_events(log),
             'final': {
                 'mu_hat': [float(x) for x in log['mu_hat'][-1]],
                 'k_hat': [float(x) for x in log['k_hat'][-1]],

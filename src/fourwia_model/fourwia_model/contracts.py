@@ -75,3 +75,6 @@ class DiagnosisOutput:
     stiffness_factor: float = 1.0            # common tire-stiffness factor kappa (-)
     mu_sensitivity_nm: np.ndarray | None = None  # R dFx/dmu per wheel (N m per unit mu)
     mu_observable: np.ndarray | None = None  # bool: mu_hat is backed by enough slip
+    sensor_fault: np.ndarray | None = None   # bool: wheel-speed sensor fault found (latched)
+    sensor_fault_kind: list | None = None    # per wheel '' or 'step', 'frozen', 'implausible'
+    sensor_fault_time_s: np.ndarray | None = None  # when it was found, nan if not

@@ -35,3 +35,16 @@ bool inputs_valid
 int8 isolated_wheel
 # Time at which the isolated wheel's fault was first declared, s (same clock as header.stamp); 0 if none.
 float64 detection_time
+
+# --- beyond the paper (see the fourwia_diagnosis module docstrings) ---
+# True where the friction estimate is backed by enough slip: R |dFx/dmu| >= the configured floor.
+# False: mu_hat is the last value the law reached, not a measurement of the road ("not observable").
+bool[4] mu_observable
+# Common tire-stiffness factor kappa of the diagnoser's tire model (1 = nominal tire), dimensionless.
+float64 stiffness_factor
+# True once the wheel-speed sensor of this wheel was found faulty (latched): its motor is then
+# "cannot tell" (excited false, never faulty) and it is left out of what the wheels share.
+bool[4] sensor_fault
+# Which check found it: "" (none), "step" (a jump no torque can cause: bias, scale, dropout),
+# "frozen" (stuck reading while the car's speed changed), "implausible" (slip below -0.5 while driving).
+string[4] sensor_fault_kind

@@ -276,7 +276,11 @@ def decode_diagnosis(msg: FaultDiagnosis, k0: float) -> DiagnosisOutput:
         excited=np.array([bool(v) for v in msg.excited]), omega_hat_radps=arr(msg.omega_hat),
         isolated_wheel=int(msg.isolated_wheel),
         detection_time_s=float(msg.detection_time) if msg.isolated_wheel >= 0 else math.nan,
-        mu_bar=float(msg.mu_bar))
+        mu_bar=float(msg.mu_bar), mu_observable=np.array([bool(v) for v in msg.mu_observable]),
+        stiffness_factor=float(msg.stiffness_factor) if math.isfinite(msg.stiffness_factor)
+        and msg.stiffness_factor > 0.0 else 1.0,
+        sensor_fault=np.array([bool(v) for v in msg.sensor_fault]),
+        sensor_fault_kind=[str(v) for v in msg.sensor_fault_kind])
 
 
 def encode_diagnosis(t_ns: int, k0: float, out: DiagnosisOutput | None,
@@ -309,6 +313,12 @@ def encode_diagnosis(t_ns: int, k0: float, out: DiagnosisOutput | None,
     msg.detectable = [2.0 * float(v) for v in out.threshold]   # eq. 39 = 2 x eq. 36
     msg.omega_hat = [float(v) for v in out.omega_hat_radps]
     msg.faulty = [bool(v) for v in out.faulty]
+    if out.mu_observable is not None:
+        msg.mu_observable = [bool(v) for v in out.mu_observable]
+    msg.stiffness_factor = float(out.stiffness_factor)
+    if out.sensor_fault is not None:
+        msg.sensor_fault = [bool(v) for v in out.sensor_fault]
+        msg.sensor_fault_kind = [str(v) for v in (out.sensor_fault_kind or [''] * 4)]
     msg.isolated_wheel = int(out.isolated_wheel)
     msg.detection_time = (float(out.detection_time_s)
                           if math.isfinite(out.detection_time_s) else 0.0)
