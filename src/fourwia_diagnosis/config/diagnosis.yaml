@@ -28,7 +28,12 @@
       mu_min: 0.05                # -, lower clamp (the tire model's own shape floor is 0.05)
       mu_max: 1.2                 # -, upper clamp: above dry asphalt (~1.0-1.1)
       mu_init: 0.05               # -, mu_hat after reset: the lower bound, as the paper's Fig. 4 (0)
-      observable_sensitivity_nm: 30.0  # N m per unit mu: mu_observable where R |dFx/dmu| >= this
+      # mu_observable: mu_hat is reported as a measurement only where the slip has bent the tire
+      # curve (normalised combined slip >= observable_slip; 1 = the force peak), the force is
+      # sensitive to mu, the law has settled (|phi| <= R d0 / 2) and mu_hat is inside its clamps.
+      # Below that every mu (and a small stiffness error) explains the force alike.
+      observable_sensitivity_nm: 30.0  # N m per unit mu, least R |dFx/dmu|
+      observable_slip: 0.7        # -, least normalised combined slip (0.5 let a wrong 0.55 on a 0.8 road through in the j-turn)
       known_mu: false             # true: mu_hat fixed, phi alone diagnoses (paper Fig. 3)
       mu_known: 0.8               # -, friction used when known_mu (the runner passes the scenario mu)
     stiffness:

@@ -31,6 +31,7 @@ _KEY_TO_FIELD = {
     'stiffness.factor_max': 'stiffness_max',
     'stiffness.sensitivity_floor_nm': 'stiffness_floor_nm',
     'friction.observable_sensitivity_nm': 'mu_observable_nm',
+    'friction.observable_slip': 'mu_observable_rho',
     'model.d0_n': 'd0_n',
     'inputs.filter_tau_s': 'input_filter_tau_s',
     'inputs.speed_fusion_tau_s': 'speed_fusion_tau_s',
@@ -73,6 +74,8 @@ class DiagnosisConfig:
     :param stiffness_floor_nm: sensitivity floor of the kappa update (N m per unit kappa).
     :param mu_observable_nm: |S| = R |dFx/dmu| (N m per unit mu) above which a wheel's mu_hat is
         reported observable (``mu_observable``).
+    :param mu_observable_rho: least normalised combined slip (1 = the force peak) at which a
+        wheel's mu_hat is reported observable (-).
     :param d0_n: modelling-error bound d0 of eq. 30 (N).
     :param input_filter_tau_s: first-order low-pass time constant on slip, slip angle, normal
         load and wheel-centre speed fed to the tire model (s); 0 disables.
@@ -112,6 +115,7 @@ class DiagnosisConfig:
     stiffness_max: float = 2.0
     stiffness_floor_nm: float = 20.0
     mu_observable_nm: float = 30.0
+    mu_observable_rho: float = 0.7
     d0_n: float = 25.0
     input_filter_tau_s: float = 0.02
     speed_fusion_tau_s: float = 0.5
@@ -136,7 +140,7 @@ class DiagnosisConfig:
                                  f'got {value!r}')
         positive = ('l_nms_per_rad', 'gamma_nm_per_rad', 'friction_rate_per_s', 'd0_n',
                     'mu_max', 'sensitivity_floor_nm', 'stiffness_min', 'stiffness_floor_nm',
-                    'mu_observable_nm')
+                    'mu_observable_nm', 'mu_observable_rho')
         for name in positive:
             if getattr(self, name) <= 0.0:
                 raise ValueError(f'diagnosis config: {name} must be > 0, '

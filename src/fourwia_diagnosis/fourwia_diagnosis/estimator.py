@@ -118,6 +118,7 @@ class FaultDiagnoser:
         self._ks_per_fz = float(tire.slip_stiffness_per_fz)
         forces = tire.forces_scalar
         self._forces = forces
+        self._rho = tire.normalised_slip_scalar
         self._fx_unit = lambda s, a, fz, mu: forces(s, a, fz, mu)[0]
         self._stiffness = StiffnessLaw(cfg.stiffness_rate_per_s, cfg.stiffness_floor_nm ** 2,
                                        cfg.sensitivity_floor_nm ** 2, cfg.stiffness_min,
@@ -246,6 +247,26 @@ class FaultDiagnoser:
         return self._core(t, *args)
 
     # ------------------------------------------------------------------ the estimator
+    def _mu_observable(self, s: list, al: list, mu: list, sens_mu: list, phi: list,
+                       use: list) -> list[bool]:
+        """Per wheel: is mu_hat backed by the data? (see docs/design.md, "Honest friction")
+
+        All of: the slip has bent the curve (normalised combined slip rho >= rho_min, so the
+        force is no longer the linear K s that any mu, or a stiffness factor, explains), the
+        force is sensitive to mu (R |dFx/dmu| >= mu_observable_nm), the friction law has settled
+        (|phi| <= R d0 / 2), mu_hat is inside its clamps, and the wheel is not flagged (motor or
+        sensor). Known friction: always True.
+        """
+        cfg = self._cfg
+        if cfg.known_mu:
+            return [True] * _N
+        kap = self._kappa
+        half_rd0 = 0.5 * self._rd0
+        return [use[i] and cfg.mu_min < mu[i] < cfg.mu_max and abs(phi[i]) <= half_rd0
+                and abs(sens_mu[i]) >= cfg.mu_observable_nm
+                and self._rho(kap * s[i], kap * al[i], mu[i]) >= cfg.mu_observable_rho
+                for i in range(_N)]
+
     def _scaled_fx(self, kappa: float):
         """Fx of the nominal tire with its slope scaled by kappa (module .stiffness)."""
         forces = self._forces
@@ -365,8 +386,7 @@ class FaultDiagnoser:
             omega_dot_hat_radps2=np.array(w_dot), slip=np.array(s),
             residual_nm=np.array(resid), decision_ratio=np.array(ratio),
             stiffness_factor=self._kappa, mu_sensitivity_nm=np.array(sens_mu),
-            mu_observable=np.array([cfg.known_mu or abs(x) >= cfg.mu_observable_nm
-                                    for x in sens_mu]),
+            mu_observable=np.array(self._mu_observable(s, al, new_mu, sens_mu, phi, use)),
             sensor_fault=np.array(sensor_bad), sensor_fault_kind=self._sensor.kinds,
             sensor_fault_time_s=np.array(self._sensor.detected_at))
         self._last = out

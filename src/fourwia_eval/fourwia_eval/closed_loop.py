@@ -239,7 +239,7 @@ def run_scenario(scenario: Scenario | str, controller: str = 'ftc', faults: Any 
         'yaw_rate_score_ref_radps', 'mu_used', 'iterations', 'solve_time_s', 'update_time_s',
         'residual', 'mu_bar', 'stiffness_factor')}
     for key in ('u', 'torque_nm', 'k_true', 'gains_used', 'mu_hat', 'k_hat', 'phi_nm', 'e_k',
-                'e_k_threshold', 'omega_radps'):
+                'e_k_threshold', 'omega_radps', 'slip', 'mu_sensitivity_nm'):
         log[key] = np.full((n1, 4), np.nan)
     for key in ('v', 'achieved'):
         log[key] = np.full((n1, 3), np.nan)
@@ -303,6 +303,10 @@ def run_scenario(scenario: Scenario | str, controller: str = 'ftc', faults: Any 
             log['mu_observable'][step] = diag_now.mu_observable
         if diag_now.sensor_fault is not None:
             log['sensor_fault'][step] = diag_now.sensor_fault
+        if diag_now.slip is not None:
+            log['slip'][step] = diag_now.slip
+        if diag_now.mu_sensitivity_nm is not None:
+            log['mu_sensitivity_nm'][step] = diag_now.mu_sensitivity_nm
         if step == n:
             break
         log['u'][step] = u

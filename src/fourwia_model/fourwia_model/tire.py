@@ -125,6 +125,11 @@ class TireModel:
             if isinstance(fz_n, np.ndarray) \
             else self.cornering_stiffness_per_fz * max(float(fz_n), 0.0)
 
+    def normalised_slip_scalar(self, s: float, alpha: float, mu: float) -> float:
+        """rho = hypot(s / s_pk, alpha / alpha_pk) at friction mu: 1 at the force peak (-)."""
+        m = mu if mu > self.mu_min_shape else self.mu_min_shape
+        return math.hypot(s * self._kx_norm / m, alpha * self._ky_norm / m)
+
     # ------------------------------------------------------------------ scalar hot path
     def forces_scalar(self, s: float, alpha: float, fz: float, mu: float) -> Tuple[float, float]:
         """Combined-slip forces for plain floats, no validation (used inside the plant's step).
