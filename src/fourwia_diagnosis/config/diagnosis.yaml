@@ -33,7 +33,8 @@
       # sensitive to mu, the law has settled (|phi| <= R d0 / 2) and mu_hat is inside its clamps.
       # Below that every mu (and a small stiffness error) explains the force alike.
       observable_sensitivity_nm: 30.0  # N m per unit mu, least R |dFx/dmu|
-      observable_slip: 0.7        # -, least normalised combined slip (0.5 let a wrong 0.55 on a 0.8 road through in the j-turn)
+      observable_slip: 0.7        # -, least normalised combined slip (0.5 let a wrong 0.55
+                                  # on a 0.8 road through in the j-turn)
       known_mu: false             # true: mu_hat fixed, phi alone diagnoses (paper Fig. 3)
       mu_known: 0.8               # -, friction used when known_mu (the runner passes the scenario mu)
     stiffness:

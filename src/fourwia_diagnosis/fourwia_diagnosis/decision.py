@@ -120,7 +120,8 @@ def loss_only(ratio: Sequence[float], resid_nm: Sequence[float],
 
 
 def decide(state: DecisionState, rules: DecisionRules, t_s: float, ratio: Sequence[float],
-           excited: Sequence[bool]) -> list[bool]:
+           excited: Sequence[bool], confirm: Sequence[bool] | None = None,
+           confirm_any: Sequence[bool] | None = None) -> list[bool]:
     """Debounce, latch / clear and isolate (updates ``state``).
 
     :param state: the decision state (modified).
@@ -128,6 +129,11 @@ def decide(state: DecisionState, rules: DecisionRules, t_s: float, ratio: Sequen
     :param t_s: sample time (s), recorded as the detection time.
     :param ratio: |residual| / (2 R d0) per wheel: > 1 exceeds eq. 36.
     :param excited: per wheel, False = "cannot tell" (the counters hold).
+    :param confirm: without single_fault: per wheel, whether the loss holds for every plausible
+        friction too; a wheel is flagged beside an already flagged one (or beside the first
+        flag of the same sample) only when True. None: no such condition.
+    :param confirm_any: per wheel, whether a flag may be raised at all this sample (e.g. the
+        loss also shows in the uncorrected residual); the debounce counts on regardless.
     :return: the debounced ``exceeding`` flags (flagged or not).
     """
     wheels = state.wheels
@@ -151,7 +157,8 @@ def decide(state: DecisionState, rules: DecisionRules, t_s: float, ratio: Sequen
                 if state.isolated == i:
                     state.isolated = -1
                     state.t_detect_s = math.nan
-    candidates = [i for i in range(n) if exceeding[i] and not wheels[i].faulty]
+    candidates = [i for i in range(n) if exceeding[i] and not wheels[i].faulty
+                  and (confirm_any is None or confirm_any[i])]
     if candidates:
         if rules.single_fault:
             if state.isolated < 0:
@@ -160,11 +167,13 @@ def decide(state: DecisionState, rules: DecisionRules, t_s: float, ratio: Sequen
                 state.isolated = best
                 state.t_detect_s = t_s
         else:
-            for i in candidates:
+            for i in sorted(candidates, key=lambda j: -(ratio[j] if excited[j] else 0.0)):
+                if confirm is not None and not confirm[i] and any(w.faulty for w in wheels):
+                    continue            # a further fault must hold for any plausible mu
                 wheels[i].faulty = True
-            if state.isolated < 0:
-                state.isolated = max(candidates, key=lambda j: ratio[j] if excited[j] else 0.0)
-                state.t_detect_s = t_s
+                if state.isolated < 0:
+                    state.isolated = i
+                    state.t_detect_s = t_s
     return exceeding
 
 

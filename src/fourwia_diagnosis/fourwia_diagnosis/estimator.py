@@ -56,6 +56,8 @@ from fourwia_model.tire import TireModel
 __all__ = ['FaultDiagnoser']
 
 _N = 4
+RHO_STEADY_MAX = 1.2
+"""Largest normalised slip at which a friction estimate is trusted (see _mu_observable)."""
 
 
 def _wheel_list(value: Any, name: str) -> list:
@@ -176,9 +178,11 @@ class FaultDiagnoser:
         self._kappa = 1.0
         self._fx = self._fx_unit
         self._sensor.reset()
+        self._observable_prev = [False] * _N
         self._w_dot_prev = [0.0] * _N
         self._observers.reset([float(x) for x in phi])
         self._k_hat = [self._k0] * _N
+        self._k_top = [self._k0] * _N
         self._speed.reset()
         self._inputs.reset()
         self._t_prev: float | None = None
@@ -252,7 +256,10 @@ class FaultDiagnoser:
         """Per wheel: is mu_hat backed by the data? (see docs/design.md, "Honest friction")
 
         All of: the slip has bent the curve (normalised combined slip rho >= rho_min, so the
-        force is no longer the linear K s that any mu, or a stiffness factor, explains), the
+        force is no longer the linear K s that any mu, or a stiffness factor, explains) but is
+        not past the peak (rho <= RHO_STEADY_MAX: a wheel does not run steadily beyond its
+        force peak; a model that puts it there explains a weak force with a wrong low mu, e.g.
+        a tire softer than the model's), the
         force is sensitive to mu (R |dFx/dmu| >= mu_observable_nm), the friction law has settled
         (|phi| <= R d0 / 2), mu_hat is inside its clamps, and the wheel is not flagged (motor or
         sensor). Known friction: always True.
@@ -262,10 +269,13 @@ class FaultDiagnoser:
             return [True] * _N
         kap = self._kappa
         half_rd0 = 0.5 * self._rd0
-        return [use[i] and cfg.mu_min < mu[i] < cfg.mu_max and abs(phi[i]) <= half_rd0
-                and abs(sens_mu[i]) >= cfg.mu_observable_nm
-                and self._rho(kap * s[i], kap * al[i], mu[i]) >= cfg.mu_observable_rho
-                for i in range(_N)]
+        out = []
+        for i in range(_N):
+            rho = self._rho(kap * s[i], kap * al[i], mu[i])
+            out.append(use[i] and cfg.mu_min < mu[i] < cfg.mu_max and abs(phi[i]) <= half_rd0
+                       and abs(sens_mu[i]) >= cfg.mu_observable_nm
+                       and cfg.mu_observable_rho <= rho <= RHO_STEADY_MAX)
+        return out
 
     def _scaled_fx(self, kappa: float):
         """Fx of the nominal tire with its slope scaled by kappa (module .stiffness)."""
@@ -303,17 +313,26 @@ class FaultDiagnoser:
         r = self._r
         k0 = self._k0
         mu = self._mu
+        mu_bar_used = True      # eq. 33 uses the reference wheel's mu_hat
         if cfg.known_mu:
             mu_bar = mu[0]
             ref = largest_slip_wheel(s)
         else:
             mu_bar, ref = select_mu_bar(mu, s, [not bad for bad in sensor_bad])
+            if not self._observable_prev[ref]:
+                # mu_bar is not a measurement (the slips are where every mu explains the
+                # force): eq. 33 uses the upper clamp, the most linear curve, so a wheel at a
+                # higher slip is not charged with the bend of a wrong low mu (a false loss)
+                mu_bar = cfg.mu_max
+                mu_bar_used = False
 
         # nominal forces: tire (eq. 10) at mu_hat and mu_bar, rolling resistance (eq. 12)
         fx = self._fx
         ra, rb = self._roll_a, self._roll_b
         fx_hat = [0.0] * n
         fx_bar = [0.0] * n
+        fx_top = [0.0] * n           # at the upper clamp: the most linear, largest force
+        mu_top = cfg.mu_max
         f_roll = [0.0] * n
         kslip = [1.0] * n
         abs_t0 = [0.0] * n
@@ -323,6 +342,7 @@ class FaultDiagnoser:
             fh = fx(si, ai, fzi, mu[i])
             fx_hat[i] = fh
             fx_bar[i] = fh if mu_bar == mu[i] else fx(si, ai, fzi, mu_bar)
+            fx_top[i] = fx_bar[i] if mu_bar == mu_top else fx(si, ai, fzi, mu_top)
             # small-slip stiffness R dFx/ds at s = 0 (N m per unit slip, independent of mu):
             # expresses residuals as slip offsets for the common-slip rejection
             kslip[i] = max(r * self._ks_per_fz * self._kappa * fzi, 1.0)
@@ -358,25 +378,46 @@ class FaultDiagnoser:
         k_hat = self._k_hat
         e_k = update_gains(k_hat, g_k, abs_t0, min_t0, self._i_w, w_dot, r, fx_bar, f_roll, u,
                            k0)
+        # the same estimate at the upper friction clamp (the second-fault confirmation)
+        k_top = self._k_top
+        update_gains(k_top, g_k, abs_t0, min_t0, self._i_w, w_dot, r, fx_top, f_roll, u, k0)
         thr, det = bounds(abs_t0, two_rd0)
 
         # decision
         warm = (t - self._t_start) >= cfg.warmup_s
-        ref_ok = cfg.known_mu or abs(phi[ref]) <= cfg.reference_residual_max * self._rd0
+        # mu_bar converged (the reference wheel's torque balance is explained); moot when eq. 33
+        # does not use it (the reference's friction is not observable: the upper clamp is used)
+        ref_ok = cfg.known_mu or not mu_bar_used or \
+            abs(phi[ref]) <= cfg.reference_residual_max * self._rd0
         excited = excited_wheels(warm, ref_ok, abs_t0, u, cfg.min_torque_nm)
         for i in range(n):
             if sensor_bad[i]:
                 excited[i] = False          # its sensor is faulty: cannot tell its motor
         resid = [(k_hat[i] - k0) * u[i] for i in range(n)]   # (k_hat - k0) u, N m
+        raw_loss = [resid[i] * u[i] < 0.0 and abs(resid[i]) > two_rd0 for i in range(n)]
         if cfg.common_slip_rejection:
             resid = reject_common_slip(resid, kslip, use)
         ratio = [abs(resid[i]) / two_rd0 for i in range(n)]
         if cfg.loss_only:
             ratio = loss_only(ratio, resid, u)
         state = self._decision
-        exceeding = decide(state, self._rules, t, ratio, excited)
+        # a further fault must be a loss at the upper friction clamp, with and without the
+        # common-slip correction (the correction moves with the other wheels' errors)
+        raw_top = [(k_top[i] - k0) * u[i] for i in range(n)]
+        rej_top = reject_common_slip(raw_top, kslip, use) if cfg.common_slip_rejection \
+            else raw_top
+        further = [all(x[i] * u[i] < 0.0 and abs(x[i]) > two_rd0 for x in (raw_top, rej_top))
+                   for i in range(n)]
+        # any flag: the loss shows without the common-slip correction too (the correction
+        # assumes a common slip offset; a common stiffness error with uneven torques makes it
+        # charge the least-loaded wheel with a loss)
+        if not cfg.loss_only:
+            raw_loss = [True] * n
+        exceeding = decide(state, self._rules, t, ratio, excited, further, raw_loss)
         if any(sensor_bad):
             withdraw_flags(state, sensor_bad)   # the sensor explains what the motor test saw
+        observable = self._mu_observable(s, al, new_mu, sens_mu, phi, use)
+        self._observable_prev = observable
         out = DiagnosisOutput(
             t_s=t, mu_hat=np.array(new_mu), k_hat=np.array(k_hat), phi_nm=np.array(phi),
             e_k=np.array(e_k), threshold=np.array(thr), faulty=np.array(state.faulty),
@@ -386,7 +427,7 @@ class FaultDiagnoser:
             omega_dot_hat_radps2=np.array(w_dot), slip=np.array(s),
             residual_nm=np.array(resid), decision_ratio=np.array(ratio),
             stiffness_factor=self._kappa, mu_sensitivity_nm=np.array(sens_mu),
-            mu_observable=np.array(self._mu_observable(s, al, new_mu, sens_mu, phi, use)),
+            mu_observable=np.array(observable),
             sensor_fault=np.array(sensor_bad), sensor_fault_kind=self._sensor.kinds,
             sensor_fault_time_s=np.array(self._sensor.detected_at))
         self._last = out
