@@ -120,7 +120,9 @@ class FaultDiagnoser:
         self._ks_per_fz = float(tire.slip_stiffness_per_fz)
         forces = tire.forces_scalar
         self._forces = forces
-        self._rho = tire.normalised_slip_scalar
+        # normalised combined slip (1 = the force peak) for the friction observability; a tire
+        # model without it never reports mu observable
+        self._rho = getattr(tire, 'normalised_slip_scalar', None)
         self._fx_unit = lambda s, a, fz, mu: forces(s, a, fz, mu)[0]
         self._stiffness = StiffnessLaw(cfg.stiffness_rate_per_s, cfg.stiffness_floor_nm ** 2,
                                        cfg.sensitivity_floor_nm ** 2, cfg.stiffness_min,
@@ -267,6 +269,8 @@ class FaultDiagnoser:
         cfg = self._cfg
         if cfg.known_mu:
             return [True] * _N
+        if self._rho is None:
+            return [False] * _N
         kap = self._kappa
         half_rd0 = 0.5 * self._rd0
         out = []

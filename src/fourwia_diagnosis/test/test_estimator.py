@@ -245,10 +245,10 @@ def test_debounce_ignores_a_short_excursion():
 
 
 def test_single_fault_isolates_the_largest_and_reports_the_other():
-    # two simultaneous faults break the single-fault assumption; the plain eq. 36 test (no
-    # common-slip rejection) shows which wheels exceed
+    # two simultaneous faults break the paper's single-fault assumption (single_fault=True):
+    # the plain eq. 36 test (no common-slip rejection) shows which wheels exceed
     plain = dict(known_mu=True, mu_known=0.4, common_slip_rejection=False)
-    diag = make(**plain)
+    diag = make(single_fault=True, **plain)
     log = run_bench(diag, mu=0.4, fault_wheel=(1, 2), fault_factor=(0.3, 0.0), duration_s=4.0)
     out = log.outputs[-1]
     assert out.isolated_wheel == 2                      # the larger fault
@@ -257,10 +257,15 @@ def test_single_fault_isolates_the_largest_and_reports_the_other():
     diag = make(single_fault=False, **plain)
     log = run_bench(diag, mu=0.4, fault_wheel=(1, 2), fault_factor=(0.3, 0.0), duration_s=4.0)
     assert log.outputs[-1].faulty.tolist() == [False, True, True, False]
-    # with the rejection (default) the larger fault is still the one isolated and flagged
+    # the defaults (rejection without the flagged wheels, several faults): both found, the
+    # larger one isolated first
     diag = make(known_mu=True, mu_known=0.4)
     log = run_bench(diag, mu=0.4, fault_wheel=(1, 2), fault_factor=(0.3, 0.0), duration_s=4.0)
     assert log.outputs[-1].isolated_wheel == 2
+    assert log.outputs[-1].faulty.tolist() == [False, True, True, False]
+    # the paper's single-fault rule with the rejection: the larger fault only
+    diag = make(known_mu=True, mu_known=0.4, single_fault=True)
+    log = run_bench(diag, mu=0.4, fault_wheel=(1, 2), fault_factor=(0.3, 0.0), duration_s=4.0)
     assert log.outputs[-1].faulty.tolist() == [False, False, True, False]
 
 
@@ -269,7 +274,10 @@ def test_common_slip_offset_is_rejected_but_a_single_fault_is_not():
     tire = load_tire_model()
     runs = {}
     for reject in (False, True):
-        cfg = DiagnosisConfig(known_mu=True, mu_known=0.4, common_slip_rejection=reject)
+        # loss_only off: the offset makes every wheel look stronger (a gain), which the
+        # loss-only rule alone would already ignore
+        cfg = DiagnosisConfig(known_mu=True, mu_known=0.4, common_slip_rejection=reject,
+                              loss_only=False)
         diag = FaultDiagnoser(nominal_params(), tire, cfg, 0.005)
         # a speed error of -8 mm/s at 4.2 m/s: all four slips +0.002 from 2 s on
         runs[reject] = run_bench(diag, mu=0.4, slip_offset=0.002, slip_offset_t_s=2.0,

@@ -45,6 +45,11 @@ float64 stiffness_factor
 # True once the wheel-speed sensor of this wheel was found faulty (latched): its motor is then
 # "cannot tell" (excited false, never faulty) and it is left out of what the wheels share.
 bool[4] sensor_fault
-# Which check found it: "" (none), "step" (a jump no torque can cause: bias, scale, dropout),
-# "frozen" (stuck reading while the car's speed changed), "implausible" (slip below -0.5 while driving).
-string[4] sensor_fault_kind
+# Which check found it: SENSOR_OK (none), SENSOR_STEP (a jump no torque can cause: bias, scale,
+# dropout), SENSOR_FROZEN (stuck reading while the others change or the car's speed changed),
+# SENSOR_IMPLAUSIBLE (slip below -0.5 while driving).
+uint8[4] sensor_fault_kind
+uint8 SENSOR_OK = 0
+uint8 SENSOR_STEP = 1
+uint8 SENSOR_FROZEN = 2
+uint8 SENSOR_IMPLAUSIBLE = 3

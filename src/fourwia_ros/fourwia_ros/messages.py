@@ -280,7 +280,13 @@ def decode_diagnosis(msg: FaultDiagnosis, k0: float) -> DiagnosisOutput:
         stiffness_factor=float(msg.stiffness_factor) if math.isfinite(msg.stiffness_factor)
         and msg.stiffness_factor > 0.0 else 1.0,
         sensor_fault=np.array([bool(v) for v in msg.sensor_fault]),
-        sensor_fault_kind=[str(v) for v in msg.sensor_fault_kind])
+        sensor_fault_kind=[SENSOR_KINDS[v] if 0 <= v < len(SENSOR_KINDS) else 'unknown'
+                           for v in msg.sensor_fault_kind])
+
+
+SENSOR_KINDS = ('', 'step', 'frozen', 'implausible')
+"""FaultDiagnosis.sensor_fault_kind codes (SENSOR_OK, _STEP, _FROZEN, _IMPLAUSIBLE) -> the core's
+kind names (fourwia_diagnosis.sensor_check)."""
 
 
 def encode_diagnosis(t_ns: int, k0: float, out: DiagnosisOutput | None,
@@ -318,7 +324,8 @@ def encode_diagnosis(t_ns: int, k0: float, out: DiagnosisOutput | None,
     msg.stiffness_factor = float(out.stiffness_factor)
     if out.sensor_fault is not None:
         msg.sensor_fault = [bool(v) for v in out.sensor_fault]
-        msg.sensor_fault_kind = [str(v) for v in (out.sensor_fault_kind or [''] * 4)]
+        msg.sensor_fault_kind = [SENSOR_KINDS.index(v) if v in SENSOR_KINDS else 0
+                                 for v in (out.sensor_fault_kind or [''] * 4)]
     msg.isolated_wheel = int(out.isolated_wheel)
     msg.detection_time = (float(out.detection_time_s)
                           if math.isfinite(out.detection_time_s) else 0.0)

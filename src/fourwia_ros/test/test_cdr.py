@@ -32,6 +32,8 @@ def _randomise(msg, rng: random.Random):
             setattr(msg, name, [rng.uniform(-1e3, 1e3) for _ in range(rng.randrange(7))])
         elif ftype.startswith('double['):
             setattr(msg, name, [rng.uniform(-1e3, 1e3) for _ in range(len(cur))])
+        elif ftype.startswith('uint8['):
+            setattr(msg, name, [rng.randrange(256) for _ in range(len(cur))])
         elif ftype.startswith('boolean['):
             setattr(msg, name, [rng.random() < 0.5 for _ in range(len(cur))])
         elif ftype == 'double':
