@@ -181,6 +181,7 @@ class FaultDiagnoser:
         self._fx = self._fx_unit
         self._sensor.reset()
         self._observable_prev = [False] * _N
+        self._torque_since: list[float | None] = [None] * _N
         self._w_dot_prev = [0.0] * _N
         self._observers.reset([float(x) for x in phi])
         self._k_hat = [self._k0] * _N
@@ -394,9 +395,20 @@ class FaultDiagnoser:
         ref_ok = cfg.known_mu or not mu_bar_used or \
             abs(phi[ref]) <= cfg.reference_residual_max * self._rd0
         excited = excited_wheels(warm, ref_ok, abs_t0, u, cfg.min_torque_nm)
+        settle = 4.0 * cfg.k_hat_filter_tau_s
+        since = self._torque_since
         for i in range(n):
             if sensor_bad[i]:
                 excited[i] = False          # its sensor is faulty: cannot tell its motor
+            # a wheel that just got torque again has a k_hat held from long ago: cannot tell
+            # until its low-pass has settled (4 time constants)
+            if abs_t0[i] >= cfg.min_torque_nm:
+                if since[i] is None:
+                    since[i] = t
+            else:
+                since[i] = None
+            if excited[i] and t - since[i] + 1e-9 < settle and t - self._t_start > settle:
+                excited[i] = False
         resid = [(k_hat[i] - k0) * u[i] for i in range(n)]   # (k_hat - k0) u, N m
         raw_loss = [resid[i] * u[i] < 0.0 and abs(resid[i]) > two_rd0 for i in range(n)]
         if cfg.common_slip_rejection:
