@@ -45,7 +45,7 @@ def main(argv=None) -> int:
     chosen = GRIDS if args.grid == 'all' else (args.grid,)
     runs = {
         'mismatch': lambda: rb.mismatch_grid(
-            progress, mismatches=rb.MISMATCHES if not quick else ('B=1.2', 'D=0.8'),
+            progress, mismatches=rb.MISMATCHES + rb.LIMITS if not quick else ('B=1.2', 'D=0.8'),
             wheels=('rr', 'fl') if not quick else ('rr',),
             factors=(None, 0.5) if not quick else (None,)),
         'healthy': lambda: rb.healthy_grid(

@@ -33,9 +33,11 @@ PAPER_CASES = {
     'lane-change': ('{w}:{f}@2.3', 0.0),
 }
 ONE_AT_A_TIME = ('B=0.8', 'B=1.2', 'C=0.8', 'C=1.2', 'D=0.8', 'D=1.2')
-COMBINED = ('B=1.2,C=1.2,D=1.2', 'B=0.8,C=0.8,D=0.8', 'B=1.2,C=0.8,D=1.2', 'B=0.8,D=1.2',
-            'front.B=0.8,rear.B=1.2')
-MISMATCHES = ONE_AT_A_TIME + COMBINED
+COMBINED = ('B=1.2,C=1.2,D=1.2', 'B=0.8,C=0.8,D=0.8', 'B=1.2,C=0.8,D=1.2', 'B=0.8,D=1.2')
+PER_AXLE = ('front.B=0.8', 'rear.B=1.2', 'front.B=0.9,rear.B=1.1')
+MISMATCHES = ONE_AT_A_TIME + COMBINED + PER_AXLE
+LIMITS = ('front.B=1.2,rear.B=0.8', 'front.B=0.8,rear.B=1.2')
+"""Beyond one common stiffness factor: the axles 1.5x apart (see the stiffness module doc)."""
 SENSOR_KINDS = ('bias:1.5', 'bias:-1.5', 'scale:1.05', 'scale:0.95', 'stuck:hold', 'stuck:0',
                 'dropout:0.2', 'dropout:1')
 
