@@ -27,13 +27,15 @@ ALLOWED = {
     'fourwia_ros': {'fourwia_model', 'fourwia_msgs'},
     'fourwia_diagnosis': {'fourwia_model', 'fourwia_ros', 'fourwia_msgs'},
     'fourwia_ftc': {'fourwia_model', 'fourwia_ros', 'fourwia_msgs'},
-    'fourwia_plant': {'fourwia_model', 'fourwia_ros', 'fourwia_msgs'},
+    'fourwia_plant': {'fourwia_model', 'fourwia_ros', 'fourwia_msgs', 'fourwia_can'},
+    'fourwia_can': {'fourwia_model', 'fourwia_ros', 'fourwia_msgs'},
     'fourwia_eval': {'fourwia_model', 'fourwia_plant', 'fourwia_diagnosis', 'fourwia_ftc'},
     'fourwia_bringup': {'fourwia_model', 'fourwia_ros', 'fourwia_msgs', 'fourwia_plant',
                         'fourwia_diagnosis', 'fourwia_ftc', 'fourwia_eval'},
 }
 # Packages whose non-node modules are pure algorithm code: no rclpy, no messages, no glue.
-PURE_CORES = ('fourwia_model', 'fourwia_diagnosis', 'fourwia_ftc', 'fourwia_plant', 'fourwia_eval')
+PURE_CORES = ('fourwia_model', 'fourwia_diagnosis', 'fourwia_ftc', 'fourwia_plant', 'fourwia_eval',
+              'fourwia_can')
 ROS_ROOTS = {'rclpy', 'builtin_interfaces', 'rcl_interfaces', 'rosgraph_msgs', 'fourwia_ros'}
 
 
@@ -235,6 +237,10 @@ ONBOARD_MODULES = {
                         'fourwia_diagnosis'),
     'fourwia_plant.plant_node': ('fourwia_eval', 'fourwia_bringup', 'fourwia_ftc',
                                  'fourwia_diagnosis'),
+    'fourwia_can.can_bridge_node': ('fourwia_plant', 'fourwia_eval', 'fourwia_bringup',
+                                    'fourwia_ftc', 'fourwia_diagnosis'),
+    'fourwia_can.receiver': ('fourwia_plant', 'fourwia_eval', 'fourwia_bringup', 'fourwia_ftc',
+                             'fourwia_diagnosis', 'fourwia_ros', 'rclpy'),
     'fourwia_model.kinematics': ('fourwia_', 'rclpy', 'sensor_msgs', 'std_msgs'),
     'fourwia_model.contracts': ('fourwia_', 'rclpy', 'sensor_msgs', 'std_msgs'),
 }

@@ -17,6 +17,7 @@
   <exec_depend>fourwia_msgs</exec_depend>
   <exec_depend>fourwia_model</exec_depend>
   <exec_depend>fourwia_ros</exec_depend>
+  <exec_depend>fourwia_can</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

@@ -32,6 +32,7 @@ setup(
     entry_points={
         'console_scripts': [
             'plant_node = fourwia_plant.plant_node:main',
+            'can_vehicle = fourwia_plant.can_vehicle_node:main',
         ],
     },
 )

@@ -35,6 +35,7 @@ from std_msgs.msg import Bool
 
 from fourwia_bringup.graph import GraphError, ProcessGraph, pick_domain_id
 from fourwia_bringup.options import (
+    CAN_PORT_BASE,
     RUN_INFO_KEY,
     build_parser,
     node_commands,
@@ -42,7 +43,7 @@ from fourwia_bringup.options import (
     validate,
 )
 from fourwia_bringup.ready import spin_once, start_plant, wait_for_endpoints, wait_for_matched
-from fourwia_bringup.runlog import RunRecords, score
+from fourwia_bringup.runlog import RunRecords, align_truth, build_log, score
 from fourwia_eval.plots import plot_log
 from fourwia_msgs.msg import ControllerStatus, DriverReference, FaultDiagnosis, PlantTruth
 from fourwia_plant.scenarios import load_scenario
@@ -104,9 +105,16 @@ class Monitor:
             self.done = self.done or bool(msg.data)
         node.create_subscription(Bool, '/plant/done', on_done, LATCHED_QOS)
 
+    align_lag_ns: int = 0
+    """--vehicle can: > 0 re-keys the truth to the bridge's sample stamps (runlog.align_truth)."""
+
     def log(self) -> dict[str, Any]:
         """Arrays in the layout of fourwia_eval.closed_loop's log (rows: truth samples)."""
-        return self.records.log()
+        r = self.records
+        if self.align_lag_ns:
+            return build_log(align_truth(r.truth, r.ref, self.align_lag_ns), r.diag, r.cmd,
+                             r.status, r.ref)
+        return r.log()
 
 
 def read_counts(graph: ProcessGraph) -> dict[str, int]:
@@ -212,6 +220,11 @@ def run(opts: argparse.Namespace, progress: Any = None,
         monitor = Monitor(node)
         if opts.record:
             start_recorder(graph, node, opts)
+        can = getattr(opts, 'vehicle', 'sim') == 'can'
+        if can:
+            monitor.align_lag_ns = int(1e9 / opts.rate)
+        if can and opts.can_port is None:
+            opts.can_port = CAN_PORT_BASE + domain     # one bus per domain: no crosstalk
         for name, pkg, exe, args in node_commands(opts, scenario):
             graph.start_node(name, pkg, exe, args)
         expected = dict(GRAPH_ENDPOINTS)
@@ -221,13 +234,16 @@ def run(opts: argparse.Namespace, progress: Any = None,
             expected[topic] = (pubs, subs + 1)     # the monitor
         if opts.record:
             expected.update(recorded_extra_endpoints(opts, expected))
+            if can:   # the bridge's CAN-side topics, and one more /diagnostics publisher
+                expected.update({'/motor/states': (1, 0), '/diagnostics': (4, 0)})
             expected = {t: (p, s + 1) for t, (p, s) in expected.items()}
         say(f'graph: domain {domain}, logs in {log_dir}; waiting for endpoints to match')
         wait_for_endpoints(node, expected, timeout_s=60.0, check=graph.check_alive)
         wait_for_matched(node, monitor.subscriptions, timeout_s=30.0, check=graph.check_alive)
         t_ready = time.monotonic() - t_start
         start_plant(node, lambda t: spin_once(node, t), graph.check_alive,
-                    started=lambda: bool(monitor.records.truth), say=say)
+                    started=lambda: bool(monitor.records.truth), say=say,
+                    service='/can_vehicle/start' if can else '/plant_node/start')
         say(f'graph ready in {t_ready:.1f} s; running {scenario.name} for {duration:g} s '
             f'({opts.clock}, {opts.rate:g} Hz, {opts.controller})')
         t_run0 = time.monotonic()

@@ -36,7 +36,12 @@ DEFAULT_PROFILE_CLOCK = 'cpu'
 # (a JSON object), so a bag can be scored and re-diagnosed with the run's own settings.
 RUN_INFO_KEY = 'fourwia_run'
 RUN_INFO_FIELDS = ('scenario', 'mu', 'fault', 'controller', 'driver_lag', 'duration', 'clock',
-                   'rate', 'seed', 'executor', 'wire')
+                   'rate', 'seed', 'executor', 'wire', 'vehicle')
+
+
+CAN_CHANNEL = '239.74.163.2'
+CAN_PORT_BASE = 43200
+CAN_NODES = ('can_vehicle', 'can_bridge_node')
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -78,6 +83,21 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument('--timeout', type=float, default=None, metavar='SECONDS',
                     help='wall-time limit of the run (default: 30 s + 20 x duration)')
     ap.add_argument('--seed', type=int, default=0, help='sensor-noise seed')
+    # The vehicle side (issue 12): the simulated plant on ROS, or the simulated vehicle ECU on
+    # CAN behind can_bridge_node (realtime only).
+    ap.add_argument('--vehicle', default='sim', choices=('sim', 'can'),
+                    help='sim: plant_node on ROS; can: can_vehicle on a CAN bus with '
+                    'can_bridge_node (implies --clock realtime)')
+    ap.add_argument('--can-interface', default='udp_multicast', metavar='NAME',
+                    help='python-can interface of --vehicle can (default udp_multicast)')
+    ap.add_argument('--can-channel', default=CAN_CHANNEL, metavar='CH',
+                    help=f'python-can channel (default {CAN_CHANNEL}, a multicast group)')
+    ap.add_argument('--can-port', type=int, default=None, metavar='PORT',
+                    help=f'udp_multicast port (default {CAN_PORT_BASE} + domain id, so that '
+                    'parallel runs never share a bus)')
+    ap.add_argument('--can-param', action='append', default=None, metavar='NAME:=VALUE',
+                    help='extra can_vehicle parameter (bus fault injection, e.g. '
+                    'drop_fraction:=0.05, gap_at_s:=3); repeatable')
     ap.add_argument('--quiet', action='store_true', help='no progress lines')
     return ap
 
@@ -102,6 +122,11 @@ def validate(opts: argparse.Namespace) -> None:
     if opts.record is not None and Path(opts.record).exists():
         raise ValueError(f'--record {opts.record}: exists (the bag directory is created by the '
                          'recorder; bags are never overwritten)')
+    if getattr(opts, 'vehicle', 'sim') == 'can':
+        opts.clock = 'realtime'        # the CAN vehicle steps on the wall clock only
+        for item in opts.can_param or ():
+            if ':=' not in item:
+                raise ValueError(f'--can-param {item!r}: use NAME:=VALUE')
     if opts.profile is not None and Path(opts.profile).exists() and \
             not Path(opts.profile).is_dir():
         raise ValueError(f'--profile {opts.profile}: exists and is not a directory')
@@ -155,11 +180,33 @@ def node_commands(opts: argparse.Namespace,
         diag['friction.mu_known'] = float(opts.mu if opts.mu is not None else scenario.mu)
     if scenario.constant_torque_nm is not None:
         ctrl['constant_torque_nm'] = float(scenario.constant_torque_nm)
-    return [('plant_node', 'fourwia_plant', 'plant_node', ros_args(params={**plant, **base})),
+    vehicle = [('plant_node', 'fourwia_plant', 'plant_node', ros_args(params={**plant, **base}))]
+    if getattr(opts, 'vehicle', 'sim') == 'can':
+        vehicle = can_commands(opts, plant, base, scenario)
+    return vehicle + [
             ('diagnosis_node', 'fourwia_diagnosis', 'diagnosis_node',
              ros_args(params={**diag, **base})),
             ('controller_node', 'fourwia_ftc', 'controller_node',
              ros_args(params={**ctrl, **base}))]
+
+
+def can_commands(opts: argparse.Namespace, plant: dict, base: dict,
+                 scenario: Scenario) -> list[tuple[str, str, str, list[str]]]:
+    """--vehicle can: the simulated vehicle ECU (the plant's parameters) and the bridge, on the
+    bus of --can-interface / --can-channel / --can-port (set by bringup from the domain id)."""
+    bus = {'interface': opts.can_interface, 'channel': opts.can_channel,
+           'port': int(opts.can_port or 0)}
+    extra: dict[str, Any] = {}
+    for item in opts.can_param or ():
+        key, _, value = item.partition(':=')
+        extra[key.strip()] = value.strip()
+    bridge = {**bus, 'rate_hz': opts.rate}
+    if scenario.k0_override is not None:
+        bridge['vehicle.k0'] = float(scenario.k0_override)
+    return [('can_vehicle', 'fourwia_plant', 'can_vehicle',
+             ros_args(params={**plant, **bus, **extra, **base})),
+            ('can_bridge_node', 'fourwia_can', 'can_bridge_node',
+             ros_args(params={**bridge, **base}))]
 
 
 # ------------------------------------------------------------------ run description in a bag

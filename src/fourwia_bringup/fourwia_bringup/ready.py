@@ -81,8 +81,9 @@ def wait_for_matched(node: Node, subscriptions: Mapping[str, object], timeout_s:
 
 def start_plant(node: Node, spin: Callable[[float], None], check: Callable[[], None],
                 started: Callable[[], bool] = lambda: False,
-                say: Callable[[str], None] | None = None, timeout_s: float = 30.0) -> int:
-    """Call /plant_node/start and wait until it has started.
+                say: Callable[[str], None] | None = None, timeout_s: float = 30.0,
+                service: str = '/plant_node/start') -> int:
+    """Call /plant_node/start (or ``service``) and wait until it has started.
 
     A service reply can be lost right after discovery (rmw drops a response to a client reader
     not matched yet; seen once): without an answer after 5 s the request is sent again (a plant
@@ -98,7 +99,7 @@ def start_plant(node: Node, spin: Callable[[float], None], check: Callable[[], N
     :return: how many times the request was sent again
     :raises GraphError: no service, no answer within timeout_s, or a refusal
     """
-    client = node.create_client(Trigger, '/plant_node/start')
+    client = node.create_client(Trigger, service)
     if not client.wait_for_service(timeout_sec=timeout_s):
         raise GraphError(f'plant_node/start service not available after {timeout_s:g} s')
     future = client.call_async(Trigger.Request())

@@ -80,8 +80,12 @@ def _faults_check(spec: str) -> str | None:
 class PlantNode(FourwiaNode):
     """The simulated plant, stepping in lockstep with the controller or on the wall clock."""
 
-    def __init__(self) -> None:
-        super().__init__('plant_node')
+    SENSORS_ON_ROS = True
+    """False in a subclass that carries sensors and commands elsewhere (fourwia_plant
+    .can_vehicle_node: on CAN); :meth:`publish_sensors` is then its own."""
+
+    def __init__(self, name: str = 'plant_node') -> None:
+        super().__init__(name)
         p = self.param
         scenario = p('scenario', 'j-turn', 'scenario name (' + ', '.join(list_scenarios())
                      + ') or path of a scenario YAML', check=_scenario_check, read_only=True)
@@ -137,15 +141,17 @@ class PlantNode(FourwiaNode):
         self.k0 = self.sim.params.k0
 
         self.pub_clock = self.create_publisher(ClockMsg, '/clock', CLOCK_QOS)
-        self.pub_wheels = self.create_publisher(JointState, 'wheel_states', OUTPUT_QOS)
-        self.pub_odom = self.create_publisher(Odometry, 'odom', OUTPUT_QOS)
-        self.pub_imu = self.create_publisher(Imu, 'imu', OUTPUT_QOS)
-        self.pub_ref = self.create_publisher(DriverReference, 'driver/reference', OUTPUT_QOS)
+        if self.SENSORS_ON_ROS:
+            self.pub_wheels = self.create_publisher(JointState, 'wheel_states', OUTPUT_QOS)
+            self.pub_odom = self.create_publisher(Odometry, 'odom', OUTPUT_QOS)
+            self.pub_imu = self.create_publisher(Imu, 'imu', OUTPUT_QOS)
+            self.pub_ref = self.create_publisher(DriverReference, 'driver/reference', OUTPUT_QOS)
         self.pub_truth = self.create_publisher(PlantTruth, 'truth/plant', OUTPUT_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
         self.pub_done = self.create_publisher(Bool, 'plant/done', LATCHED_QOS)
-        self.create_decoded_subscription(JointState, 'wheel_torque_cmd', self.on_command,
-                                         SENSOR_QOS)
+        if self.SENSORS_ON_ROS:
+            self.create_decoded_subscription(JointState, 'wheel_torque_cmd', self.on_command,
+                                             SENSOR_QOS)
         self.create_service(InjectFault, '~/inject_fault', self.on_inject_fault)
         self.create_service(Trigger, '~/start', self.on_start)
 
@@ -221,23 +227,8 @@ class PlantNode(FourwiaNode):
             self.recent_set.add(t_ns)
         stamp = ns_to_stamp(t_ns)
         new = self.new_message         # cdr views: cheap to build, published as bytes
-        if self.clock_mode == 'lockstep':
-            clock = new(ClockMsg)
-            clock.clock = stamp
-            self.publish(self.pub_clock, clock)
-        wheels, odom, imu = encode_sensors(self.sample, t_ns, self.wheel_angle, new=new)
         truth = self.sim.truth()
-        v_des, delta = self.sim.driver_reference()
-        ref = new(DriverReference)
-        ref.desired_speed = float(v_des)
-        ref.road_wheel_angle = float(delta)
-        ref.corrective_angle = float(truth['delta_correction_rad'])
-        ref.header.stamp = stamp
-        ref.header.frame_id = 'base_link'
-        self.publish(self.pub_ref, ref)
-        self.publish(self.pub_imu, imu)
-        self.publish(self.pub_odom, odom)
-        self.publish(self.pub_wheels, wheels)
+        self.publish_sensors(t_ns, truth)
         msg = new(PlantTruth)
         msg.sim_time = float(truth['t_s'])
         msg.mu = float(truth['mu'])
@@ -257,6 +248,27 @@ class PlantNode(FourwiaNode):
         self.publish(self.pub_truth, msg)
         self.sent_wall = time.monotonic()
         self.refused_current = False
+
+    def publish_sensors(self, t_ns: int, truth: dict) -> None:
+        """Publish /clock (lockstep) and the sensor sample and driver reference of t_ns."""
+        stamp = ns_to_stamp(t_ns)
+        new = self.new_message
+        if self.clock_mode == 'lockstep':
+            clock = new(ClockMsg)
+            clock.clock = stamp
+            self.publish(self.pub_clock, clock)
+        wheels, odom, imu = encode_sensors(self.sample, t_ns, self.wheel_angle, new=new)
+        v_des, delta = self.sim.driver_reference()
+        ref = new(DriverReference)
+        ref.desired_speed = float(v_des)
+        ref.road_wheel_angle = float(delta)
+        ref.corrective_angle = float(truth['delta_correction_rad'])
+        ref.header.stamp = stamp
+        ref.header.frame_id = 'base_link'
+        self.publish(self.pub_ref, ref)
+        self.publish(self.pub_imu, imu)
+        self.publish(self.pub_odom, odom)
+        self.publish(self.pub_wheels, wheels)
 
     def advance(self, u: np.ndarray) -> None:
         """Step the plant one control period with control signals u, then publish."""

@@ -1,0 +1,343 @@
+"""can_bridge_node: the vehicle's CAN on the ROS graph, in place of plant_node on a car.
+
+Receives the vehicle's frames (fourwia.dbc: inverter status x4, steering angle, IMU, vehicle
+speed, driver input) on a python-can bus and publishes exactly what plant_node publishes in
+realtime, with the same types and QoS: ``wheel_states``, ``odom``, ``imu``,
+``driver/reference`` (one sample per cycle of frames, stamped with the node's clock when the
+cycle closed; see fourwia_can.receiver). Odometry's pose is dead-reckoned from the measured
+speeds and yaw rate (a car would take it from its localisation). Stale or invalid signals are
+published as NaN, which every input gate refuses: the estimators answer "cannot tell".
+
+Encodes ``wheel_torque_cmd`` into the four E2E-protected command frames; applies the command
+timeout and the command authority (fourwia_can.command). Publishes the inverters' telemetry
+on ``motor/states`` (sensor_msgs/JointState: velocity = inverter wheel speed, rad/s; effort =
+inverter torque estimate, N m) and on ``/diagnostics`` (per inverter: current, temperature,
+fault bits, derating: ERROR on a fault bit, WARN while derating or silent), beside the bridge's
+own status with every bus fault counted.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+import math
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from nav_msgs.msg import Odometry
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from sensor_msgs.msg import Imu, JointState
+
+from fourwia_can.codec import COMMAND_FRAMES, INPUT_FRAMES, WHEEL_CODES, CanCodec
+from fourwia_can.command import Authority, CommandEncoder, CommandPath
+from fourwia_can.link import BusLink, bus_factory
+from fourwia_can.receiver import CanSample, InputSupervisor
+from fourwia_model.actuators import SAFE_HOLD_S, SAFE_RAMP_NM_PER_S
+from fourwia_model.contracts import SensorSample
+from fourwia_msgs.msg import DriverReference
+from fourwia_ros import cdr
+from fourwia_ros.base_node import FourwiaNode
+from fourwia_ros.diagnostics import diagnostic_array, diagnostic_status, refused_values
+from fourwia_ros.gate import InvalidInputError
+from fourwia_ros.messages import WHEEL_JOINTS, decode_command, encode_sensors, ns_to_stamp
+from fourwia_ros.params import ParameterError
+from fourwia_ros.qos import DIAGNOSTICS_QOS, OUTPUT_QOS, SENSOR_QOS
+from fourwia_ros.run import run_node
+
+DEFAULT_CHANNEL = '239.74.163.2'
+
+
+class CanBridgeNode(FourwiaNode):
+    """CAN <-> ROS for the vehicle (see the module doc)."""
+
+    def __init__(self) -> None:
+        super().__init__('can_bridge_node')
+        p = self.param
+        interface = p('interface', 'udp_multicast', 'python-can interface (socketcan on a car, '
+                      'udp_multicast between processes here, virtual in one process)',
+                      read_only=True)
+        channel = p('channel', DEFAULT_CHANNEL, "python-can channel ('can0'; a multicast "
+                    'group for udp_multicast)', read_only=True)
+        bitrate = p('bitrate', 500000, 'bus bit rate, bit/s (interfaces that set it)',
+                    lo=10000, hi=1000000, read_only=True)
+        port = p('port', 0, 'udp_multicast port; 0: the interface default', lo=0, hi=65535,
+                 read_only=True)
+        self.codec = CanCodec()
+        default_ids = [self.codec.frame_id(n) for n in INPUT_FRAMES]
+        receive_ids = p('receive_ids', default_ids, 'receive filter: the frame ids taken '
+                        '(default: every frame the bridge decodes)', read_only=True)
+        rate = p('rate_hz', 200.0, 'control rate = the sample frames cycle, Hz', lo=10.0,
+                 hi=2000.0, read_only=True)
+        max_delta = p('max_counter_delta', 3, 'largest alive-counter step accepted (E2E)',
+                      lo=1, hi=14, read_only=True)
+        self.command_timeout_s = p('command_timeout_s', 0.05, 'no command from the controller '
+                                   'for this long: the bridge ramps the torques to zero, s',
+                                   lo=0.001, hi=10.0, read_only=True)
+        ramp = p('safe_ramp_nm_per_s', SAFE_RAMP_NM_PER_S, 'safe torque ramp, N m/s', lo=1.0,
+                 hi=1e6, read_only=True)
+        hold = p('safe_hold_s', SAFE_HOLD_S, 'authority alarm: last good command held this '
+                 'long before the ramp, s', lo=0.0, hi=10.0, read_only=True)
+        self.command_source = p('command_source', '/controller_node', 'the one node allowed '
+                                'to publish wheel_torque_cmd (fully qualified name)',
+                                read_only=True)
+        telemetry = p('telemetry_rate_hz', 50.0, 'motor/states rate, Hz', lo=0.1, hi=2000.0,
+                      read_only=True)
+        vehicle = self.vehicle_params()
+        unknown = sorted(set(receive_ids) - set(default_ids))
+        if unknown:
+            raise ParameterError(f'receive_ids {unknown} are not frames the bridge decodes '
+                                 f'({default_ids})')
+        self.period_s = 1.0 / rate
+        self.sup = InputSupervisor(self.codec, self.period_s, max_delta=max_delta,
+                                   close_after_s=2.0 * self.period_s)
+        self.path = CommandPath(vehicle.k0 * vehicle.u_min, vehicle.k0 * vehicle.u_max,
+                                self.command_timeout_s, ramp, hold)
+        self.encoder = CommandEncoder(self.codec)
+        self.authority = Authority(self.command_source)
+        self.telemetry_dt = 1.0 / telemetry
+
+        self.pub_wheels = self.create_publisher(JointState, 'wheel_states', OUTPUT_QOS)
+        self.pub_odom = self.create_publisher(Odometry, 'odom', OUTPUT_QOS)
+        self.pub_imu = self.create_publisher(Imu, 'imu', OUTPUT_QOS)
+        self.pub_ref = self.create_publisher(DriverReference, 'driver/reference', OUTPUT_QOS)
+        self.pub_motor = self.create_publisher(JointState, 'motor/states', OUTPUT_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
+        self._decode_js = cdr.codec_for(JointState).decode
+        self.sub_cmd = self.create_subscription(JointState, 'wheel_torque_cmd', self.on_command,
+                                                SENSOR_QOS, raw=True)
+
+        self.wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.frames: deque = deque()
+        self.wake = self.create_guard_condition(self.drain)
+        own = [self.codec.frame_id(n) for n in COMMAND_FRAMES]
+        self.link = BusLink(bus_factory(interface, channel, bitrate, receive_ids, port),
+                            self.on_frame, own_ids=own,
+                            log=lambda text: self.log_event('bus', text))
+        self.recent: deque[int] = deque(maxlen=400)
+        self.recent_set: set[int] = set()
+        self.forwarded_ns: int | None = None
+        self.wheel_angle = np.zeros(4)
+        self.pose = [0.0, 0.0, 0.0]
+        self.last_pose_t: float | None = None
+        self.last_telemetry = -math.inf
+        self.samples_published = 0
+        self.all_seen = False
+        self.samples_incomplete = 0
+        self.commands_forwarded = 0
+        self.frames_sent = 0
+        self.safe_frames = 0
+        self.motor_levels = [DiagnosticStatus.OK] * 4
+        self.link.start()
+        self.create_timer(self.period_s, self.tick, clock=self.wall)
+        self.create_timer(0.2, self.check_graph, clock=self.wall)
+        self.create_timer(1.0, self.publish_status, clock=self.wall)
+        self.get_logger().info(f'can_bridge_node: {interface} {channel}'
+                               + (f':{port}' if port else '') + f', {rate:g} Hz, commands '
+                               f'from {self.command_source} only')
+
+    # ------------------------------------------------------------ frames in
+    def on_frame(self, frame_id: int, payload: bytes, t_s: float) -> None:
+        """Receive thread: queue the frame and wake the executor."""
+        idle = not self.frames          # one wake-up drains every frame queued by then
+        self.frames.append((frame_id, payload, t_s))
+        if idle:
+            self.wake.trigger()
+
+    def drain(self) -> None:
+        while self.frames:
+            frame_id, payload, t_s = self.frames.popleft()
+            for sample in self.sup.on_frame(frame_id, payload, t_s):
+                self.publish_sample(sample)
+
+    def publish_sample(self, s: CanSample) -> None:
+        if not self.all_seen:     # start-up: nothing until every input frame has come once
+            self.all_seen = len(self.sup.latest) == len(INPUT_FRAMES)
+            if not self.all_seen:
+                return
+        t_ns = self.get_clock().now().nanoseconds
+        if len(self.recent) == self.recent.maxlen:
+            self.recent_set.discard(self.recent[0])
+        self.recent.append(t_ns)
+        self.recent_set.add(t_ns)
+        if not s.complete:
+            self.samples_incomplete += 1
+        self._dead_reckon(s)
+        if np.all(np.isfinite(s.omega_radps)):
+            dt = 0.0 if self.last_pose_t is None else s.t_s - self.last_pose_t
+            self.wheel_angle = np.mod(self.wheel_angle + s.omega_radps * dt, 2.0 * math.pi)
+        self.last_pose_t = s.t_s
+        sample = SensorSample(t_s=t_ns * 1e-9, omega_radps=s.omega_radps, vx_mps=s.vx_mps,
+                              vy_mps=s.vy_mps, yaw_rate_radps=s.yaw_rate_radps,
+                              ax_mps2=s.ax_mps2, ay_mps2=s.ay_mps2, delta_rad=s.delta_rad,
+                              x_m=self.pose[0], y_m=self.pose[1], psi_rad=self.pose[2])
+        new = self.new_message
+        wheels, odom, imu = encode_sensors(sample, t_ns, self.wheel_angle, new=new)
+        ref = new(DriverReference)
+        ref.header.stamp = ns_to_stamp(t_ns)
+        ref.header.frame_id = 'base_link'
+        ref.desired_speed = float(s.desired_speed_mps)
+        ref.road_wheel_angle = float(s.reference_angle_rad)
+        ref.corrective_angle = float(s.corrective_angle_rad)
+        self.publish(self.pub_ref, ref)
+        self.publish(self.pub_imu, imu)
+        self.publish(self.pub_odom, odom)
+        self.publish(self.pub_wheels, wheels)
+        self.samples_published += 1
+        if s.t_s - self.last_telemetry >= self.telemetry_dt - 1e-4:
+            self.last_telemetry = s.t_s
+            js = new(JointState)
+            js.header.stamp = ns_to_stamp(t_ns)
+            js.header.frame_id = 'base_link'
+            js.name = list(WHEEL_JOINTS)
+            js.position = []
+            js.velocity = [float(m.wheel_speed_radps) for m in self.sup.motors]
+            js.effort = [float(m.torque_nm) for m in self.sup.motors]
+            self.publish(self.pub_motor, js)
+            levels = [self._motor_level(i) for i in range(4)]
+            if levels != self.motor_levels:   # an inverter's own fault: reported at once
+                self.motor_levels = levels
+                self.publish_status()
+
+    def _dead_reckon(self, s: CanSample) -> None:
+        if self.last_pose_t is None:
+            return
+        dt = s.t_s - self.last_pose_t
+        if not all(math.isfinite(v) for v in (s.vx_mps, s.vy_mps, s.yaw_rate_radps)):
+            return
+        x, y, psi = self.pose
+        psi += s.yaw_rate_radps * dt
+        c, sn = math.cos(psi), math.sin(psi)
+        self.pose = [x + (s.vx_mps * c - s.vy_mps * sn) * dt,
+                     y + (s.vx_mps * sn + s.vy_mps * c) * dt, psi]
+
+    # ------------------------------------------------------------ commands out
+    def on_command(self, data: bytes) -> None:
+        now = time.monotonic()
+        try:
+            msg = self._decode_js(data)
+        except cdr.CdrError as err:
+            self.input_error('malformed', f'wheel_torque_cmd: {err}')
+            return
+        if not self.authority.accept(self.sub_cmd.get_publisher_count(), now):
+            self.input_error('authority', f'wheel_torque_cmd while {self.publisher_text()}: '
+                             'not forwarded (authority alarm)')
+            return
+        t_ns = self.input_stamp('wheel_torque_cmd', msg)
+        if t_ns is None:
+            return
+        try:
+            torque = decode_command(msg)
+        except InvalidInputError as err:
+            self.input_error(err.kind, f'wheel_torque_cmd: {err.detail}')
+            return
+        if t_ns not in self.recent_set:
+            self.input_error('unknown_stamp', f'wheel_torque_cmd stamped {t_ns * 1e-9:.3f} s '
+                             'answers no sample published lately')
+            return
+        if self.forwarded_ns is not None and t_ns <= self.forwarded_ns:
+            self.input_error('stale_command', 'wheel_torque_cmd older than one forwarded')
+            return
+        self.input_ok()
+        self.forwarded_ns = t_ns
+        was_safe = self.path.safe
+        self.send(self.path.command(torque, now))
+        self.commands_forwarded += 1
+        if was_safe:
+            self.log_event('safe_left', 'controller commands are back: forwarding them', 'info')
+
+    def send(self, torque) -> None:
+        for frame_id, payload in self.encoder.frames(torque):
+            if self.link.send(frame_id, payload):
+                self.frames_sent += 1
+
+    def tick(self) -> None:
+        self.drain()          # frames queued but not yet taken belong to the open cycle
+        now = time.monotonic()
+        for sample in self.sup.poll(now):
+            self.publish_sample(sample)
+        was_safe = self.path.safe
+        torque = self.path.tick(now, self.authority.alarm)
+        if torque is not None:
+            if not was_safe:
+                self.log_event('safe', f'{self.path.safe_reason}: the bridge sends the safe '
+                               'command (hold, then torques ramp to zero)')
+            self.safe_frames += 1
+            self.send(torque)
+
+    # ------------------------------------------------------------ authority
+    def publisher_text(self) -> str:
+        return (f'{self.sub_cmd.get_publisher_count()} publishers matched, others in the '
+                f'graph: {list(self.authority.others)}')
+
+    def check_graph(self) -> None:
+        infos = self.get_publishers_info_by_topic(self.sub_cmd.topic_name)
+        # An endpoint whose node the graph cache does not know yet (_NODE_NAME_UNKNOWN_) is
+        # left to the matched-writer count, which sees every writer that can deliver data.
+        names = [(i.node_namespace.rstrip('/') + '/' + i.node_name) for i in infos
+                 if 'UNKNOWN' not in i.node_name]
+        now = time.monotonic()
+        self.authority.matched(self.sub_cmd.get_publisher_count(), now)
+        self.authority.update(names, now)
+        if self.authority.alarm:
+            self.log_event('authority', f'command authority alarm: {self.publisher_text()}; '
+                           f'only {self.command_source} may command the motors')
+
+    # ------------------------------------------------------------ status
+    def _motor_level(self, i: int) -> int:
+        m = self.sup.motors[i]
+        if m.faults:
+            return DiagnosticStatus.ERROR
+        if m.derating or time.monotonic() - m.t_s > 0.1:
+            return DiagnosticStatus.WARN
+        return DiagnosticStatus.OK
+
+    def publish_status(self) -> None:
+        a, path, link = self.authority, self.path, self.link
+        if a.alarm or not link.up:
+            level = DiagnosticStatus.ERROR
+            message = 'command authority alarm' if a.alarm else 'CAN bus down'
+        elif path.safe or self.sup.counts or self.input_errors:
+            level = DiagnosticStatus.WARN
+            message = 'safe command sent' if path.safe else 'bus faults counted'
+        else:
+            level, message = DiagnosticStatus.OK, 'ok'
+        values = {'bus_up': link.up, 'reconnects': link.reconnects,
+                  'samples_published': self.samples_published,
+                  'samples_incomplete': self.samples_incomplete,
+                  'frames_accepted': self.sup.frames_ok, 'frames_sent': self.frames_sent,
+                  'commands_forwarded': self.commands_forwarded, 'safe': path.safe,
+                  'safe_reason': path.safe_reason, 'safe_entries': path.safe_entries,
+                  'safe_frames': self.safe_frames, 'authority_alarm': a.alarm,
+                  'authority_alarms': a.alarms, 'authority_refused': a.refused,
+                  'other_publishers': ','.join(a.others),
+                  'gap_last_s': self.sup.last_gap_s, 'gap_max_s': self.sup.max_gap_s}
+        values.update({f'frames_{k}': v for k, v in sorted(self.sup.counts.items())})
+        values.update({f'bus_{k}': v for k, v in sorted(link.counts.items())})
+        values.update(refused_values(self.input_errors))
+        statuses = [diagnostic_status('fourwia/can_bridge', level, message, 'can_bridge_node',
+                                      values)]
+        for i, w in enumerate(WHEEL_CODES):
+            m = self.sup.motors[i]
+            lvl = self._motor_level(i)
+            text = ('fault: ' + ', '.join(m.faults)) if m.faults else (
+                'derating' if m.derating else ('silent' if lvl else 'ok'))
+            statuses.append(diagnostic_status(
+                f'fourwia/inverter/{w.lower()}', lvl, text, f'INV_{w}',
+                {'phase_current_a': m.current_a, 'temperature_c': m.temperature_c,
+                 'torque_nm': m.torque_nm, 'wheel_speed_radps': m.wheel_speed_radps,
+                 'faults': ','.join(m.faults), 'derating': m.derating}))
+        self.publish(self.pub_diag, diagnostic_array(self.get_clock().now().to_msg(),
+                                                     statuses))
+
+    def destroy_node(self) -> None:
+        self.get_logger().info(
+            f'can_bridge_node: {self.samples_published} samples published '
+            f'({self.samples_incomplete} incomplete), {self.commands_forwarded} commands '
+            f'forwarded, frames: {self.sup.counts}, bus: {self.link.counts}, refused: '
+            f'{self.input_errors}, gap max {self.sup.max_gap_s:.3f} s')
+        self.link.stop()
+        super().destroy_node()
+
+
+def main(args=None) -> int:
+    return run_node(CanBridgeNode, args)

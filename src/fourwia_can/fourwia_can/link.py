@@ -1,0 +1,154 @@
+"""The CAN bus connection of a node: python-can, a receive thread, reconnection with back-off.
+
+No rclpy: the node hands in ``on_frame(frame_id, payload, t_s)`` (called on the receive thread;
+the bridge queues the frame and wakes its executor) and calls :meth:`BusLink.send` from its own
+thread. Bus faults and their answers (counted in ``counts``):
+
+* an error frame [``bus_error``]: counted; with the bus-off class bit set [``bus_off``] the bus
+  is closed and reopened;
+* an exception from receive or send (interface down, bus-off reported by the driver)
+  [``bus_exception`` / ``send_error``]: the bus is closed and reopened;
+* opening fails [``open_failed``]: retried with a back-off doubling from ``backoff_min_s`` to
+  ``backoff_max_s``; frames sent while the bus is down are dropped [``send_dropped``] (the
+  receiving side's counters and timeouts then answer for them);
+* frames the node sent itself coming back (python-can's udp_multicast echoes them)
+  [``own_frame``]: dropped; with receive filters they never reach the node anyway.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import Any, Callable, Iterable
+
+import can
+
+CAN_ERR_BUSOFF = 0x40     # linux/can/error.h: error class 'bus off' in an error frame's id
+
+
+def bus_factory(interface: str, channel: str, bitrate: int = 500000,
+                receive_ids: Iterable[int] = (), port: int = 0) -> Callable[[], Any]:
+    """A function opening the bus with these settings (hardware filters where the interface
+    has them, python-can's software filter otherwise)."""
+    filters = [{'can_id': i, 'can_mask': 0x7FF, 'extended': False} for i in receive_ids]
+
+    def open_bus() -> Any:
+        kwargs: dict[str, Any] = {'interface': interface, 'channel': channel,
+                                  'can_filters': filters or None}
+        if interface == 'udp_multicast':
+            if port:
+                kwargs['port'] = port
+        elif interface not in ('virtual',):
+            kwargs['bitrate'] = bitrate
+        return can.Bus(**kwargs)
+    return open_bus
+
+
+class BusLink:
+    """One bus, its receive thread and reconnection (see the module doc)."""
+
+    def __init__(self, open_bus: Callable[[], Any],
+                 on_frame: Callable[[int, bytes, float], None],
+                 own_ids: Iterable[int] = (), backoff_min_s: float = 0.1,
+                 backoff_max_s: float = 5.0, log: Callable[[str], None] | None = None) -> None:
+        self.open_bus = open_bus
+        self.on_frame = on_frame
+        self.own_ids = frozenset(own_ids)
+        self.backoff_min_s = backoff_min_s
+        self.backoff_max_s = backoff_max_s
+        self.log = log or (lambda text: None)
+        self.counts: dict[str, int] = {}
+        self.bus: Any = None
+        self.connected_once = False
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._backoff = backoff_min_s
+        self.reconnects = 0
+
+    def count(self, kind: str) -> None:
+        with self._lock:
+            self.counts[kind] = self.counts.get(kind, 0) + 1
+
+    @property
+    def up(self) -> bool:
+        return self.bus is not None
+
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._run, name='can-rx', daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+        self._close()
+
+    def _open(self) -> bool:
+        try:
+            bus = self.open_bus()
+        except (can.CanError, OSError, ValueError) as err:
+            self.count('open_failed')
+            self.log(f'CAN bus open failed ({err}); retrying in {self._backoff:.2f} s')
+            self._stop.wait(self._backoff)
+            self._backoff = min(self._backoff * 2.0, self.backoff_max_s)
+            return False
+        with self._lock:
+            self.bus = bus
+        if self.connected_once:
+            self.reconnects += 1
+            self.log('CAN bus reopened')
+        self.connected_once = True
+        self._backoff = self.backoff_min_s
+        return True
+
+    def _close(self) -> None:
+        with self._lock:
+            bus, self.bus = self.bus, None
+        if bus is not None:
+            try:
+                bus.shutdown()
+            except (can.CanError, OSError):
+                pass
+
+    def _fail(self, kind: str, err: Exception | str) -> None:
+        self.count(kind)
+        self.log(f'CAN bus fault ({kind}: {err}): closing and reopening')
+        self._close()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            bus = self.bus
+            if bus is None:
+                self._open()
+                continue
+            try:
+                msg = bus.recv(timeout=0.1)
+            except (can.CanError, OSError, ValueError) as err:
+                self._fail('bus_exception', err)
+                continue
+            if msg is None:
+                continue
+            if msg.is_error_frame:
+                self.count('bus_error')
+                if msg.arbitration_id & CAN_ERR_BUSOFF:
+                    self._fail('bus_off', 'error frame with the bus-off class')
+                continue
+            if msg.arbitration_id in self.own_ids:
+                self.count('own_frame')
+                continue
+            self.on_frame(msg.arbitration_id, bytes(msg.data), time.monotonic())
+
+    def send(self, frame_id: int, payload: bytes) -> bool:
+        """Send one frame; False (counted) when the bus is down or the send failed."""
+        bus = self.bus
+        if bus is None:
+            self.count('send_dropped')
+            return False
+        try:
+            bus.send(can.Message(arbitration_id=frame_id, data=payload, is_extended_id=False),
+                     timeout=0.01)
+        except (can.CanError, OSError, ValueError) as err:
+            self._fail('send_error', err)
+            return False
+        return True

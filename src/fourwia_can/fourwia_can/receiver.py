@@ -1,0 +1,206 @@
+"""The bridge's input side: received frames -> checked signals -> one sensor sample per cycle.
+
+Pure code (no rclpy, no python-can). Every frame goes through the E2E check (CRC, then alive
+counter, :mod:`fourwia_can.codec`) and the DBC range check; every refusal is counted by kind.
+
+**Cycles.** The vehicle sends the frames of one sensor sample (:data:`SAMPLE_FRAMES`) once per
+control period. A cycle is closed and its sample handed out when (a) every sample frame has
+arrived, (b) a sample frame arrives a second time (the next cycle began: the one open lost a
+frame), or (c) :meth:`InputSupervisor.poll` finds it open for longer than ``close_after_s``.
+
+**Staleness.** A sample frame missing from its cycle makes its signals NaN in the sample
+(counted ``stale_<frame>``); the driver input (a slower frame) is stale when older than
+``stale_factor`` cycles of its own. NaN is refused by every downstream input gate
+(fourwia_ros.gate, kind non_finite): the estimators answer "cannot tell", never a motor fault.
+More than ``gap_factor`` periods (3) between two samples is a gap, counted with its length
+(``last_gap_s``, ``max_gap_s``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+
+import numpy as np
+
+from fourwia_can.codec import (
+    FAULT_BITS,
+    INPUT_FRAMES,
+    SAMPLE_FRAMES,
+    STATUS_FRAMES,
+    WHEEL_CODES,
+    CanCodec,
+    CounterCheck,
+    FrameError,
+)
+
+
+@dataclass
+class MotorReport:
+    """What one inverter said last (physical units; NaN before its first good frame)."""
+
+    wheel_speed_radps: float = math.nan
+    torque_nm: float = math.nan
+    current_a: float = math.nan
+    temperature_c: float = math.nan
+    faults: tuple = ()          # names of the fault bits set (FAULT_BITS)
+    derating: bool = False
+    t_s: float = -math.inf      # receive time of that frame
+
+
+@dataclass
+class CanSample:
+    """One sensor sample assembled from a cycle of frames (SI; NaN where stale or invalid)."""
+
+    t_s: float
+    omega_radps: np.ndarray
+    delta_rad: float
+    vx_mps: float
+    vy_mps: float
+    yaw_rate_radps: float
+    ax_mps2: float
+    ay_mps2: float
+    desired_speed_mps: float
+    reference_angle_rad: float
+    corrective_angle_rad: float
+    missing: tuple = ()         # frames whose signals are stale in this sample
+    invalid: tuple = ()         # 'Frame.Signal' outside the DBC range in this sample
+
+    @property
+    def complete(self) -> bool:
+        return not self.missing and not self.invalid
+
+
+@dataclass
+class InputSupervisor:
+    """Frames in, samples out; counts every refused frame and stale signal by kind.
+
+    :param codec: the DBC codec.
+    :param period_s: the control period (the sample frames' cycle), s.
+    :param max_delta: largest accepted counter step (max_delta - 1 frames lost).
+    :param stale_factor: a slower frame is stale after this many of its cycles.
+    :param close_after_s: an open cycle is closed by :meth:`poll` after this long, s.
+    :param gap_factor: more periods than this between two samples is a gap.
+    """
+
+    codec: CanCodec
+    period_s: float = 0.005
+    max_delta: int = 3
+    stale_factor: float = 2.5
+    close_after_s: float | None = None
+    gap_factor: float = 3.0
+    counts: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.period_s) and self.period_s > 0):
+            raise ValueError(f'period_s must be > 0, got {self.period_s!r}')
+        if self.close_after_s is None:
+            self.close_after_s = 0.8 * self.period_s
+        self.ids = {self.codec.frame_id(n): n for n in INPUT_FRAMES}
+        self.counters = {n: CounterCheck(self.max_delta, resync_after_s=(
+            self.max_delta + 0.5) * self.codec.cycle_s(n)) for n in INPUT_FRAMES}
+        self.latest: dict[str, tuple[float, dict]] = {}
+        self.motors = [MotorReport() for _ in WHEEL_CODES]
+        self.open: dict[str, dict] = {}
+        self.invalid_open: list[str] = []
+        self.open_since = math.inf
+        self.last_sample_t = math.nan
+        self.last_gap_s = 0.0
+        self.max_gap_s = 0.0
+        self.samples = 0
+        self.frames_ok = 0
+
+    def count(self, kind: str, n: int = 1) -> None:
+        self.counts[kind] = self.counts.get(kind, 0) + n
+
+    # ------------------------------------------------------------ frames
+    def on_frame(self, frame_id: int, payload: bytes, t_s: float) -> list[CanSample]:
+        """One received frame at receive time t_s; returns the samples it closed (0..2)."""
+        name = self.ids.get(frame_id)
+        if name is None:
+            self.count('unknown_id')
+            return []
+        try:
+            dec = self.codec.decode(frame_id, bytes(payload))
+        except FrameError as err:
+            self.count(err.kind)
+            return []
+        accept, kind = self.counters[name].check(dec.counter, t_s)
+        if kind is not None:
+            self.count(kind)
+        if not accept:
+            return []
+        self.frames_ok += 1
+        if dec.bad:
+            self.count('out_of_range', len(dec.bad))
+        self.latest[name] = (t_s, dec.values)
+        if name in STATUS_FRAMES:
+            self._motor(STATUS_FRAMES.index(name), dec.values, t_s)
+        out: list[CanSample] = []
+        if name in SAMPLE_FRAMES:
+            if name in self.open:          # (b) the next cycle began
+                out.append(self._close(t_s))
+            if not self.open:
+                self.open_since = t_s
+            self.open[name] = dec.values
+            self.invalid_open += [f'{name}.{s}' for s in dec.bad]
+            if len(self.open) == len(SAMPLE_FRAMES):   # (a) complete
+                out.append(self._close(t_s))
+        return out
+
+    def poll(self, t_s: float) -> list[CanSample]:
+        """(c) Close a cycle open for longer than close_after_s."""
+        if self.open and t_s - self.open_since > self.close_after_s:
+            return [self._close(t_s)]
+        return []
+
+    def _motor(self, i: int, v: dict, t_s: float) -> None:
+        m = self.motors[i]
+        m.wheel_speed_radps = v['WheelSpeed']
+        m.torque_nm = v['TorqueActual']
+        m.current_a = v['PhaseCurrent']
+        m.temperature_c = v['Temperature']
+        m.faults = tuple(b for b in FAULT_BITS if v[b] >= 0.5)
+        m.derating = v['Derating'] >= 0.5
+        m.t_s = t_s
+
+    def _close(self, t_s: float) -> CanSample:
+        got = self.open
+        missing = tuple(n for n in SAMPLE_FRAMES if n not in got)
+        for n in missing:
+            self.count(f'stale_{n}')
+        nan = math.nan
+
+        def val(frame: str, sig: str) -> float:
+            return got[frame][sig] if frame in got else nan
+
+        drv = self.latest.get('DriverInput')
+        drv_fresh = drv is not None and t_s - drv[0] <= (
+            self.stale_factor * self.codec.cycle_s('DriverInput'))
+        if not drv_fresh:
+            self.count('stale_DriverInput')
+            missing += ('DriverInput',)
+        dv = drv[1] if drv_fresh else {}
+        sample = CanSample(
+            t_s=t_s,
+            omega_radps=np.array([val(n, 'WheelSpeed') for n in STATUS_FRAMES]),
+            delta_rad=val('SteeringAngle', 'RoadWheelAngle'),
+            vx_mps=val('VehicleSpeed', 'Vx'), vy_mps=val('VehicleSpeed', 'Vy'),
+            yaw_rate_radps=val('IMU', 'YawRate'), ax_mps2=val('IMU', 'Ax'),
+            ay_mps2=val('IMU', 'Ay'),
+            desired_speed_mps=dv.get('DesiredSpeed', nan),
+            reference_angle_rad=dv.get('RoadWheelAngle', nan),
+            corrective_angle_rad=dv.get('CorrectiveAngle', nan),
+            missing=missing, invalid=tuple(self.invalid_open))
+        if math.isfinite(self.last_sample_t):
+            interval = t_s - self.last_sample_t
+            if interval > self.gap_factor * self.period_s:
+                self.count('gap')
+                self.last_gap_s = interval
+                self.max_gap_s = max(self.max_gap_s, interval)
+        self.last_sample_t = t_s
+        self.samples += 1
+        self.open = {}
+        self.invalid_open = []
+        self.open_since = math.inf
+        return sample

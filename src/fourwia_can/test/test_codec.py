@@ -1,0 +1,319 @@
+"""The DBC and its E2E codec: round trip of every frame, refusals of corrupted, replayed and
+out-of-order frames (each counted by kind), staleness and gaps, on python-can's virtual bus."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import can
+from fourwia_can.codec import (
+    COMMAND_FRAMES,
+    INPUT_FRAMES,
+    SAMPLE_FRAMES,
+    CanCodec,
+    CounterCheck,
+    FrameError,
+    data_id,
+)
+from fourwia_can.command import Authority, CommandEncoder, CommandPath
+from fourwia_can.link import BusLink
+from fourwia_can.receiver import InputSupervisor
+import numpy as np
+import pytest
+
+CODEC = CanCodec()
+RNG = np.random.default_rng(12)
+
+
+def random_values(name: str, rng=RNG) -> dict:
+    msg = CODEC.by_name[name]
+    out = {}
+    for s in msg.signals:
+        if s.name in ('CRC', 'Counter'):
+            continue
+        out[s.name] = float(rng.uniform(s.minimum, s.maximum))
+        if s.length == 1:
+            out[s.name] = float(rng.integers(0, 2))
+    return out
+
+
+def test_the_dbc_has_every_frame_with_units_and_cycles():
+    names = set(CODEC.by_name)
+    assert set(INPUT_FRAMES) | set(COMMAND_FRAMES) == names
+    for name in names:
+        msg = CODEC.by_name[name]
+        assert msg.cycle_time in (5, 10), name
+        for s in msg.signals:
+            assert s.minimum is not None and s.maximum is not None, (name, s.name)
+            if s.name not in ('CRC', 'Counter') and s.length > 1:
+                assert s.unit, (name, s.name)
+    assert CODEC.cycle_s('MotorTorqueCmd_RR') == 0.005
+
+
+@pytest.mark.parametrize('name', sorted(CanCodec().by_name))
+def test_round_trip_of_every_frame_within_its_resolution(name):
+    msg = CODEC.by_name[name]
+    for counter in range(40):
+        values = random_values(name)
+        payload = CODEC.encode(name, values, counter)
+        assert len(payload) == msg.length
+        dec = CODEC.decode(msg.frame_id, payload)
+        assert dec.name == name and dec.counter == counter % 16 and not dec.bad
+        for s in msg.signals:
+            if s.name in values:
+                assert abs(dec.values[s.name] - values[s.name]) <= s.scale / 2 + 1e-9, s.name
+
+
+def test_encode_refuses_out_of_range_and_non_finite():
+    with pytest.raises(FrameError) as err:
+        CODEC.encode('MotorTorqueCmd_FL', {'TorqueCmd': 600.0}, 0)
+    assert err.value.kind == 'out_of_range'
+    with pytest.raises(FrameError) as err:
+        CODEC.encode('MotorTorqueCmd_FL', {'TorqueCmd': math.nan}, 0)
+    assert err.value.kind == 'non_finite'
+
+
+def test_every_single_bit_flip_is_refused_as_bad_crc():
+    for name in ('MotorStatus_RR', 'IMU', 'MotorTorqueCmd_FL'):
+        payload = CODEC.encode(name, random_values(name), 5)
+        fid = CODEC.frame_id(name)
+        for bit in range(8 * len(payload)):
+            bad = bytearray(payload)
+            bad[bit // 8] ^= 1 << (bit % 8)
+            with pytest.raises(FrameError) as err:
+                CODEC.decode(fid, bytes(bad))
+            assert err.value.kind == 'bad_crc', (name, bit)
+
+
+def test_a_frame_copied_into_another_id_fails_its_crc():
+    payload = CODEC.encode('MotorTorqueCmd_FL', {'TorqueCmd': 100.0}, 3)
+    with pytest.raises(FrameError) as err:
+        CODEC.decode(CODEC.frame_id('MotorTorqueCmd_RR'), payload)
+    assert err.value.kind == 'bad_crc'
+    assert len({data_id(CODEC.frame_id(n), c) for n in CODEC.by_name for c in range(16)}) > 100
+
+
+def test_wrong_length_and_unknown_id():
+    payload = CODEC.encode('IMU', random_values('IMU'), 0)
+    with pytest.raises(FrameError) as err:
+        CODEC.decode(CODEC.frame_id('IMU'), payload[:6])
+    assert err.value.kind == 'bad_length'
+    with pytest.raises(FrameError) as err:
+        CODEC.decode(0x7FF, payload)
+    assert err.value.kind == 'unknown_id'
+
+
+def test_counter_check_on_a_grid_of_steps():
+    for last in range(16):
+        for step in range(16):
+            c = CounterCheck(max_delta=3)
+            assert c.check(last, 0.0) == (True, 'resync')
+            ok, kind = c.check((last + step) % 16, 0.005)
+            if step == 0:
+                assert (ok, kind) == (False, 'repeated')
+            elif step == 1:
+                assert (ok, kind) == (True, None)
+            elif step <= 3:
+                assert (ok, kind) == (True, 'lost') and c.lost == step - 1
+            else:
+                assert (ok, kind) == (False, 'out_of_order')
+
+
+def test_counter_resyncs_after_silence_and_after_two_in_sequence():
+    c = CounterCheck(max_delta=3, resync_after_s=0.02)
+    c.check(0, 0.0)
+    assert c.check(9, 0.1) == (True, 'resync')           # after a gap: any counter
+    assert c.check(2, 0.105) == (False, 'out_of_order')
+    assert c.check(3, 0.11) == (True, 'resync')           # 2, 3: a new sequence
+
+
+def _cycle(sup, counter, t, skip=(), values=None):
+    out = []
+    for name in ('DriverInput',) + SAMPLE_FRAMES:
+        if name in skip:
+            continue
+        v = values.get(name) if values and name in values else random_values(name)
+        out += sup.on_frame(CODEC.frame_id(name), CODEC.encode(name, v, counter), t)
+    return out
+
+
+def test_supervisor_publishes_one_sample_per_complete_cycle():
+    sup = InputSupervisor(CODEC, 0.005)
+    samples = []
+    for k in range(50):
+        samples += _cycle(sup, k, 0.005 * k)
+    assert len(samples) == 50 and all(s.complete for s in samples)
+    assert set(sup.counts) <= {'resync'}   # the first frame of each id
+
+
+def test_supervisor_refuses_corrupted_replayed_and_out_of_order_and_counts_each():
+    sup = InputSupervisor(CODEC, 0.005)
+    fid = CODEC.frame_id('IMU')
+    frames = [CODEC.encode('IMU', random_values('IMU'), k) for k in range(6)]
+    for k in range(4):
+        _cycle(sup, k, 0.005 * k, values={'IMU': CODEC.decode(fid, frames[k]).values})
+    before = sup.frames_ok
+    corrupted = bytearray(frames[4])
+    corrupted[3] ^= 0x10
+    assert sup.on_frame(fid, bytes(corrupted), 0.0201) == []
+    assert sup.on_frame(fid, frames[3], 0.0202) == []          # replayed
+    assert sup.on_frame(fid, frames[1], 0.0203) == []          # out of order (older)
+    assert sup.counts['bad_crc'] == 1
+    assert sup.counts['repeated'] == 1
+    assert sup.counts['out_of_order'] == 1
+    assert sup.frames_ok == before
+    sup.on_frame(fid, frames[4], 0.0204)                       # the genuine next one
+    assert sup.frames_ok == before + 1
+
+
+def test_a_missing_frame_makes_its_signals_nan_and_is_counted_stale():
+    sup = InputSupervisor(CODEC, 0.005)
+    for k in range(3):
+        _cycle(sup, k, 0.005 * k)
+    out = _cycle(sup, 3, 0.015, skip=('MotorStatus_RL',))
+    out += _cycle(sup, 4, 0.020)                      # (b) closes the incomplete cycle
+    assert len(out) == 2
+    s = out[0]
+    assert s.missing == ('MotorStatus_RL',)
+    assert math.isnan(s.omega_radps[2]) and np.all(np.isfinite(s.omega_radps[[0, 1, 3]]))
+    assert sup.counts['stale_MotorStatus_RL'] == 1
+    assert out[1].complete
+
+
+def test_out_of_range_signal_is_nan_and_counted():
+    sup = InputSupervisor(CODEC, 0.005)
+    msg = CODEC.by_name['VehicleSpeed']
+    raw = bytearray(msg.encode({'CRC': 0, 'Counter': 0, 'Vx': 0.0, 'Vy': 0.0}))
+    raw[2:4] = (32000).to_bytes(2, 'little')           # 64 m/s: outside [-60, 60]
+    from cantools.autosar.end_to_end import apply_profile2_crc
+    raw = bytes(apply_profile2_crc(bytes(raw), data_id(msg.frame_id, 0)))
+    sup.on_frame(msg.frame_id, raw, 0.0)
+    assert sup.counts['out_of_range'] == 1
+    assert math.isnan(sup.latest['VehicleSpeed'][1]['Vx'])
+
+
+def test_a_gap_is_counted_with_its_length_and_poll_closes_the_last_cycle():
+    sup = InputSupervisor(CODEC, 0.005)
+    out = []
+    for k in range(5):
+        out += _cycle(sup, k, 0.005 * k, skip=('IMU',) if k == 4 else ())
+    assert len(out) == 4
+    out += sup.poll(0.0205)
+    assert len(out) == 4
+    out += sup.poll(0.030)                              # open > 0.8 period: closed
+    assert len(out) == 5 and out[-1].missing == ('IMU',)
+    for k in range(25, 28):                            # 0.1 s later
+        out += _cycle(sup, k, 0.005 * k)
+    assert sup.counts['gap'] == 1
+    assert sup.last_gap_s == pytest.approx(0.125 - 0.030)
+
+
+def test_command_path_timeout_ramps_to_zero_and_authority_alarm_holds_then_ramps():
+    path = CommandPath(0.0, 300.0, command_timeout_s=0.05, ramp_nm_per_s=2000.0, hold_s=0.05)
+    assert path.tick(0.0, alarm=False) is None          # never commanded: send nothing
+    np.testing.assert_allclose(path.command([100, 400, -5, 50], 1.0), [100, 300, 0, 50])
+    assert path.tick(1.04, alarm=False) is None
+    np.testing.assert_allclose(path.tick(1.06, False), [80, 280, 0, 30], atol=1e-9)
+    np.testing.assert_allclose(path.tick(1.30, False), [0, 0, 0, 0])
+    path.command([100, 100, 100, 100], 2.0)
+    np.testing.assert_allclose(path.tick(2.001, True), [100] * 4)   # hold
+    np.testing.assert_allclose(path.tick(2.061, True), [80] * 4)    # 0.01 s into the ramp
+    assert path.safe_reason == 'authority alarm'
+
+
+def test_authority_alarm_on_a_second_publisher_and_clear():
+    a = Authority('/controller_node', clear_s=1.0)
+    a.update(['/controller_node'], 0.0)
+    assert a.accept(1, 0.0)
+    assert not a.accept(2, 0.1) and a.alarm and a.alarms == 1     # matched count first
+    a.update(['/controller_node', '/rogue'], 0.2)
+    assert a.others == ('/rogue',) and not a.accept(1, 0.3)
+    a.update(['/controller_node'], 0.4)
+    assert not a.accept(1, 0.9)
+    a.update(['/controller_node'], 1.5)
+    assert a.accept(1, 1.5) and not a.alarm and a.refused == 3
+    a.update(['/impostor'], 2.0)                                  # one publisher, wrong name
+    assert not a.accept(1, 2.0)
+    a.update(['/controller_node', '/controller_node'], 5.0)       # two of the same name
+    assert a.alarm
+
+
+def test_command_encoder_frames_decode_with_rolling_counters():
+    enc = CommandEncoder(CODEC)
+    checks = [CounterCheck() for _ in range(4)]
+    for k in range(40):
+        frames = enc.frames([10.0 * k, -1.0, 999.0, 0.04])
+        for i, (fid, payload) in enumerate(frames):
+            dec = CODEC.decode(fid, payload)
+            assert checks[i].check(dec.counter, 0.005 * k)[0]
+            assert dec.values['TorqueCmd'] == pytest.approx(
+                [min(10.0 * k, 500), -1.0, 500.0, 0.0][i], abs=0.05)
+
+
+def test_bus_link_over_the_virtual_bus_filters_own_frames():
+    got = []
+    channel = f'fourwia-test-{time.monotonic_ns()}'
+    a = BusLink(lambda: can.Bus(interface='virtual', channel=channel),
+                lambda fid, data, t: got.append(('a', fid, data)), own_ids=[0x100])
+    b = can.Bus(interface='virtual', channel=channel)
+    a.start()
+    try:
+        deadline = time.monotonic() + 5
+        while not a.up and time.monotonic() < deadline:
+            time.sleep(0.01)
+        payload = CODEC.encode('IMU', random_values('IMU'), 0)
+        b.send(can.Message(arbitration_id=0x130, data=payload, is_extended_id=False))
+        b.send(can.Message(arbitration_id=0x100, data=b'\0' * 4, is_extended_id=False))
+        assert a.send(0x101, b'\1\2\3\4')
+        rx = b.recv(timeout=2.0)
+        assert rx is not None and rx.arbitration_id == 0x101
+        while len(got) < 1 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        time.sleep(0.1)
+        assert got == [('a', 0x130, payload)] and a.counts.get('own_frame') == 1
+    finally:
+        a.stop()
+        b.shutdown()
+
+
+class _FlakyBus:
+    def __init__(self, fail_recv: int) -> None:
+        self.fail_recv = fail_recv
+
+    def recv(self, timeout=None):
+        if self.fail_recv > 0:
+            self.fail_recv -= 1
+            raise can.CanOperationError('bus-off')
+        time.sleep(0.01)
+        return None
+
+    def send(self, msg, timeout=None):
+        raise can.CanOperationError('tx failed')
+
+    def shutdown(self):
+        pass
+
+
+def test_bus_link_reconnects_with_back_off_after_faults():
+    opened = []
+
+    def open_bus():
+        opened.append(time.monotonic())
+        if len(opened) == 2:
+            raise OSError('interface down')
+        return _FlakyBus(fail_recv=1 if len(opened) == 1 else 0)
+
+    link = BusLink(open_bus, lambda *a: None, backoff_min_s=0.05, backoff_max_s=0.2)
+    link.start()
+    try:
+        deadline = time.monotonic() + 5
+        while len(opened) < 3 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert len(opened) >= 3 and link.up
+        assert link.counts['bus_exception'] == 1 and link.counts['open_failed'] == 1
+        assert opened[2] - opened[1] >= 0.04                  # waited the back-off
+        assert not link.send(0x100, b'\0' * 4) and link.counts['send_error'] == 1
+    finally:
+        link.stop()
+    assert link.reconnects >= 1

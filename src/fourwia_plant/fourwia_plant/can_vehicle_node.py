@@ -1,0 +1,259 @@
+"""can_vehicle: the simulated vehicle behind the CAN (the bench side of can_bridge_node).
+
+The plant simulation of plant_node (realtime only), but its sensors leave on CAN frames of
+fourwia_can's DBC and its torque commands come in on CAN: inverter status x4 (wheel speed,
+torque estimate, phase current, temperature, fault bits), steering angle, IMU and vehicle speed
+every control period, driver input every second one (10 ms; sent first in its burst). What the
+plant publishes for evaluation stays on ROS as plant_node has it: ``truth/plant``,
+``plant/done``, ``/diagnostics``, ``~/start``, ``~/inject_fault``.
+
+Each inverter checks its command frames itself (CRC, alive counter: fourwia_can.codec) and has
+its own timeout: no good frame for ``command_timeout_s`` and its torque ramps to zero at
+``safe_ramp_nm_per_s`` (reported on /diagnostics, like plant_node's realtime safe command).
+
+Fault injection on the bus (bench tests): ``drop_fraction`` of the frames sent are dropped at
+random (seed ``drop_seed``); no frame at all is sent for ``gap_s`` from sim time ``gap_at_s``;
+``inverter_fault`` 'WHEEL:KIND@SECONDS' sets an inverter's own fault bit from that time
+(KIND overcurrent, overtemp, dclink or derating).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+import math
+import time
+
+from diagnostic_msgs.msg import DiagnosticStatus
+from fourwia_can.codec import (
+    COMMAND_FRAMES,
+    STATUS_FRAMES,
+    WHEEL_CODES,
+    CanCodec,
+    CounterCheck,
+    FrameError,
+)
+from fourwia_can.link import BusLink, bus_factory
+import numpy as np
+
+from fourwia_model import WHEELS
+from fourwia_model.actuators import SafeRamp, applied_u
+from fourwia_plant.plant_node import PlantNode
+from fourwia_ros.diagnostics import diagnostic_array, diagnostic_status
+from fourwia_ros.params import ParameterError
+from fourwia_ros.run import run_node
+
+FAULT_KINDS = {'overcurrent': 'FaultOverCurrent', 'overtemp': 'FaultOverTemp',
+               'dclink': 'FaultDcLink', 'derating': 'Derating'}
+
+
+def parse_inverter_fault(spec: str) -> tuple[int, str, float] | None:
+    """'rr:derating@3' -> (3, 'Derating', 3.0); 'none' or '' -> None.
+
+    :raises ValueError: on anything else.
+    """
+    spec = spec.strip().lower()
+    if spec in ('', 'none'):
+        return None
+    try:
+        wheel, rest = spec.split(':')
+        kind, at = rest.split('@')
+        return WHEELS.index(wheel), FAULT_KINDS[kind], float(at)
+    except (ValueError, KeyError):
+        raise ValueError(f"inverter_fault {spec!r}: use 'WHEEL:KIND@SECONDS' with WHEEL in "
+                         f'{list(WHEELS)} and KIND in {sorted(FAULT_KINDS)}') from None
+
+
+def _fault_check(spec: str) -> str | None:
+    try:
+        parse_inverter_fault(spec)
+    except ValueError as err:
+        return str(err)
+    return None
+
+
+class CanVehicleNode(PlantNode):
+    """The simulated vehicle ECU on CAN (see the module doc)."""
+
+    SENSORS_ON_ROS = False
+
+    def __init__(self) -> None:
+        super().__init__('can_vehicle')
+        if self.clock_mode != 'realtime':
+            raise ParameterError('can_vehicle runs on the wall clock only: clock_mode must be '
+                                 'realtime')
+        p = self.param
+        interface = p('interface', 'udp_multicast', 'python-can interface', read_only=True)
+        channel = p('channel', '239.74.163.2', 'python-can channel', read_only=True)
+        bitrate = p('bitrate', 500000, 'bit rate, bit/s', lo=10000, hi=1000000, read_only=True)
+        port = p('port', 0, 'udp_multicast port; 0: default', lo=0, hi=65535, read_only=True)
+        self.drop_fraction = p('drop_fraction', 0.0, 'fraction of frames dropped at random',
+                               lo=0.0, hi=1.0, read_only=True)
+        drop_seed = p('drop_seed', 1, 'seed of the frame drops', lo=0, hi=2**31 - 1,
+                      read_only=True)
+        self.gap_at_s = p('gap_at_s', -1.0, 'sim time of a gap without any frame, s; < 0: none',
+                          lo=-1.0, hi=3600.0, read_only=True)
+        self.gap_s = p('gap_s', 0.1, 'length of that gap, s', lo=0.0, hi=60.0, read_only=True)
+        self.kt = p('motor_kt_nm_per_a', 1.6, 'motor torque constant (phase current = torque / '
+                    'kt), N m/A', lo=0.01, hi=100.0, read_only=True)
+        self.inverter_fault = parse_inverter_fault(
+            p('inverter_fault', 'none', "an inverter's own fault bit, 'WHEEL:KIND@SECONDS' or "
+              "'none'", check=_fault_check, read_only=True))
+        self.codec = CanCodec()
+        self.rng = np.random.default_rng(drop_seed)
+        self.cmd_ids = {self.codec.frame_id(n): i for i, n in enumerate(COMMAND_FRAMES)}
+        self.cmd_checks = [CounterCheck(3, 0.02) for _ in COMMAND_FRAMES]
+        self.cmd_u = np.zeros(4)
+        self.cmd_wall: list[float | None] = [None] * 4
+        self.counters: dict[str, int] = {}
+        self.cycle = 0
+        self.dropped = 0
+        self.gap_frames = 0
+        self.sent = 0
+        self.temperature = np.full(4, 25.0)
+        self.wheel_safe = [False] * 4
+        self.frames: deque = deque()
+        own = [self.codec.frame_id(n) for n in self.codec.by_name if n not in COMMAND_FRAMES]
+        self.link = BusLink(bus_factory(interface, channel, bitrate, list(self.cmd_ids), port),
+                            self.on_frame, own_ids=own,
+                            log=lambda text: self.log_event('bus', text))
+        self.link.start()
+        self.get_logger().info(f'can_vehicle on {interface} {channel}'
+                               + (f':{port}' if port else ''))
+
+    def ready_to_start(self) -> bool:
+        return self.link.up
+
+    # ------------------------------------------------------------ commands from CAN
+    def on_frame(self, frame_id: int, payload: bytes, t_s: float) -> None:
+        self.frames.append((frame_id, payload, t_s))   # taken at the next step (drain)
+
+    def drain(self) -> None:
+        while self.frames:
+            frame_id, payload, t_s = self.frames.popleft()
+            i = self.cmd_ids.get(frame_id)
+            if i is None:
+                self.input_error('unknown_id', f'frame 0x{frame_id:X}')
+                continue
+            try:
+                dec = self.codec.decode(frame_id, payload)
+            except FrameError as err:
+                self.commands_refused += 1
+                self.input_error(err.kind, f'{COMMAND_FRAMES[i]}: {err.detail}')
+                continue
+            ok, kind = self.cmd_checks[i].check(dec.counter, t_s)
+            if not ok:
+                self.commands_refused += 1
+                self.input_error(kind, f'{COMMAND_FRAMES[i]}: counter {dec.counter}')
+                continue
+            torque = dec.values['TorqueCmd']
+            if not math.isfinite(torque):
+                self.commands_refused += 1
+                self.input_error('out_of_range', f'{COMMAND_FRAMES[i]}: torque out of range')
+                continue
+            self.input_ok()
+            self.commands_applied += 1
+            self.cmd_u[i] = float(applied_u([torque], self.k0, self.sim.params.u_min,
+                                            self.sim.params.u_max)[0])
+            self.cmd_wall[i] = t_s
+            self.last_good_cmd_wall = t_s
+
+    def realtime_tick(self) -> None:
+        if not self.started:
+            if self.autostart and self.ready_to_start():
+                self.start()
+            else:
+                return
+        if self.done:
+            return
+        self.drain()        # the command frames received since the last step
+        now = time.monotonic()
+        ramp = SafeRamp(self.safe_ramp)
+        u = np.array(self.last_u, dtype=float)
+        for i in range(4):
+            seen = self.cmd_wall[i]
+            if seen is not None and now - seen <= self.command_timeout_s:
+                if self.wheel_safe[i]:
+                    self.log_event('safe_left', f'{WHEELS[i]} commands are back', 'info')
+                self.wheel_safe[i] = False
+                u[i] = self.cmd_u[i]
+                continue
+            if seen is None and self.sim.t_s <= 0.5:
+                u[i] = 0.0
+                continue
+            if not self.wheel_safe[i]:
+                self.safe_entries += 1
+                age = math.inf if seen is None else now - seen
+                self.safe_entry_age_s = age
+                self.log_event(f'safe_{i}', f'inverter {WHEELS[i]}: no good command for '
+                               f'{age:.3f} s (timeout {self.command_timeout_s:g} s): torque '
+                               f'ramps to zero at {self.safe_ramp:g} N m/s')
+            self.wheel_safe[i] = True
+            u[i] = ramp.step_u(u[i:i + 1], self.sim.control_dt, self.k0)[0]
+        self.safe_mode = any(self.wheel_safe)
+        if self.safe_mode:
+            self.safe_ticks += 1
+        self.advance(u)
+
+    # ------------------------------------------------------------ sensors to CAN
+    def _send(self, name: str, values: dict) -> None:
+        t = self.sim.t_s
+        if self.gap_at_s >= 0 and self.gap_at_s <= t < self.gap_at_s + self.gap_s:
+            self.gap_frames += 1
+            return
+        if self.drop_fraction > 0 and self.rng.random() < self.drop_fraction:
+            self.dropped += 1
+            self.counters[name] = self.counters.get(name, 0) + 1   # lost on the wire
+            return
+        lo_hi = {s: self.codec.signal_range(name, s) for s in values}
+        clipped = {s: min(max(float(v), lo_hi[s][0]), lo_hi[s][1]) for s, v in values.items()}
+        counter = self.counters.get(name, 0)
+        self.counters[name] = counter + 1
+        if self.link.send(self.codec.frame_id(name), self.codec.encode(name, clipped, counter)):
+            self.sent += 1
+
+    def publish_sensors(self, t_ns: int, truth: dict) -> None:
+        s = self.sample
+        if self.cycle % 2 == 0:
+            v_des, delta = self.sim.driver_reference()
+            self._send('DriverInput', {'DesiredSpeed': v_des, 'RoadWheelAngle': delta,
+                                       'CorrectiveAngle': truth['delta_correction_rad']})
+        self.cycle += 1
+        torque = np.asarray(truth['state'].torque_nm, dtype=float)
+        current = torque / self.kt
+        dt = self.sim.control_dt
+        # first-order winding temperature: 20 mOhm, 0.05 K/W to 25 degC, 2 kJ/K
+        self.temperature += dt * (0.02 * current ** 2 - (self.temperature - 25.0) / 0.05) / 2e3
+        fault = self.inverter_fault
+        for i, name in enumerate(STATUS_FRAMES):
+            bits = {'FaultOverCurrent': 0, 'FaultOverTemp': float(self.temperature[i] > 150.0),
+                    'FaultDcLink': 0, 'Derating': float(self.temperature[i] > 120.0)}
+            if fault is not None and fault[0] == i and self.sim.t_s >= fault[2]:
+                bits[fault[1]] = 1
+            self._send(name, {'WheelSpeed': s.omega_radps[i], 'TorqueActual': torque[i],
+                              'PhaseCurrent': current[i], 'Temperature': self.temperature[i],
+                              **bits})
+        self._send('SteeringAngle', {'RoadWheelAngle': s.delta_rad})
+        self._send('IMU', {'YawRate': s.yaw_rate_radps, 'Ax': s.ax_mps2, 'Ay': s.ay_mps2})
+        self._send('VehicleSpeed', {'Vx': s.vx_mps, 'Vy': s.vy_mps})
+
+    # ------------------------------------------------------------ status
+    def publish_status(self) -> None:
+        super().publish_status()
+        link = self.link
+        level = DiagnosticStatus.OK if link.up else DiagnosticStatus.ERROR
+        status = diagnostic_status(
+            'fourwia/can_vehicle', level, 'ok' if link.up else 'CAN bus down', 'can_vehicle',
+            {'frames_sent': self.sent, 'frames_dropped': self.dropped,
+             'frames_gap': self.gap_frames, 'reconnects': link.reconnects,
+             'inverters_safe': ','.join(w for w, s in zip(WHEELS, self.wheel_safe) if s),
+             **{f'bus_{k}': v for k, v in sorted(link.counts.items())},
+             **{f'temperature_{w}_c': float(t) for w, t in zip(WHEEL_CODES, self.temperature)}})
+        self.publish(self.pub_diag, diagnostic_array(self.get_clock().now().to_msg(), [status]))
+
+    def destroy_node(self) -> None:
+        self.link.stop()
+        super().destroy_node()
+
+
+def main(args=None) -> int:
+    return run_node(CanVehicleNode, args)
