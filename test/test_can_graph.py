@@ -11,11 +11,21 @@ import argparse
 import os
 from pathlib import Path
 import re
+import signal
+import time
 
+from diagnostic_msgs.msg import DiagnosticArray
 import pytest
+from sensor_msgs.msg import JointState
 
 from fourwia_bringup import bringup
 from fourwia_bringup.graph import pick_domain_id
+from fourwia_bringup.options import CAN_PORT_BASE, node_commands
+from fourwia_bringup.ready import spin_once, start_plant
+from fourwia_model import WHEELS
+from fourwia_msgs.msg import PlantTruth
+from fourwia_plant.scenarios import load_scenario
+from fourwia_ros.qos import DIAGNOSTICS_QOS, OUTPUT_QOS, RECORD_QOS, SENSOR_QOS
 
 pytestmark = pytest.mark.graph
 _BASE = int(os.environ.get('FOURWIA_TEST_DOMAIN_BASE', os.getpid())) + 7
@@ -78,3 +88,80 @@ def test_j_turn_through_can_within_10_percent_of_the_sim_plant(tmp_path):
     for key in ('lateral_error_max_m', 'vx_rms_error_mps', 'yaw_rate_rms_error_radps'):
         a, b = sim['tracking'][key], can['tracking'][key]
         assert abs(b - a) <= 0.1 * abs(a) + 0.01, (key, a, b)
+
+
+def _wait(probe, graph, cond, timeout_s, what, alive=True):
+    deadline = time.monotonic() + timeout_s
+    while not cond():
+        spin_once(probe, 0.02)
+        if alive:
+            graph.check_alive()
+        assert time.monotonic() < deadline, f'timed out waiting for {what}'
+
+
+def test_second_publisher_never_reaches_a_motor_and_a_killed_bridge_ramps_to_zero(
+        tmp_path, probe, graph, domain_id):
+    """One realtime straight-line graph through CAN: a rogue publisher on wheel_torque_cmd
+    (290 N m on fl, stamped as answers to real samples) raises the bridge's authority alarm and
+    none of its commands reaches a motor; then SIGKILL of can_bridge_node: can_vehicle's
+    inverters ramp the torques to zero after their own 0.05 s timeout."""
+    opts = _opts(tmp_path, '--vehicle', 'can', '--scenario', 'straight-line', '--fault',
+                 'none', '--duration', '12')
+    opts.can_port = CAN_PORT_BASE + domain_id
+    truth: list = []
+    diag: dict = {}
+    last_sample = [None]
+    probe.create_subscription(PlantTruth, '/truth/plant', truth.append, RECORD_QOS)
+    probe.create_subscription(JointState, '/wheel_states',
+                              lambda m: last_sample.__setitem__(0, m.header.stamp), SENSOR_QOS)
+
+    def on_diag(msg):
+        for st in msg.status:
+            if st.name == 'fourwia/can_bridge':
+                diag.update({kv.key: kv.value for kv in st.values})
+    probe.create_subscription(DiagnosticArray, '/diagnostics', on_diag, DIAGNOSTICS_QOS)
+    for name, pkg, exe, args in node_commands(opts, load_scenario(opts.scenario)):
+        graph.start_node(name, pkg, exe, args)
+    start_plant(probe, lambda t: spin_once(probe, t), graph.check_alive,
+                started=lambda: bool(truth), service='/can_vehicle/start')
+    _wait(probe, graph, lambda: truth and truth[-1].sim_time > 2.0, 60, 'sim time 2 s')
+
+    rogue = probe.create_publisher(JointState, '/wheel_torque_cmd', OUTPUT_QOS)
+    t_rogue = truth[-1].sim_time
+    sent = 0
+    end = time.monotonic() + 1.5
+    while time.monotonic() < end:
+        spin_once(probe, 0.005)
+        if last_sample[0] is not None:
+            cmd = JointState(name=[f'wheel_{w}' for w in WHEELS], effort=[290.0, 0, 0, 0])
+            cmd.header.stamp = last_sample[0]
+            rogue.publish(cmd)
+            sent += 1
+    probe.destroy_publisher(rogue)
+    _wait(probe, graph, lambda: diag.get('authority_alarms') not in (None, '0'), 10,
+          'the authority alarm on /diagnostics')
+    during = [m for m in truth if m.sim_time >= t_rogue]
+    assert sent > 50
+    assert max(m.torque[0] for m in during) < 150.0      # 290 N m never reached fl
+    assert int(diag['refused_authority']) > 0
+    # the alarm clears 1 s after the rogue left; control resumes, torques back up
+    _wait(probe, graph, lambda: truth[-1].sim_time > t_rogue + 4.0, 60, 'recovery')
+    assert max(truth[-1].torque) > 1.0
+
+    n = len(truth)
+    graph.signal('can_bridge_node', signal.SIGKILL)
+    graph.expect_exit('can_bridge_node', -9)
+    t_kill = truth[n - 1].sim_time
+    torque0 = max(truth[n - 1].torque)
+    _wait(probe, graph, lambda: truth[-1].sim_time > t_kill + 1.0, 30, 'after the kill',
+          alive=False)
+    assert graph.processes['can_vehicle'].returncode is None
+    zero_at = next(m.sim_time for m in truth[n:] if max(abs(v) for v in m.torque) < 0.5)
+    # the ECU's timeout (0.05 s wall; sim time runs no faster) plus the 2000 N m/s ramp, plus
+    # the motor's 10 ms torque lag down to 0.5 N m (about 5 time constants) and 0.05 s slack
+    print(f'rogue: {sent} commands, fl torque max {max(m.torque[0] for m in during):.1f} N m; '
+          f'kill -> torques < 0.5 N m in {zero_at - t_kill:.3f} s (sim) from {torque0:.1f} N m')
+    assert torque0 > 10.0
+    assert zero_at - t_kill <= 0.05 + torque0 / 2000.0 + 0.05 + 0.05, (zero_at - t_kill,
+                                                                        torque0)
+    assert all(max(abs(v) for v in m.torque) < 0.5 for m in truth if m.sim_time > zero_at)

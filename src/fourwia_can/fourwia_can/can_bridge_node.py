@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections import deque
 import math
+import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -107,8 +108,7 @@ class CanBridgeNode(FourwiaNode):
                                                 SENSOR_QOS, raw=True)
 
         self.wall = Clock(clock_type=ClockType.STEADY_TIME)
-        self.frames: deque = deque()
-        self.wake = self.create_guard_condition(self.drain)
+        self.lock = threading.Lock()
         own = [self.codec.frame_id(n) for n in COMMAND_FRAMES]
         self.link = BusLink(bus_factory(interface, channel, bitrate, receive_ids, port),
                             self.on_frame, own_ids=own,
@@ -128,7 +128,8 @@ class CanBridgeNode(FourwiaNode):
         self.safe_frames = 0
         self.motor_levels = [DiagnosticStatus.OK] * 4
         self.link.start()
-        self.create_timer(self.period_s, self.tick, clock=self.wall)
+        self.last_tick = -math.inf
+        self.create_timer(2.0 * self.period_s, self.backup_tick, clock=self.wall)
         self.create_timer(0.2, self.check_graph, clock=self.wall)
         self.create_timer(1.0, self.publish_status, clock=self.wall)
         self.get_logger().info(f'can_bridge_node: {interface} {channel}'
@@ -137,17 +138,24 @@ class CanBridgeNode(FourwiaNode):
 
     # ------------------------------------------------------------ frames in
     def on_frame(self, frame_id: int, payload: bytes, t_s: float) -> None:
-        """Receive thread: queue the frame and wake the executor."""
-        idle = not self.frames          # one wake-up drains every frame queued by then
-        self.frames.append((frame_id, payload, t_s))
-        if idle:
-            self.wake.trigger()
-
-    def drain(self) -> None:
-        while self.frames:
-            frame_id, payload, t_s = self.frames.popleft()
+        """Receive thread: check the frame and publish the samples it closes, right here (rclpy
+        publishing is thread-safe; the state shared with the executor's callbacks is under
+        ``self.lock``). No executor wake-up per frame: at 200 Hz that cost the bridge more CPU
+        than all its decoding."""
+        with self.lock:
             for sample in self.sup.on_frame(frame_id, payload, t_s):
                 self.publish_sample(sample)
+            self._periodic(time.monotonic())
+
+    def backup_tick(self) -> None:
+        """Executor timer: the periodic checks while the bus is silent."""
+        with self.lock:
+            self._periodic(time.monotonic())
+
+    def _periodic(self, now: float) -> None:
+        if now - self.last_tick >= self.period_s - 5e-4:
+            self.last_tick = now
+            self.tick(now)
 
     def publish_sample(self, s: CanSample) -> None:
         if not self.all_seen:     # start-up: nothing until every input frame has come once
@@ -196,7 +204,7 @@ class CanBridgeNode(FourwiaNode):
             levels = [self._motor_level(i) for i in range(4)]
             if levels != self.motor_levels:   # an inverter's own fault: reported at once
                 self.motor_levels = levels
-                self.publish_status()
+                self._publish_status()
 
     def _dead_reckon(self, s: CanSample) -> None:
         if self.last_pose_t is None:
@@ -212,6 +220,10 @@ class CanBridgeNode(FourwiaNode):
 
     # ------------------------------------------------------------ commands out
     def on_command(self, data: bytes) -> None:
+        with self.lock:
+            self._on_command(data)
+
+    def _on_command(self, data: bytes) -> None:
         now = time.monotonic()
         try:
             msg = self._decode_js(data)
@@ -250,9 +262,8 @@ class CanBridgeNode(FourwiaNode):
             if self.link.send(frame_id, payload):
                 self.frames_sent += 1
 
-    def tick(self) -> None:
-        self.drain()          # frames queued but not yet taken belong to the open cycle
-        now = time.monotonic()
+    def tick(self, now: float) -> None:
+        """Close a cycle left open; the safe command while no good command comes."""
         for sample in self.sup.poll(now):
             self.publish_sample(sample)
         was_safe = self.path.safe
@@ -270,6 +281,10 @@ class CanBridgeNode(FourwiaNode):
                 f'graph: {list(self.authority.others)}')
 
     def check_graph(self) -> None:
+        with self.lock:
+            self._check_graph()
+
+    def _check_graph(self) -> None:
         infos = self.get_publishers_info_by_topic(self.sub_cmd.topic_name)
         # An endpoint whose node the graph cache does not know yet (_NODE_NAME_UNKNOWN_) is
         # left to the matched-writer count, which sees every writer that can deliver data.
@@ -292,6 +307,10 @@ class CanBridgeNode(FourwiaNode):
         return DiagnosticStatus.OK
 
     def publish_status(self) -> None:
+        with self.lock:
+            self._publish_status()
+
+    def _publish_status(self) -> None:
         a, path, link = self.authority, self.path, self.link
         if a.alarm or not link.up:
             level = DiagnosticStatus.ERROR
