@@ -22,6 +22,7 @@ from fourwia_bringup import bringup
 from fourwia_bringup.graph import pick_domain_id
 from fourwia_bringup.options import CAN_PORT_BASE, node_commands
 from fourwia_bringup.ready import spin_once, start_plant
+from fourwia_eval.closed_loop import run_scenario
 from fourwia_model import WHEELS
 from fourwia_msgs.msg import PlantTruth
 from fourwia_plant.scenarios import load_scenario
@@ -78,13 +79,25 @@ def test_dropped_frames_and_a_gap_give_no_false_motor_fault_and_control_resumes(
 
 @pytest.mark.slow
 def test_j_turn_through_can_within_10_percent_of_the_sim_plant(tmp_path):
+    """Detection and tracking of j-turn rr:0.3@2.3 through CAN within 10 % of the same run
+    with the sim plant, both realtime (what differs: the DBC's quantisation, one more hop of
+    latency, the dead-reckoned pose). Realtime needs a machine that keeps 200 Hz: when the sim
+    plant's own realtime run detects more than 50 % later than the same run in-process (the
+    diagnosis starved of samples and answers), the machine, not the bridge, is measured, and
+    the test is skipped saying so (seen at load average 7 on 2 cores: 5.3 s against 2.6 s)."""
     common = ['--scenario', 'j-turn', '--fault', 'rr:0.3@2.3', '--clock', 'realtime']
+    _, ref = run_scenario('j-turn', faults='rr:0.3@2.3')
+    delay_ref = ref['diagnosis']['detected'][0]['time_s'] - 2.3
     sim = bringup.run(_opts(tmp_path, *common))
+    d_sim = sim['diagnosis']['detected']
+    if not d_sim or d_sim[0]['time_s'] - 2.3 > 1.5 * delay_ref:
+        pytest.skip(f'sim plant realtime detection {d_sim} against {delay_ref + 2.3:.3f} s '
+                    'in-process: machine too loaded for a realtime comparison')
     can = bringup.run(_opts(tmp_path, *common, '--vehicle', 'can'))
-    d_sim, d_can = sim['diagnosis']['detected'], can['diagnosis']['detected']
+    d_can = can['diagnosis']['detected']
     assert [d['wheel'] for d in d_can] == [d['wheel'] for d in d_sim] == ['rr']
-    assert abs(d_can[0]['time_s'] - d_sim[0]['time_s']) <= 0.1 * (d_sim[0]['time_s'] - 2.3) \
-        + 0.05
+    delay_sim, delay_can = d_sim[0]['time_s'] - 2.3, d_can[0]['time_s'] - 2.3
+    assert abs(delay_can - delay_sim) <= 0.1 * delay_sim + 0.01, (delay_sim, delay_can)
     for key in ('lateral_error_max_m', 'vx_rms_error_mps', 'yaw_rate_rms_error_radps'):
         a, b = sim['tracking'][key], can['tracking'][key]
         assert abs(b - a) <= 0.1 * abs(a) + 0.01, (key, a, b)

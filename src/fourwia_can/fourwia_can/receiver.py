@@ -9,8 +9,8 @@ arrived, (b) a sample frame arrives a second time (the next cycle began: the one
 frame), or (c) :meth:`InputSupervisor.poll` finds it open for longer than ``close_after_s``.
 
 **Staleness.** A sample frame missing from its cycle makes its signals NaN in the sample
-(counted ``stale_<frame>``); the driver input (a slower frame) is stale when older than
-``stale_factor`` cycles of its own. NaN is refused by every downstream input gate
+(counted ``stale_<frame>``); the driver input (a slower frame) is stale when it has missed
+``stale_factor`` cycles of its own (counted in sample cycles: 5 at 5 ms for a 10 ms frame). NaN is refused by every downstream input gate
 (fourwia_ros.gate, kind non_finite): the estimators answer "cannot tell", never a motor fault.
 More than ``gap_factor`` periods (3) between two samples is a gap, counted with its length
 (``last_gap_s``, ``max_gap_s``).
@@ -109,6 +109,7 @@ class InputSupervisor:
         self.max_gap_s = 0.0
         self.samples = 0
         self.frames_ok = 0
+        self.cycles_since_driver = 0
 
     def count(self, kind: str, n: int = 1) -> None:
         self.counts[kind] = self.counts.get(kind, 0) + n
@@ -134,6 +135,8 @@ class InputSupervisor:
         if dec.bad:
             self.count('out_of_range', len(dec.bad))
         self.latest[name] = (t_s, dec.values)
+        if name == 'DriverInput':
+            self.cycles_since_driver = 0
         if name in STATUS_FRAMES:
             self._motor(STATUS_FRAMES.index(name), dec.values, t_s)
         out: list[CanSample] = []
@@ -175,8 +178,11 @@ class InputSupervisor:
             return got[frame][sig] if frame in got else nan
 
         drv = self.latest.get('DriverInput')
-        drv_fresh = drv is not None and t_s - drv[0] <= (
-            self.stale_factor * self.codec.cycle_s('DriverInput'))
+        # Counted in the vehicle's cycles, not in wall time: a sender that runs late is late
+        # with every frame, and the sample frames around it are as late.
+        drv_fresh = drv is not None and self.cycles_since_driver < self.stale_factor * (
+            self.codec.cycle_s('DriverInput') / self.period_s)
+        self.cycles_since_driver += 1
         if not drv_fresh:
             self.count('stale_DriverInput')
             missing += ('DriverInput',)

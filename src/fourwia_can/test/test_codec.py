@@ -317,3 +317,14 @@ def test_bus_link_reconnects_with_back_off_after_faults():
     finally:
         link.stop()
     assert link.reconnects >= 1
+
+
+def test_driver_input_goes_stale_after_missing_its_cycles_not_wall_time():
+    sup = InputSupervisor(CODEC, 0.005)
+    out = []
+    for k in range(12):
+        skip = ('DriverInput',) if k % 2 or k > 2 else ()
+        out += _cycle(sup, k, 1.0 * k, skip=skip)   # one cycle per second: late, not stale
+    fresh = ['DriverInput' not in s.missing for s in out]
+    assert fresh[:7] == [True] * 7 and not any(fresh[8:])   # 5 cycles of 5 ms = 2.5 x 10 ms
+    assert math.isnan(out[-1].desired_speed_mps) and not math.isnan(out[3].desired_speed_mps)
