@@ -43,7 +43,7 @@ from fourwia_bringup.options import (
     validate,
 )
 from fourwia_bringup.ready import spin_once, start_plant, wait_for_endpoints, wait_for_matched
-from fourwia_bringup.runlog import RunRecords, align_truth, build_log, score
+from fourwia_bringup.runlog import RunRecords, score
 from fourwia_eval.plots import plot_log
 from fourwia_msgs.msg import ControllerStatus, DriverReference, FaultDiagnosis, PlantTruth
 from fourwia_plant.scenarios import load_scenario
@@ -110,11 +110,7 @@ class Monitor:
 
     def log(self) -> dict[str, Any]:
         """Arrays in the layout of fourwia_eval.closed_loop's log (rows: truth samples)."""
-        r = self.records
-        if self.align_lag_ns:
-            return build_log(align_truth(r.truth, r.ref, self.align_lag_ns), r.diag, r.cmd,
-                             r.status, r.ref)
-        return r.log()
+        return self.records.log(self.align_lag_ns)
 
 
 def read_counts(graph: ProcessGraph) -> dict[str, int]:

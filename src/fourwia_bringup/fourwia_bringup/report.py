@@ -44,10 +44,11 @@ OVERRIDABLE = ('scenario', 'mu', 'fault', 'controller', 'driver_lag', 'duration'
                'seed')
 
 
-def read_bag_log(bag: str) -> tuple[dict[str, Any], dict[str, Any]]:
+def read_bag_log(bag: str, align_lag_ns: int = 0) -> tuple[dict[str, Any], dict[str, Any]]:
     """Decode a bag's run topics into the run log.
 
     :param bag: bag directory or .mcap file.
+    :param align_lag_ns: > 0 for a run through CAN (see runlog.align_truth).
     :return: (log as runlog.build_log gives it, facts: counts per topic, truth receive span).
     :raises ValueError: if the bag has no /truth/plant messages.
     """
@@ -67,7 +68,7 @@ def read_bag_log(bag: str) -> tuple[dict[str, Any], dict[str, Any]]:
         'messages_in_bag': {t: info.message_count for t, info in sorted(reader.topics.items())},
         'truth_receive_span_s': (max(truth_times) - min(truth_times)) / 1e9,
     }
-    return records.log(), facts
+    return records.log(align_lag_ns), facts
 
 
 def run_options(bag: str, overrides: dict[str, Any] | None = None) -> argparse.Namespace:
@@ -100,7 +101,8 @@ def report(bag: str, out_dir: str, overrides: dict[str, Any] | None = None,
     opts = run_options(bag, overrides)
     scenario = load_scenario(opts.scenario)
     duration = opts.duration if opts.duration is not None else scenario.duration_s
-    log, facts = read_bag_log(bag)
+    can = getattr(opts, 'vehicle', 'sim') == 'can'
+    log, facts = read_bag_log(bag, int(1e9 / opts.rate) if can else 0)
     summary = score(log, opts, scenario, duration, facts['truth_receive_span_s'])
     summary['run_options'] = run_info_from_opts(opts)
     summary.update(facts)

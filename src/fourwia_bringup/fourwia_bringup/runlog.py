@@ -132,9 +132,14 @@ class RunRecords:
         """
         getattr(self, LOG_TOPICS[topic])[stamp_ns(msg)] = msg
 
-    def log(self) -> dict[str, Any]:
-        """The log of the messages kept so far (see :func:`build_log`)."""
-        return build_log(self.truth, self.diag, self.cmd, self.status, self.ref)
+    def log(self, align_lag_ns: int = 0) -> dict[str, Any]:
+        """The log of the messages kept so far (see :func:`build_log`).
+
+        :param align_lag_ns: > 0 (a run through CAN): truth re-keyed to the onboard stamps
+            (:func:`align_truth`, the driver reference marking each onboard sample).
+        """
+        truth = align_truth(self.truth, self.ref, align_lag_ns) if align_lag_ns else self.truth
+        return build_log(truth, self.diag, self.cmd, self.status, self.ref)
 
 
 def score(log: dict[str, Any], opts: Any, scenario: Any, duration: float,

@@ -156,3 +156,40 @@ def test_runlog_and_options_do_not_import_the_launcher(module, absent):
             f'sys.exit(sorted(m for m in {absent!r} if m in sys.modules) or 0)')
     proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
+
+
+def test_vehicle_can_starts_the_ecu_and_the_bridge_on_one_bus_in_realtime():
+    opts = options.build_parser().parse_args(
+        ['--vehicle', 'can', '--scenario', 'straight-line', '--can-channel', '239.1.2.3',
+         '--can-param', 'drop_fraction:=0.05'])
+    options.validate(opts)
+    assert opts.clock == 'realtime'
+    opts.can_port = 43210
+    cmds = {name: (pkg, exe, _params(args))
+            for name, pkg, exe, args in options.node_commands(opts, load_scenario('j-turn'))}
+    assert set(cmds) == {'can_vehicle', 'can_bridge_node', 'diagnosis_node', 'controller_node'}
+    ecu, bridge = cmds['can_vehicle'][2], cmds['can_bridge_node'][2]
+    assert cmds['can_vehicle'][:2] == ('fourwia_plant', 'can_vehicle')
+    assert cmds['can_bridge_node'][:2] == ('fourwia_can', 'can_bridge_node')
+    for p in (ecu, bridge):
+        assert (p['interface'], p['channel'], p['port']) == ('udp_multicast', '239.1.2.3',
+                                                             '43210')
+    assert ecu['clock_mode'] == 'realtime' and ecu['drop_fraction'] == '0.05'
+    assert 'drop_fraction' not in bridge
+    assert cmds['diagnosis_node'][2]['use_sim_time'] == 'false'
+    bad = options.build_parser().parse_args(['--vehicle', 'can', '--can-param', 'oops'])
+    with pytest.raises(ValueError, match='NAME:=VALUE'):
+        options.validate(bad)
+
+
+def test_align_truth_keys_each_truth_sample_to_the_next_onboard_sample():
+    from types import SimpleNamespace
+
+    from fourwia_bringup.runlog import align_truth
+    ms = 1_000_000
+    truth = {k * 5 * ms: SimpleNamespace(sim_time=k * 0.005) for k in range(10)}
+    onboard = [k * 5 * ms + 2 * ms for k in range(10) if k != 4]   # sample 4 never made it
+    out = align_truth(truth, onboard, 5 * ms)
+    assert sorted(out) == sorted(onboard)
+    assert [round(out[s].sim_time / 0.005) for s in sorted(out)] == [0, 1, 2, 3, 5, 6, 7, 8, 9]
+    assert align_truth(truth, [], 5 * ms) == {}

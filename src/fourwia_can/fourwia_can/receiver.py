@@ -10,8 +10,9 @@ frame), or (c) :meth:`InputSupervisor.poll` finds it open for longer than ``clos
 
 **Staleness.** A sample frame missing from its cycle makes its signals NaN in the sample
 (counted ``stale_<frame>``); the driver input (a slower frame) is stale when it has missed
-``stale_factor`` cycles of its own (counted in sample cycles: 5 at 5 ms for a 10 ms frame). NaN is refused by every downstream input gate
-(fourwia_ros.gate, kind non_finite): the estimators answer "cannot tell", never a motor fault.
+``stale_factor`` cycles of its own (counted in sample cycles: 5 at 5 ms for a 10 ms frame).
+NaN is refused by every downstream input gate (fourwia_ros.gate, kind non_finite): the
+estimators answer "cannot tell", never a motor fault.
 More than ``gap_factor`` periods (3) between two samples is a gap, counted with its length
 (``last_gap_s``, ``max_gap_s``).
 """
