@@ -59,15 +59,19 @@ def test_straight_line_rr_loss_through_can_is_detected_and_isolated(tmp_path):
 
 
 def test_dropped_frames_and_a_gap_give_no_false_motor_fault_and_control_resumes(tmp_path):
+    """5 % of the vehicle's frames dropped at random, no frame for 0.1 s at 2 s, and the fl
+    inverter reporting derating from 1 s (its own flag: no torque change)."""
     opts = _opts(tmp_path, '--vehicle', 'can', '--scenario', 'straight-line', '--fault',
                  'none', '--duration', '4', '--can-param', 'drop_fraction:=0.05',
-                 '--can-param', 'gap_at_s:=2.0', '--can-param', 'gap_s:=0.1')
+                 '--can-param', 'gap_at_s:=2.0', '--can-param', 'gap_s:=0.1',
+                 '--can-param', 'inverter_fault:=fl:derating@1.0')
     summary = bringup.run(opts)
     assert summary['diagnosis']['detected'] == []
     assert summary['diagnosis']['false_alarms'] == []
     report = _bridge_report(opts)
     gap = float(re.search(r'gap max ([0-9.]+) s', report).group(1))
     assert gap >= 0.09, report[-600:]
+    assert 'inverter fl reports: derating' in report     # its own word, beside diagnosis
     stale = sum(int(n) for n in re.findall(r"'stale_MotorStatus_\w+': (\d+)", report))
     assert stale > 20                     # the drops were seen and counted
     # control resumed after the gap: commands were forwarded to the end and speed tracked

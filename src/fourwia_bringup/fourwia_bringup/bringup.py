@@ -218,7 +218,7 @@ def run(opts: argparse.Namespace, progress: Any = None,
             start_recorder(graph, node, opts)
         can = getattr(opts, 'vehicle', 'sim') == 'can'
         if can:
-            monitor.align_lag_ns = int(1e9 / opts.rate)
+            monitor.align_lag_ns = int(4e9 / opts.rate)   # 4 periods
         if can and opts.can_port is None:
             opts.can_port = CAN_PORT_BASE + domain     # one bus per domain: no crosstalk
         for name, pkg, exe, args in node_commands(opts, scenario):

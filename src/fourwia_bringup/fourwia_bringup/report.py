@@ -102,7 +102,7 @@ def report(bag: str, out_dir: str, overrides: dict[str, Any] | None = None,
     scenario = load_scenario(opts.scenario)
     duration = opts.duration if opts.duration is not None else scenario.duration_s
     can = getattr(opts, 'vehicle', 'sim') == 'can'
-    log, facts = read_bag_log(bag, int(1e9 / opts.rate) if can else 0)
+    log, facts = read_bag_log(bag, int(4e9 / opts.rate) if can else 0)
     summary = score(log, opts, scenario, duration, facts['truth_receive_span_s'])
     summary['run_options'] = run_info_from_opts(opts)
     summary.update(facts)

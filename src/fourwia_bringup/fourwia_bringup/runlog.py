@@ -93,22 +93,22 @@ def align_truth(truth: Mapping[int, Any], onboard: Any, max_lag_ns: int) -> dict
     """Re-key truth samples to the onboard samples they became (--vehicle can).
 
     Behind CAN the vehicle ECU stamps its truth when it sends a cycle's frames and the bridge
-    stamps the sample when the cycle has arrived, a little later on the same clock: each truth
-    sample is keyed by the first onboard stamp at or after its own, within ``max_lag_ns``
-    (a truth sample whose frames never made a sample is left out: the vehicle stepped, but
-    the graph never saw that step).
+    stamps the sample when the cycle has arrived, a little later on the same clock: each
+    onboard stamp gets the newest truth sample at or before it, within ``max_lag_ns``, each
+    truth sample used once, in order (a truth sample whose frames never made a sample is left
+    out: the vehicle stepped, but the graph never saw that step).
 
     :param onboard: the stamps (ns) the bridge published samples with.
     """
-    ons = np.array(sorted(onboard), dtype=np.int64)
+    t_keys = sorted(truth)
+    t_arr = np.array(t_keys, dtype=np.int64)
     out: dict[int, Any] = {}
-    for stamp, msg in truth.items():
-        i = int(np.searchsorted(ons, stamp))
-        if i == len(ons) or ons[i] - stamp > max_lag_ns:
-            continue
-        key = int(ons[i])
-        if key not in out or msg.sim_time > out[key].sim_time:   # keep the newer of two
-            out[key] = msg
+    used = -1
+    for stamp in sorted(onboard):
+        i = int(np.searchsorted(t_arr, stamp, side='right')) - 1
+        if i > used and stamp - t_keys[i] <= max_lag_ns:
+            out[int(stamp)] = truth[t_keys[i]]
+            used = i
     return out
 
 

@@ -203,6 +203,11 @@ class CanBridgeNode(FourwiaNode):
             self.publish(self.pub_motor, js)
             levels = [self._motor_level(i) for i in range(4)]
             if levels != self.motor_levels:   # an inverter's own fault: reported at once
+                for i, (old, lvl) in enumerate(zip(self.motor_levels, levels)):
+                    if lvl != old:
+                        self.get_logger().warning(
+                            f'inverter {WHEEL_CODES[i].lower()} reports: '
+                            f'{self._motor_text(i, lvl)}')
                 self.motor_levels = levels
                 self._publish_status()
 
@@ -306,6 +311,12 @@ class CanBridgeNode(FourwiaNode):
             return DiagnosticStatus.WARN
         return DiagnosticStatus.OK
 
+    def _motor_text(self, i: int, level: int) -> str:
+        m = self.sup.motors[i]
+        if m.faults:
+            return 'fault: ' + ', '.join(m.faults)
+        return 'derating' if m.derating else ('silent' if level else 'ok')
+
     def publish_status(self) -> None:
         with self.lock:
             self._publish_status()
@@ -338,8 +349,7 @@ class CanBridgeNode(FourwiaNode):
         for i, w in enumerate(WHEEL_CODES):
             m = self.sup.motors[i]
             lvl = self._motor_level(i)
-            text = ('fault: ' + ', '.join(m.faults)) if m.faults else (
-                'derating' if m.derating else ('silent' if lvl else 'ok'))
+            text = self._motor_text(i, lvl)
             statuses.append(diagnostic_status(
                 f'fourwia/inverter/{w.lower()}', lvl, text, f'INV_{w}',
                 {'phase_current_a': m.current_a, 'temperature_c': m.temperature_c,

@@ -328,3 +328,17 @@ def test_driver_input_goes_stale_after_missing_its_cycles_not_wall_time():
     fresh = ['DriverInput' not in s.missing for s in out]
     assert fresh[:7] == [True] * 7 and not any(fresh[8:])   # 5 cycles of 5 ms = 2.5 x 10 ms
     assert math.isnan(out[-1].desired_speed_mps) and not math.isnan(out[3].desired_speed_mps)
+
+
+def test_inverter_fault_bits_and_derating_reach_the_motor_report():
+    sup = InputSupervisor(CODEC, 0.005)
+    values = {n: random_values(n) for n in SAMPLE_FRAMES}
+    for n in ('MotorStatus_FL', 'MotorStatus_RR'):
+        values[n].update(FaultOverCurrent=0, FaultOverTemp=0, FaultDcLink=0, Derating=0)
+    values['MotorStatus_FL'].update(Derating=1)
+    values['MotorStatus_RR'].update(FaultOverTemp=1, FaultDcLink=1, Temperature=160.0)
+    _cycle(sup, 0, 0.0, values=values)
+    fl, rr = sup.motors[0], sup.motors[3]
+    assert fl.derating and fl.faults == ()
+    assert rr.faults == ('FaultOverTemp', 'FaultDcLink') and not rr.derating
+    assert rr.temperature_c == pytest.approx(160.0, abs=0.5)
