@@ -19,7 +19,7 @@ import pytest
 from sensor_msgs.msg import JointState
 
 from fourwia_bringup import bringup
-from fourwia_bringup.graph import pick_domain_id
+from fourwia_bringup.graph import pick_domain_id, ros_args
 from fourwia_bringup.options import CAN_PORT_BASE, node_commands
 from fourwia_bringup.ready import spin_once, start_plant
 from fourwia_eval.closed_loop import run_scenario
@@ -182,3 +182,26 @@ def test_second_publisher_never_reaches_a_motor_and_a_killed_bridge_ramps_to_zer
     assert zero_at - t_kill <= 0.05 + torque0 / 2000.0 + 0.05 + 0.05, (zero_at - t_kill,
                                                                         torque0)
     assert all(max(abs(v) for v in m.torque) < 0.5 for m in truth if m.sim_time > zero_at)
+
+
+def test_bad_can_parameters_stop_the_nodes_at_start_with_one_line(graph):
+    """A receive filter naming a frame the bridge does not decode, a lockstep CAN vehicle and
+    a malformed inverter fault: each node exits 2 with one [fatal] line."""
+    cases = {
+        'bridge_ids': ('fourwia_can', 'can_bridge_node', {'receive_ids': [1, 2]},
+                       'receive_ids'),
+        'ecu_lockstep': ('fourwia_plant', 'can_vehicle', {'clock_mode': 'lockstep'},
+                         'realtime'),
+        'ecu_fault': ('fourwia_plant', 'can_vehicle', {'clock_mode': 'realtime',
+                                                       'inverter_fault': 'xx:boom@1'},
+                      'inverter_fault'),
+    }
+    for name, (pkg, exe, params, _) in cases.items():
+        graph.start_node(name, pkg, exe, ros_args(params=params))
+        graph.expect_exit(name, 2)
+    for name, (_, _, _, word) in cases.items():
+        proc = graph.processes[name]
+        proc.popen.wait(60)
+        assert proc.returncode == 2, proc.tail()
+        fatal = [line for line in proc.stderr_text().splitlines() if '[fatal]' in line]
+        assert len(fatal) == 1 and word in fatal[0], proc.stderr_text()
