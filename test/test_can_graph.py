@@ -159,11 +159,13 @@ def test_second_publisher_never_reaches_a_motor_and_a_killed_bridge_ramps_to_zer
           'the authority alarm on /diagnostics')
     during = [m for m in truth if m.sim_time >= t_rogue]
     assert sent > 50
-    assert max(m.torque[0] for m in during) < 150.0      # 290 N m never reached fl
+    # the rogue asks 290 N m on fl and 0 on the others; the controller drives all four alike
+    skew = max(m.torque[0] - max(m.torque[1:]) for m in during)
+    assert skew < 30.0, skew
     assert int(diag['refused_authority']) > 0
     # the alarm clears 1 s after the rogue left; control resumes, torques back up
     _wait(probe, graph, lambda: truth[-1].sim_time > t_rogue + 4.0, 60, 'recovery')
-    assert max(truth[-1].torque) > 1.0
+    assert max(truth[-1].torque) > 1.0, graph.processes['can_bridge_node'].tail(30)
 
     n = len(truth)
     graph.signal('can_bridge_node', signal.SIGKILL)
@@ -176,7 +178,7 @@ def test_second_publisher_never_reaches_a_motor_and_a_killed_bridge_ramps_to_zer
     zero_at = next(m.sim_time for m in truth[n:] if max(abs(v) for v in m.torque) < 0.5)
     # the ECU's timeout (0.05 s wall; sim time runs no faster) plus the 2000 N m/s ramp, plus
     # the motor's 10 ms torque lag down to 0.5 N m (about 5 time constants) and 0.05 s slack
-    print(f'rogue: {sent} commands, fl torque max {max(m.torque[0] for m in during):.1f} N m; '
+    print(f'rogue: {sent} commands, fl above the others by {skew:.1f} N m at most; '
           f'kill -> torques < 0.5 N m in {zero_at - t_kill:.3f} s (sim) from {torque0:.1f} N m')
     assert torque0 > 10.0
     assert zero_at - t_kill <= 0.05 + torque0 / 2000.0 + 0.05 + 0.05, (zero_at - t_kill,
