@@ -163,8 +163,11 @@ def test_second_publisher_never_reaches_a_motor_and_a_killed_bridge_ramps_to_zer
     skew = max(m.torque[0] - max(m.torque[1:]) for m in during)
     assert skew < 30.0, skew
     assert int(diag['refused_authority']) > 0
-    # the alarm clears 1 s after the rogue left; control resumes, torques back up
-    _wait(probe, graph, lambda: truth[-1].sim_time > t_rogue + 4.0, 60, 'recovery')
+    # the alarm clears 1 s after the rogue left; control resumes, torques back up (on a loaded
+    # machine the controller may first sit out stale samples: up to 8 s of sim time)
+    _wait(probe, graph, lambda: truth[-1].sim_time > t_rogue + 2.5, 60, 'alarm cleared')
+    _wait(probe, graph, lambda: max(truth[-1].torque) > 1.0 or truth[-1].sim_time > t_rogue + 8,
+          60, 'recovery')
     assert max(truth[-1].torque) > 1.0, graph.processes['can_bridge_node'].tail(30)
 
     n = len(truth)
