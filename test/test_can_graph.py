@@ -123,7 +123,7 @@ def test_second_publisher_never_reaches_a_motor_and_a_killed_bridge_ramps_to_zer
     none of its commands reaches a motor; then SIGKILL of can_bridge_node: can_vehicle's
     inverters ramp the torques to zero after their own 0.05 s timeout."""
     opts = _opts(tmp_path, '--vehicle', 'can', '--scenario', 'straight-line', '--fault',
-                 'none', '--duration', '12')
+                 'none', '--duration', '20')
     opts.can_port = CAN_PORT_BASE + domain_id
     truth: list = []
     diag: dict = {}

@@ -93,22 +93,24 @@ def align_truth(truth: Mapping[int, Any], onboard: Any, max_lag_ns: int) -> dict
     """Re-key truth samples to the onboard samples they became (--vehicle can).
 
     Behind CAN the vehicle ECU stamps its truth when it sends a cycle's frames and the bridge
-    stamps the sample when the cycle has arrived, a little later on the same clock: each
-    onboard stamp gets the newest truth sample at or before it, within ``max_lag_ns``, each
-    truth sample used once, in order (a truth sample whose frames never made a sample is left
-    out: the vehicle stepped, but the graph never saw that step).
+    stamps the sample when the cycle has arrived, later on the same clock by a latency that
+    varies (2 ms typical here, more than a period under load, when two cycles can arrive
+    between two truth stamps). Each onboard stamp, in order, gets the oldest truth sample not
+    yet given, at most ``max_lag_ns`` before it. A truth sample whose frames never made a
+    sample is left out once it is older than that (the vehicle stepped, the graph never saw
+    the step); until then the pairing is one period off.
 
     :param onboard: the stamps (ns) the bridge published samples with.
     """
     t_keys = sorted(truth)
     t_arr = np.array(t_keys, dtype=np.int64)
     out: dict[int, Any] = {}
-    used = -1
-    for stamp in sorted(onboard):
-        i = int(np.searchsorted(t_arr, stamp, side='right')) - 1
-        if i > used and stamp - t_keys[i] <= max_lag_ns:
-            out[int(stamp)] = truth[t_keys[i]]
-            used = i
+    nxt = 0
+    for o in sorted(int(v) for v in onboard):
+        nxt = max(nxt, int(np.searchsorted(t_arr, o - max_lag_ns, side='left')))
+        if nxt < len(t_keys) and t_keys[nxt] <= o:
+            out[o] = truth[t_keys[nxt]]
+            nxt += 1
     return out
 
 
