@@ -3,9 +3,10 @@
 Receives the vehicle's frames (fourwia.dbc: inverter status x4, steering angle, IMU, vehicle
 speed, driver input) on a python-can bus and publishes exactly what plant_node publishes in
 realtime, with the same types and QoS: ``wheel_states``, ``odom``, ``imu``,
-``driver/reference`` (one sample per cycle of frames, stamped with the node's clock when the
-cycle closed; see fourwia_can.receiver). Odometry's pose is dead-reckoned from the measured
-speeds and yaw rate (a car would take it from its localisation). Stale or invalid signals are
+``driver/reference`` (one sample per cycle of frames, stamped with the interface's receive time
+of its last frame on the system clock; see fourwia_can.receiver). Odometry's pose is
+dead-reckoned from the measured speeds and yaw rate (a car would take it from its
+localisation). Stale or invalid signals are
 published as NaN, which every input gate refuses: the estimators answer "cannot tell".
 
 Encodes ``wheel_torque_cmd`` into the four E2E-protected command frames; applies the command
@@ -137,13 +138,13 @@ class CanBridgeNode(FourwiaNode):
                                f'from {self.command_source} only')
 
     # ------------------------------------------------------------ frames in
-    def on_frame(self, frame_id: int, payload: bytes, t_s: float) -> None:
+    def on_frame(self, frame_id: int, payload: bytes, t_s: float, stamp_ns: int) -> None:
         """Receive thread: check the frame and publish the samples it closes, right here (rclpy
         publishing is thread-safe; the state shared with the executor's callbacks is under
         ``self.lock``). No executor wake-up per frame: at 200 Hz that cost the bridge more CPU
         than all its decoding."""
         with self.lock:
-            for sample in self.sup.on_frame(frame_id, payload, t_s):
+            for sample in self.sup.on_frame(frame_id, payload, t_s, stamp_ns):
                 self.publish_sample(sample)
             self._periodic(time.monotonic())
 
@@ -162,7 +163,12 @@ class CanBridgeNode(FourwiaNode):
             self.all_seen = len(self.sup.latest) == len(INPUT_FRAMES)
             if not self.all_seen:
                 return
-        t_ns = self.get_clock().now().nanoseconds
+        # Stamped with when its frames arrived (the interface's receive time), never later
+        # than now, always after the last sample published.
+        now_ns = self.get_clock().now().nanoseconds
+        t_ns = min(s.stamp_ns, now_ns) if s.stamp_ns else now_ns
+        if self.recent and t_ns <= self.recent[-1]:
+            t_ns = self.recent[-1] + 1
         if len(self.recent) == self.recent.maxlen:
             self.recent_set.discard(self.recent[0])
         self.recent.append(t_ns)

@@ -1,6 +1,7 @@
 """The CAN bus connection of a node: python-can, a receive thread, reconnection with back-off.
 
-No rclpy: the node hands in ``on_frame(frame_id, payload, t_s)`` (called on the receive thread;
+No rclpy: the node hands in ``on_frame(frame_id, payload, t_s, stamp_ns)`` (monotonic time of
+the take, and the interface's receive time on the system clock; called on the receive thread;
 the bridge queues the frame and wakes its executor) and calls :meth:`BusLink.send` from its own
 thread. Bus faults and their answers (counted in ``counts``):
 
@@ -48,7 +49,7 @@ class BusLink:
     """One bus, its receive thread and reconnection (see the module doc)."""
 
     def __init__(self, open_bus: Callable[[], Any],
-                 on_frame: Callable[[int, bytes, float], None],
+                 on_frame: Callable[[int, bytes, float, int], None],
                  own_ids: Iterable[int] = (), backoff_min_s: float = 0.1,
                  backoff_max_s: float = 5.0, log: Callable[[str], None] | None = None) -> None:
         self.open_bus = open_bus
@@ -137,7 +138,12 @@ class BusLink:
             if msg.arbitration_id in self.own_ids:
                 self.count('own_frame')
                 continue
-            self.on_frame(msg.arbitration_id, bytes(msg.data), time.monotonic())
+            # the interface's receive time (kernel timestamp on socketcan and udp_multicast),
+            # system clock: the bridge stamps samples with it, so that a receive thread that
+            # ran late does not make the data look younger than it is
+            stamp = msg.timestamp if msg.timestamp > 1e9 else time.time()
+            self.on_frame(msg.arbitration_id, bytes(msg.data), time.monotonic(),
+                          int(stamp * 1e9))
 
     def send(self, frame_id: int, payload: bytes) -> bool:
         """Send one frame; False (counted) when the bus is down or the send failed."""

@@ -66,6 +66,7 @@ class CanSample:
     corrective_angle_rad: float
     missing: tuple = ()         # frames whose signals are stale in this sample
     invalid: tuple = ()         # 'Frame.Signal' outside the DBC range in this sample
+    stamp_ns: int | None = None  # newest interface receive time of its frames (system clock)
 
     @property
     def complete(self) -> bool:
@@ -111,13 +112,17 @@ class InputSupervisor:
         self.samples = 0
         self.frames_ok = 0
         self.cycles_since_driver = 0
+        self.open_stamp_ns: int | None = None
 
     def count(self, kind: str, n: int = 1) -> None:
         self.counts[kind] = self.counts.get(kind, 0) + n
 
     # ------------------------------------------------------------ frames
-    def on_frame(self, frame_id: int, payload: bytes, t_s: float) -> list[CanSample]:
-        """One received frame at receive time t_s; returns the samples it closed (0..2)."""
+    def on_frame(self, frame_id: int, payload: bytes, t_s: float,
+                 stamp_ns: int | None = None) -> list[CanSample]:
+        """One received frame at receive time t_s (monotonic, s) and, optionally, the
+        interface's receive time ``stamp_ns`` (system clock, ns: the sample's stamp is the
+        newest of its frames'); returns the samples it closed (0..2)."""
         name = self.ids.get(frame_id)
         if name is None:
             self.count('unknown_id')
@@ -147,6 +152,8 @@ class InputSupervisor:
             if not self.open:
                 self.open_since = t_s
             self.open[name] = dec.values
+            if stamp_ns is not None:
+                self.open_stamp_ns = max(self.open_stamp_ns or 0, stamp_ns)
             self.invalid_open += [f'{name}.{s}' for s in dec.bad]
             if len(self.open) == len(SAMPLE_FRAMES):   # (a) complete
                 out.append(self._close(t_s))
@@ -198,7 +205,7 @@ class InputSupervisor:
             desired_speed_mps=dv.get('DesiredSpeed', nan),
             reference_angle_rad=dv.get('RoadWheelAngle', nan),
             corrective_angle_rad=dv.get('CorrectiveAngle', nan),
-            missing=missing, invalid=tuple(self.invalid_open))
+            missing=missing, invalid=tuple(self.invalid_open), stamp_ns=self.open_stamp_ns)
         if math.isfinite(self.last_sample_t):
             interval = t_s - self.last_sample_t
             if interval > self.gap_factor * self.period_s:
@@ -210,4 +217,5 @@ class InputSupervisor:
         self.open = {}
         self.invalid_open = []
         self.open_since = math.inf
+        self.open_stamp_ns = None
         return sample

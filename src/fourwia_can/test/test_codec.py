@@ -255,7 +255,7 @@ def test_bus_link_over_the_virtual_bus_filters_own_frames():
     got = []
     channel = f'fourwia-test-{time.monotonic_ns()}'
     a = BusLink(lambda: can.Bus(interface='virtual', channel=channel),
-                lambda fid, data, t: got.append(('a', fid, data)), own_ids=[0x100])
+                lambda fid, data, t, stamp: got.append(('a', fid, data)), own_ids=[0x100])
     b = can.Bus(interface='virtual', channel=channel)
     a.start()
     try:

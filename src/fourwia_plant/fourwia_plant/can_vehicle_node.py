@@ -124,7 +124,7 @@ class CanVehicleNode(PlantNode):
         return self.link.up
 
     # ------------------------------------------------------------ commands from CAN
-    def on_frame(self, frame_id: int, payload: bytes, t_s: float) -> None:
+    def on_frame(self, frame_id: int, payload: bytes, t_s: float, stamp_ns: int = 0) -> None:
         self.frames.append((frame_id, payload, t_s))   # taken at the next step (drain)
 
     def drain(self) -> None:
