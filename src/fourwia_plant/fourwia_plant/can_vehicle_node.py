@@ -125,7 +125,9 @@ class CanVehicleNode(PlantNode):
 
     # ------------------------------------------------------------ commands from CAN
     def on_frame(self, frame_id: int, payload: bytes, t_s: float, stamp_ns: int = 0) -> None:
-        self.frames.append((frame_id, payload, t_s))   # taken at the next step (drain)
+        # taken at the next step (drain); the inverter's timeout runs from the interface's
+        # receive time (system clock), not from when this thread got to the frame
+        self.frames.append((frame_id, payload, stamp_ns * 1e-9 if stamp_ns else time.time()))
 
     def drain(self) -> None:
         while self.frames:
@@ -166,7 +168,7 @@ class CanVehicleNode(PlantNode):
         if self.done:
             return
         self.drain()        # the command frames received since the last step
-        now = time.monotonic()
+        now = time.time()   # the clock of the frames' receive times
         ramp = SafeRamp(self.safe_ramp)
         u = np.array(self.last_u, dtype=float)
         for i in range(4):
