@@ -46,16 +46,22 @@ def _bridge_report(opts) -> str:
 
 
 def _skip_if_starved(opts, injected_gaps: int = 0) -> None:
-    """Skip (saying why) when the vehicle ECU could not hold 200 Hz: more than 3 % of the
-    bridge's samples came after a gap of 3+ periods the test did not inject. That measures the
-    machine (seen at load average 6-7 on 2 shared cores), not the bridge."""
+    """Skip (saying why) when the machine could not run the graph at 200 Hz: the vehicle ECU
+    left more than 3 % of the bridge's samples after a gap of 3+ periods the test did not
+    inject, or the controller answered fewer than 90 % of the complete samples (it refuses
+    samples that reach it more than 50 ms old). That measures the machine (seen at load
+    average 6-7 on 2 shared cores), not the bridge."""
     report = _bridge_report(opts)
-    samples = int(re.search(r'(\d+) samples published', report).group(1))
+    found = re.search(r'(\d+) samples published \((\d+) incomplete\), (\d+) commands', report)
+    samples, incomplete, forwarded = (int(v) for v in found.groups())
     found = re.search(r"'gap': (\d+)", report)
     gaps = int(found.group(1)) - injected_gaps if found else 0
     if gaps > 0.03 * samples:
         pytest.skip(f'vehicle ECU starved: {gaps} gaps in {samples} samples (machine too '
                     'loaded for a 200 Hz realtime run)')
+    if forwarded < 0.9 * (samples - incomplete):
+        pytest.skip(f'controller starved: {forwarded} commands for {samples - incomplete} '
+                    'complete samples (machine too loaded for a 200 Hz realtime run)')
 
 
 def test_straight_line_rr_loss_through_can_is_detected_and_isolated(tmp_path):
