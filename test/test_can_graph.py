@@ -142,10 +142,12 @@ def test_second_publisher_never_reaches_a_motor_and_a_killed_bridge_ramps_to_zer
         tmp_path, probe, graph, domain_id):
     """One realtime straight-line graph through CAN: a rogue publisher on wheel_torque_cmd
     (290 N m on fl, stamped as answers to real samples) raises the bridge's authority alarm and
-    none of its commands reaches a motor; then SIGKILL of can_bridge_node: can_vehicle's
-    inverters ramp the torques to zero after their own 0.05 s timeout."""
+    none of its commands reaches a motor; SIGKILL of the controller: the bridge ramps the
+    torques to zero itself, and a restarted controller takes over; then SIGKILL of
+    can_bridge_node: can_vehicle's inverters ramp the torques to zero after their own 0.05 s
+    timeout."""
     opts = _opts(tmp_path, '--vehicle', 'can', '--scenario', 'straight-line', '--fault',
-                 'none', '--duration', '20')
+                 'none', '--duration', '30')
     opts.can_port = CAN_PORT_BASE + domain_id
     truth: list = []
     diag: dict = {}
@@ -154,12 +156,17 @@ def test_second_publisher_never_reaches_a_motor_and_a_killed_bridge_ramps_to_zer
     probe.create_subscription(JointState, '/wheel_states',
                               lambda m: last_sample.__setitem__(0, m.header.stamp), SENSOR_QOS)
 
+    ecu_diag: dict = {}
+
     def on_diag(msg):
         for st in msg.status:
             if st.name == 'fourwia/can_bridge':
                 diag.update({kv.key: kv.value for kv in st.values})
+            elif st.name == 'fourwia/can_vehicle':
+                ecu_diag.update({kv.key: kv.value for kv in st.values})
     probe.create_subscription(DiagnosticArray, '/diagnostics', on_diag, DIAGNOSTICS_QOS)
-    for name, pkg, exe, args in node_commands(opts, load_scenario(opts.scenario)):
+    commands = node_commands(opts, load_scenario(opts.scenario))
+    for name, pkg, exe, args in commands:
         graph.start_node(name, pkg, exe, args)
     start_plant(probe, lambda t: spin_once(probe, t), graph.check_alive,
                 started=lambda: bool(truth), service='/can_vehicle/start')
@@ -192,6 +199,28 @@ def test_second_publisher_never_reaches_a_motor_and_a_killed_bridge_ramps_to_zer
           60, 'recovery')
     assert max(truth[-1].torque) > 1.0, graph.processes['can_bridge_node'].tail(30)
 
+    # The controller killed: the bridge itself ramps the torques to zero (it keeps sending
+    # frames, so the inverters never time out); a restarted controller takes over again.
+    kill_ns = time.time_ns()
+    graph.signal('controller_node', signal.SIGKILL)
+    graph.expect_exit('controller_node', -9)
+    _wait(probe, graph, lambda: stamp_ns(truth[-1]) > kill_ns + 1_000_000_000, 30,
+          'after the controller kill', alive=False)
+    n = max(i for i, m in enumerate(truth) if stamp_ns(m) <= kill_ns)
+    torque_c = max(truth[n].torque)
+    zero_c = next(m.sim_time for m in truth[n:] if max(abs(v) for v in m.torque) < 0.5)
+    delay_c = zero_c - truth[n].sim_time
+    assert delay_c <= 0.05 + torque_c / 2000.0 + 0.1, (delay_c, torque_c)
+    _wait(probe, graph, lambda: diag.get('safe_reason') == 'no command', 10, 'bridge safe',
+          alive=False)
+    assert 'inverters_safe' not in ecu_diag or ecu_diag['inverters_safe'] == ''
+    name, pkg, exe, args = next(c for c in commands if c[0] == 'controller_node')
+    graph.start_node('controller_again', pkg, exe, args)
+    t_back = truth[-1].sim_time
+    _wait(probe, graph, lambda: max(truth[-1].torque) > 1.0 and truth[-1].sim_time > t_back,
+          60, 'control back after the restart', alive=False)
+    assert {n for n in graph.dead()} == {'controller_node'}, graph.dead()
+
     kill_ns = time.time_ns()
     graph.signal('can_bridge_node', signal.SIGKILL)
     graph.expect_exit('can_bridge_node', -9)
@@ -206,8 +235,9 @@ def test_second_publisher_never_reaches_a_motor_and_a_killed_bridge_ramps_to_zer
     zero_at = next(m.sim_time for m in truth[n:] if max(abs(v) for v in m.torque) < 0.5)
     # the ECU's timeout (0.05 s wall; sim time runs no faster) plus the 2000 N m/s ramp, plus
     # the motor's 10 ms torque lag down to 0.5 N m (about 5 time constants) and 0.05 s slack
-    print(f'rogue: {sent} commands, fl above the others by {skew:.1f} N m at most; '
-          f'kill -> torques < 0.5 N m in {zero_at - t_kill:.3f} s (sim) from {torque0:.1f} N m')
+    print(f'rogue: {sent} commands, fl above the others by {skew:.1f} N m at most; controller '
+          f'killed -> bridge ramp < 0.5 N m in {delay_c:.3f} s from {torque_c:.1f} N m; bridge '
+          f'killed -> torques < 0.5 N m in {zero_at - t_kill:.3f} s (sim) from {torque0:.1f} N m')
     assert torque0 > 1.0                 # something to ramp down
     assert zero_at - t_kill <= 0.05 + torque0 / 2000.0 + 0.05 + 0.05, (zero_at - t_kill,
                                                                         torque0)
