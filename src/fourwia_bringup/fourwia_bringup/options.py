@@ -41,7 +41,6 @@ RUN_INFO_FIELDS = ('scenario', 'mu', 'fault', 'controller', 'driver_lag', 'durat
 
 CAN_CHANNEL = '239.74.163.2'
 CAN_PORT_BASE = 43200
-CAN_NODES = ('can_vehicle', 'can_bridge_node')
 
 
 def build_parser() -> argparse.ArgumentParser:
