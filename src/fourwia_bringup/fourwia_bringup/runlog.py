@@ -96,6 +96,31 @@ def build_log(truth: Mapping[int, Any], diag: Mapping[int, Any], cmd: Mapping[in
     return log
 
 
+def align_truth(truth: Mapping[int, Any], onboard: Any, max_lag_ns: int) -> dict[int, Any]:
+    """Re-key truth samples to the onboard samples they became (--vehicle can).
+
+    Behind CAN the vehicle ECU stamps its truth when it sends a cycle's frames and the bridge
+    stamps the sample when the cycle has arrived, later on the same clock by a latency that
+    varies (2 ms typical here, more than a period under load, when two cycles can arrive
+    between two truth stamps). Each onboard stamp, in order, gets the oldest truth sample not
+    yet given, at most ``max_lag_ns`` before it. A truth sample whose frames never made a
+    sample is left out once it is older than that (the vehicle stepped, the graph never saw
+    the step); until then the pairing is one period off.
+
+    :param onboard: the stamps (ns) the bridge published samples with.
+    """
+    t_keys = sorted(truth)
+    t_arr = np.array(t_keys, dtype=np.int64)
+    out: dict[int, Any] = {}
+    nxt = 0
+    for o in sorted(int(v) for v in onboard):
+        nxt = max(nxt, int(np.searchsorted(t_arr, o - max_lag_ns, side='left')))
+        if nxt < len(t_keys) and t_keys[nxt] <= o:
+            out[o] = truth[t_keys[nxt]]
+            nxt += 1
+    return out
+
+
 class RunRecords:
     """Messages of a run keyed by header stamp, per :data:`LOG_TOPICS` store.
 
@@ -116,9 +141,14 @@ class RunRecords:
         """
         getattr(self, LOG_TOPICS[topic])[stamp_ns(msg)] = msg
 
-    def log(self) -> dict[str, Any]:
-        """The log of the messages kept so far (see :func:`build_log`)."""
-        return build_log(self.truth, self.diag, self.cmd, self.status, self.ref)
+    def log(self, align_lag_ns: int = 0) -> dict[str, Any]:
+        """The log of the messages kept so far (see :func:`build_log`).
+
+        :param align_lag_ns: > 0 (a run through CAN): truth re-keyed to the onboard stamps
+            (:func:`align_truth`, the driver reference marking each onboard sample).
+        """
+        truth = align_truth(self.truth, self.ref, align_lag_ns) if align_lag_ns else self.truth
+        return build_log(truth, self.diag, self.cmd, self.status, self.ref)
 
 
 def score(log: dict[str, Any], opts: Any, scenario: Any, duration: float,
