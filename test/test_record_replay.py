@@ -62,6 +62,8 @@ def _as_plain(value):
         return value[0] if len(value) == 1 else list(value)
     if isinstance(value, (bool, int, float, str)):
         return value
+    if isinstance(value, np.generic):    # numpy scalars of a uint8[N] field (rclpy: ndarray)
+        return value.item()
     if isinstance(value, (list, tuple, array.array, np.ndarray)):
         return [_as_plain(v) for v in value]
     slots = getattr(value, '__slots__', None)
@@ -201,7 +203,8 @@ def test_report_writes_plots_and_scores_like_bringup(recorded, tmp_path):
         data = (out / name).read_bytes()
         assert data[:8] == b'\x89PNG\r\n\x1a\n' and len(data) > 20_000, name
     md = (out / 'summary.md').read_text()
-    assert 'rr at 2.625 s' in md and 'j-turn_ftc_gains.png' in md
+    t_det = want['diagnosis']['detected'][0]['time_s']
+    assert f'rr at {t_det:.3f} s' in md and 'j-turn_ftc_gains.png' in md
 
     # The same function in-process, on the same bag, with an option override: scored anew.
     other = report(recorded['bag'], str(tmp_path / 'r2'), {'controller': 'no-reconfig'},

@@ -14,6 +14,9 @@ from dataclasses import dataclass, field
 import math
 from typing import Sequence
 
+FURTHER_DEBOUNCE = 3
+"""A wheel flagged beside an already flagged one needs this many debounce times of evidence."""
+
 
 @dataclass(frozen=True)
 class DecisionRules:
@@ -168,8 +171,13 @@ def decide(state: DecisionState, rules: DecisionRules, t_s: float, ratio: Sequen
                 state.t_detect_s = t_s
         else:
             for i in sorted(candidates, key=lambda j: -(ratio[j] if excited[j] else 0.0)):
-                if confirm is not None and not confirm[i] and any(w.faulty for w in wheels):
-                    continue            # a further fault must hold for any plausible mu
+                if any(w.faulty for w in wheels):
+                    # a further fault must hold for any plausible mu, and for FURTHER_DEBOUNCE
+                    # times the debounce (one fault changes the torques of all the others)
+                    if confirm is not None and not confirm[i]:
+                        continue
+                    if wheels[i].above < FURTHER_DEBOUNCE * rules.n_debounce:
+                        continue
                 wheels[i].faulty = True
                 if state.isolated < 0:
                     state.isolated = i

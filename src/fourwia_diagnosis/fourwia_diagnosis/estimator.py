@@ -97,7 +97,8 @@ class FaultDiagnoser:
 
         :param params: nominal vehicle parameters (i_w_kgm2, r_eff_m, k0, roll_a, roll_b, wheel
             positions, load-transfer data).
-        :param tire: nominal tire model (``forces_scalar``, ``slip_stiffness_per_fz``).
+        :param tire: nominal tire model (``forces_scalar``, ``slip_stiffness_per_fz``,
+            ``normalised_slip_scalar``).
         :param config: gains and rules; default ``load_diagnosis_config()``.
         :param dt_s: nominal sample period (s); the observer is discretised for it.
         :raises ValueError: on a non-positive dt_s, I_w, R or k0, or bad gains.
@@ -120,9 +121,8 @@ class FaultDiagnoser:
         self._ks_per_fz = float(tire.slip_stiffness_per_fz)
         forces = tire.forces_scalar
         self._forces = forces
-        # normalised combined slip (1 = the force peak) for the friction observability; a tire
-        # model without it never reports mu observable
-        self._rho = getattr(tire, 'normalised_slip_scalar', None)
+        # normalised combined slip (1 = the force peak) for the friction observability
+        self._rho = tire.normalised_slip_scalar
         self._fx_unit = lambda s, a, fz, mu: forces(s, a, fz, mu)[0]
         self._stiffness = StiffnessLaw(cfg.stiffness_rate_per_s, cfg.stiffness_floor_nm ** 2,
                                        cfg.sensitivity_floor_nm ** 2, cfg.stiffness_min,
@@ -136,7 +136,7 @@ class FaultDiagnoser:
         self._rd0 = self._r * cfg.d0_n
         self._sensor = SensorChecks(
             SensorCheckRules.for_vehicle(self._k0, float(params.u_max), self._i_w, dt_s),
-            self._r, self._i_w, self._k0)
+            self._r, self._i_w, self._k0, dt_s)
         self._speed = SpeedFusion(cfg.speed_fusion_tau_s)
         self._inputs = InputFilter(cfg.input_filter_tau_s)
         self.reset()
@@ -270,8 +270,6 @@ class FaultDiagnoser:
         cfg = self._cfg
         if cfg.known_mu:
             return [True] * _N
-        if self._rho is None:
-            return [False] * _N
         kap = self._kappa
         half_rd0 = 0.5 * self._rd0
         out = []

@@ -10,7 +10,9 @@ reach, so a real motor fault is never called a sensor fault:
   acceleration and the change of the commanded torque predict, is larger than the whole torque
   range could cause in one period (``step_bound``: 1.5 k0 u_max dt / I_w + 6 noise sigma; 0.9
   rad/s for the nominal car at 200 Hz). A wheel's speed is continuous (inertia); a sensor can
-  jump. A lost sample reading 0 at speed is a jump of the whole reading.
+  jump. A lost sample reading 0 at speed is a jump of the whole reading. Only between
+  consecutive samples (a gap in the stream makes the prediction meaningless), and not when three
+  or four wheels jump together (a common cause: the stamps, not one sensor).
 * **frozen** (stuck): the reading has not changed at all for ``frozen_s`` while the other
   wheels' readings changed on nearly every sample (a noisy sensor never repeats itself: a
   repeated value among changing ones is a frozen signal), or, for quantised readings that may
@@ -86,8 +88,9 @@ class SensorChecks:
     """
 
     def __init__(self, rules: SensorCheckRules, r_eff_m: float, i_w_kgm2: float,
-                 k0: float) -> None:
+                 k0: float, dt_s: float = 0.005) -> None:
         self.rules = rules
+        self._dt_max = 1.5 * dt_s   # the step check needs consecutive samples
         self._r = r_eff_m
         self._i_w = i_w_kgm2
         self._k0 = k0
@@ -123,6 +126,16 @@ class SensorChecks:
         """
         rules = self.rules
         dt = None if self._t_prev is None else t_s - self._t_prev
+        stepped = [False] * 4
+        if dt is not None and 0.0 < dt <= self._dt_max:
+            for i in range(4):
+                w = self._w[i]
+                if w.prev is not None and not w.kind:
+                    du = 0.0 if self._u_prev is None else u[i] - self._u_prev[i]
+                    predicted = dt * (omega_dot_hat[i] + self._k0 * du / self._i_w)
+                    stepped[i] = abs(omega[i] - w.prev - predicted) > rules.step_bound_radps
+        if sum(stepped) >= 3:
+            stepped = [False] * 4   # all at once: a common cause (timing, the speed), no sensor
         changed = [False] * 4
         for i in range(4):
             w = self._w[i]
@@ -133,11 +146,8 @@ class SensorChecks:
             if w.kind:
                 w.prev = omega[i]
                 continue
-            if w.prev is not None and dt is not None and dt > 0.0:
-                du = 0.0 if self._u_prev is None else u[i] - self._u_prev[i]
-                predicted = dt * (omega_dot_hat[i] + self._k0 * du / self._i_w)
-                if abs(omega[i] - w.prev - predicted) > rules.step_bound_radps:
-                    self._flag(i, 'step', t_s)
+            if stepped[i]:
+                self._flag(i, 'step', t_s)
             if not w.kind:
                 self._frozen(i, t_s, changed, v_long[i])
             if not w.kind and v_long[i] > rules.v_min_mps and u[i] >= 0.0 and \

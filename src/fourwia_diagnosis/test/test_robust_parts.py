@@ -142,7 +142,11 @@ def test_decide_flags_several_and_confirms_further_ones():
                confirm=[False, False, True, False])
     # wheel 2 (larger) first; wheel 1 is not confirmed as a further fault
     assert state.faulty == [False, False, True, False] and state.isolated == 2
-    decide(state, rules, 0.01, [0.0, 2.0, 3.0, 0.0], excited, confirm=[False, True, True, False])
+    for k in range(3):                 # confirmed, but 3 debounce times are needed beside one
+        decide(state, rules, 0.01 + 0.005 * k, [0.0, 2.0, 3.0, 0.0], excited,
+               confirm=[False, True, True, False])
+    assert state.faulty == [False, False, True, False]
+    decide(state, rules, 0.03, [0.0, 2.0, 3.0, 0.0], excited, confirm=[False, True, True, False])
     assert state.faulty == [False, True, True, False]
     # a flag may be held back entirely (confirm_any)
     other = DecisionState()

@@ -24,6 +24,12 @@ class SimilarityTire:
         self.b, self.c, self.d, self.e = b, c, d, e
         # slope dFx/ds at s = 0 per unit load (N per unit slip per N), by forward difference
         self.slip_stiffness_per_fz = float(self.fx_pure(1e-5, 1.0, 1.0)) / 1e-5
+        # the slip of the force peak at mu = 1, by a scan (the peak scales with mu)
+        grid = np.linspace(1e-4, 1.0, 20001)
+        self._s_peak = float(grid[np.argmax(self.fx_pure(grid, 1.0, 1.0))])
+
+    def normalised_slip_scalar(self, slip: float, slip_angle_rad: float, mu: float) -> float:
+        return abs(slip) / (self._s_peak * max(mu, 0.05))
 
     def fx_pure(self, slip, fz_n, mu):
         x = self.b * np.asarray(slip, dtype=float) / np.asarray(mu, dtype=float)
