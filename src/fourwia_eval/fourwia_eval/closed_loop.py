@@ -34,6 +34,16 @@ Scoring definitions (the summary's ``tracking`` block):
     driver correction), cached per scenario. Distance = nearest-point distance to that
     polyline (cross-track, so a speed deficit alone is not counted as path error); the signed
     offset is positive to the left of the reference path's direction (ISO 8855).
+  ``lateral_error_max_m`` (with ``lateral_error_final_m``, ``lateral_offset_final_m``) measures
+  every controller against that one reference, the fault-free path of ``ftc``: it says how far
+  a car ends from where the healthy fault-tolerant car goes, but it is not a fair score of the
+  baselines, whose own healthy path differs (j-turn, open-loop fault-free 1.92 m from the ftc
+  path; a fault that turns it the other way *reduces* this figure, fl x0.5: 0.227 m).
+* ``lateral_error_max_own_m``: the same distance from the fault-free path of the *same*
+  controller (same scenario, friction, duration, seed, no driver correction), so a fault is
+  scored by what it does to that controller. For the y = 0 line (straight runs) and for a
+  given or no reference path both keys are the same figure. The fault-free paths are cached per
+  controller (``_REFERENCE_CACHE``, key with the controller first).
 """
 
 from __future__ import annotations
@@ -327,6 +337,40 @@ def _control(ctrl: FaultTolerantController, pairing: DiagnosisPairing, memory: F
     return out
 
 
+def _offset(path: np.ndarray, ref_xy: np.ndarray) -> np.ndarray:
+    """Signed cross-track offset of path from ref_xy, the reference extended straight ahead
+    (so a run that got further than the reference is still measured), m."""
+    tail = ref_xy[-1] + (ref_xy[-1] - ref_xy[-2]) / max(
+        np.linalg.norm(ref_xy[-1] - ref_xy[-2]), 1e-9) * np.array([[50.0], [100.0]])
+    return cross_track(path, np.vstack([ref_xy, tail]))
+
+
+def _fault_free_path(controller: str, this_path: np.ndarray | None, *, scn: Scenario,
+                     true_mu: float, duration: float, rng_seed: int, control_dt: float,
+                     sensors: Any, cfg: ControllerConfig, params: Any, tire: Any) -> np.ndarray:
+    """The path of a fault-free run of ``controller`` (no driver correction), cached.
+
+    :param this_path: the path of the run being scored when it is that fault-free run itself
+        (stored instead of running it again), else None
+    """
+    key = (controller, repr(scn), true_mu, duration, rng_seed, control_dt, id(sensors), cfg,
+           id(params), id(tire))
+    ref_xy = _REFERENCE_CACHE.get(key)
+    if ref_xy is None and this_path is not None:
+        ref_xy = this_path.copy()
+    if ref_xy is None:
+        ref_log, _ = run_scenario(scn, controller, 'none', None, duration, true_mu,
+                                  rng_seed=rng_seed, sensors=sensors, controller_config=cfg,
+                                  params=params, tire=tire, control_dt=control_dt,
+                                  reference_path=None)
+        ref_xy = np.column_stack([ref_log['x_m'], ref_log['y_m']])
+    if key not in _REFERENCE_CACHE:
+        if len(_REFERENCE_CACHE) >= 64:
+            _REFERENCE_CACHE.clear()
+        _REFERENCE_CACHE[key] = ref_xy
+    return ref_xy
+
+
 def summarize(log: dict, scenario: Scenario | str, *, controller: str = 'ftc', faults: Any = None,
               mu: float | None = None, driver_lag_s: float | None = None,
               duration_s: float | None = None, wall_s: float = math.nan, rng_seed: int = 0,
@@ -374,41 +418,31 @@ def summarize(log: dict, scenario: Scenario | str, *, controller: str = 'ftc', f
     # ------------------------------------------------------------------ scoring
     path = np.column_stack([log['x_m'], log['y_m']])
     straight = _is_straight(scn)
+    ref_kwargs = dict(scn=scn, true_mu=true_mu, duration=duration, rng_seed=rng_seed,
+                      control_dt=control_dt, sensors=sensors, cfg=cfg, params=params, tire=tire)
+    this_run_fault_free = (not constant and driver_lag_s is None and not schedule.faults)
+    own_offset = None
     if isinstance(reference_path, str) and reference_path == 'auto':
         if straight:
             ref_desc = 'line y = 0'
             ref_xy = None
         else:
-            key = (repr(scn), true_mu, duration, rng_seed, control_dt, id(sensors), cfg,
-                   id(params), id(tire))
-            ref_xy = _REFERENCE_CACHE.get(key)
-            if ref_xy is None and controller == 'ftc' and not constant and \
-                    driver_lag_s is None and not schedule.faults and cfg.mode == 'ftc':
-                ref_xy = path.copy()  # this run is the fault-free ftc run itself
-                _REFERENCE_CACHE[key] = ref_xy
-            if ref_xy is None:
-                ref_log, _ = run_scenario(scn, 'ftc', 'none', None, duration, true_mu,
-                                          rng_seed=rng_seed, sensors=sensors,
-                                          controller_config=cfg, params=params, tire=tire,
-                                          control_dt=control_dt, reference_path=None)
-                ref_xy = np.column_stack([ref_log['x_m'], ref_log['y_m']])
-                if len(_REFERENCE_CACHE) >= 64:
-                    _REFERENCE_CACHE.clear()
-                _REFERENCE_CACHE[key] = ref_xy
+            ref_xy = _fault_free_path('ftc', path if this_run_fault_free and controller == 'ftc'
+                                      else None, **ref_kwargs)
             ref_desc = 'fault-free ftc run, same scenario, friction and driver input'
+            if controller != 'ftc' and not constant:
+                own_xy = _fault_free_path(controller, path if this_run_fault_free else None,
+                                          **ref_kwargs)
+                own_offset = _offset(path, own_xy)
     elif reference_path is None:
         ref_desc = 'line y = 0'
         ref_xy = None
     else:
         ref_xy = np.asarray(reference_path, dtype=float)
         ref_desc = 'given path'
-    if ref_xy is None:
-        offset = log['y_m'].copy()
-    else:
-        # extend the reference straight ahead so a run that got further is still measured
-        tail = ref_xy[-1] + (ref_xy[-1] - ref_xy[-2]) / max(
-            np.linalg.norm(ref_xy[-1] - ref_xy[-2]), 1e-9) * np.array([[50.0], [100.0]])
-        offset = cross_track(path, np.vstack([ref_xy, tail]))
+    offset = log['y_m'].copy() if ref_xy is None else _offset(path, ref_xy)
+    if own_offset is None:
+        own_offset = offset
     lat = np.abs(offset)
     log['lateral_offset_m'] = offset
 
@@ -441,9 +475,13 @@ def summarize(log: dict, scenario: Scenario | str, *, controller: str = 'ftc', f
             'vx_rms_error_mps': float(np.sqrt(np.mean(vx_err ** 2))),
             'yaw_rate_rms_error_radps': float(np.sqrt(np.mean(r_err ** 2))),
             'lateral_error_max_m': float(np.max(lat)),
+            'lateral_error_max_own_m': float(np.max(np.abs(own_offset))),
             'lateral_error_final_m': float(lat[-1]),
             'lateral_offset_final_m': float(offset[-1]),
             'reference_path': ref_desc,
+            'reference_path_own': (ref_desc if own_offset is offset else
+                                   f'fault-free {controller} run, same scenario, friction and '
+                                   'driver input'),
         },
         'performance': {
             'realtime_factor': duration / wall if wall > 0 else math.nan,

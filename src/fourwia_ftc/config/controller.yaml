@@ -146,3 +146,32 @@
     # ---- open-loop baseline: speed-following driver (equal split) ------------------------------
     # Proportional gain of the driver on the speed error, m/s^2 per m/s (1/s): 1.0 = a relaxed human.
     driver.speed_gain_1ps: 1.0
+
+    # ---- path feedback: heading and lateral offset on the yaw-rate reference (fourwia_ftc/path_feedback.py)
+    # Correct the yaw-rate reference by the heading and lateral offset of the GPS/INS pose from the
+    # intended pose (reference heading integrated from r_ref, the car's own velocity along it)
+    # (bool). Beyond the paper: the SMC's yaw surface leaves a constant heading error under a
+    # persistent yaw disturbance (a motor fault below the detectable bound), i.e. a lateral drift
+    # that grows with distance (straight line, rr x0.8 undetected: 0.43 m without, see the README).
+    # Only ftc and no-reconfig use it (open-loop has no yaw control).
+    path.feedback: true
+    # k_psi of r_c = -(k_psi e_psi + omega_n^2 e_y / v), 1/s, and omega_n^2, 1/s^2: the outer loop
+    # s^2 + k_psi s + omega_n^2 (omega_n 0.6 rad/s, damping 1.0), slower than the SMC's yaw
+    # integral (1 1/s) and boundary layer (20 1/s) it runs on.
+    path.heading_gain_1ps: 1.2
+    path.lateral_gain_1ps2: 0.36
+    # Bound on the correction, rad/s: 0.03 rad/s at 27 m/s is 0.8 m/s^2 of lateral acceleration,
+    # a correction a driver barely feels; the friction limit of the reference applies on top.
+    path.correction_limit_radps: 0.03
+    # The reference is moved so that the errors never exceed these (no wind-up when the car
+    # cannot follow; the loop forgets what lies beyond), rad and m.
+    path.heading_error_limit_rad: 0.03
+    path.lateral_error_limit_m: 1.0
+    # Speed floor of the 1/v of the lateral term, m/s.
+    path.v_min_mps: 5.0
+    # Complementary pose filter: gyro and velocities integrated, pulled to the GPS/INS pose with
+    # this time constant, s. Default sensor noise (0.02 m, 0.002 rad) then leaves ~1 mm and 0.1 mrad.
+    path.pose_filter_tau_s: 0.5
+    # For this long after a (re)start the intended pose follows the filtered pose (no correction),
+    # so that it is anchored on an average of the pose noise rather than on one sample, s.
+    path.settle_s: 1.0

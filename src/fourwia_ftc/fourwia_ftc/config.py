@@ -60,6 +60,15 @@ class ControllerConfig:
     diag_probe_u: float = 1.0
     diag_probe_window_s: float = 2.0
     driver_speed_gain_1ps: float = 1.0
+    path_feedback: bool = True
+    path_heading_gain_1ps: float = 1.2
+    path_lateral_gain_1ps2: float = 0.36
+    path_correction_limit_radps: float = 0.03
+    path_heading_error_limit_rad: float = 0.03
+    path_lateral_error_limit_m: float = 1.0
+    path_v_min_mps: float = 5.0
+    path_pose_filter_tau_s: float = 0.5
+    path_settle_s: float = 1.0
 
     def __post_init__(self) -> None:
         """Validate types and ranges; raise ValueError naming the field."""
@@ -95,7 +104,9 @@ class ControllerConfig:
                     'smc_speed_filter_tau_s', 'smc_drift_filter_tau_s',
                     'diag_k_filter_tau_s', 'friction_mu_nominal', 'friction_mu_min',
                     'alloc_friction_margin', 'alloc_gain_floor_frac', 'alloc_osqp_eps_abs',
-                    'alloc_osqp_eps_rel', 'alloc_osqp_rho', 'diag_k_max_frac')
+                    'alloc_osqp_eps_rel', 'alloc_osqp_rho', 'diag_k_max_frac',
+                    'path_correction_limit_radps', 'path_heading_error_limit_rad',
+                    'path_lateral_error_limit_m', 'path_v_min_mps', 'path_pose_filter_tau_s')
         for name in positive:
             val = getattr(self, name)
             if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0.0):
@@ -112,7 +123,8 @@ class ControllerConfig:
             val = getattr(self, name)
             if not (isinstance(val, (int, float)) and math.isfinite(val) and val >= 0.0):
                 raise ValueError(f'{name} must be a finite number >= 0, got {val!r}')
-        for name in ('diag_probe_u', 'diag_probe_window_s'):
+        for name in ('diag_probe_u', 'diag_probe_window_s', 'path_heading_gain_1ps',
+                     'path_lateral_gain_1ps2', 'path_settle_s'):
             val = getattr(self, name)
             if not (isinstance(val, (int, float)) and math.isfinite(val) and val >= 0.0):
                 raise ValueError(f'{name} must be a finite number >= 0, got {val!r}')

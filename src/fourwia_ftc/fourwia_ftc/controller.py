@@ -33,6 +33,7 @@ from fourwia_model.actuators import clip_u, u_to_torque
 from .allocation import ControlAllocator
 from .baselines import SpeedFollowingDriver
 from .config import MODES, ControllerConfig
+from .path_feedback import PathFeedback
 from .reference import ReferenceModel
 from .smc import SlidingModeController, VehicleTerms
 
@@ -62,6 +63,8 @@ class ControlOutput:
     :ivar mode: controller mode
     :ivar safe_mode: True when the node sent the safe command (inputs stale / invalid)
     :ivar friction_limited: True when the yaw-rate reference was clipped by friction
+    :ivar path_correction_radps: yaw-rate correction of the path feedback inside reference[2]
+        (path_feedback.py), rad/s
     """
 
     t_s: float
@@ -86,6 +89,7 @@ class ControlOutput:
     mode: str = 'ftc'
     safe_mode: bool = False
     friction_limited: bool = False
+    path_correction_radps: float = 0.0
     extra: dict = field(default_factory=dict)
 
 
@@ -137,6 +141,8 @@ class FaultTolerantController:
         self.smc = SlidingModeController(config, dt_s)
         self.allocator = ControlAllocator(params, config, setup_once=setup_once)
         self.driver = SpeedFollowingDriver(params, config)
+        self.path = PathFeedback(config, dt_s)
+        self.g = float(params.g_mps2)
         self._k_nominal = np.full(4, self.k0)
         self._k_alpha = 1.0 - math.exp(-self.dt_s / config.diag_k_filter_tau_s)
         self._vx_alpha = 1.0 - math.exp(-self.dt_s / config.smc_speed_filter_tau_s)
@@ -148,6 +154,7 @@ class FaultTolerantController:
         self.reference.reset()
         self.terms.reset()
         self.smc.reset()
+        self.path.reset()
         self._mu = self.cfg.friction_mu_nominal
         self._k_used = [self.k0] * 4
         self._k_flagged = [False] * 4
@@ -232,9 +239,21 @@ class FaultTolerantController:
             raise ValueError('controller input is not finite (sensor sample, desired speed or '
                              'steering)')
         cfg = self.cfg
+        if cfg.path_feedback and self.mode != 'open-loop' and not math.isfinite(
+                float(sample.x_m) + float(sample.y_m) + float(sample.psi_rad)):
+            raise ValueError('controller input is not finite (pose x, y, psi: path feedback)')
         self._t_now = float(sample.t_s)
         mu = self._friction(diag)
         x_ref, dx_ref, limited = self.reference.update(vx, vd, dd, mu)
+        r_c = 0.0
+        if cfg.path_feedback and self.mode != 'open-loop':
+            r_c = self.path.update(float(sample.x_m), float(sample.y_m), float(sample.psi_rad),
+                                   vx, vy, r, x_ref[2])
+            r_lim = cfg.reference_friction_margin * mu * self.g / max(
+                vx, cfg.reference_v_min_mps)
+            r_total = min(max(x_ref[2] + r_c, -r_lim), r_lim)
+            r_c = r_total - x_ref[2]
+            x_ref = (x_ref[0], x_ref[1], r_total)
         terms = self.terms.evaluate(vx, vy, r, delta, omega, ax, ay, mu)
         gains, degraded = self._gains(diag)
 
@@ -321,7 +340,7 @@ class FaultTolerantController:
             u_lo=u_lo, u_hi=u_hi, axis_weights=res.weights, mu_used=mu,
             iterations=res.iterations, solve_time_s=res.solve_time_s,
             update_time_s=time.perf_counter() - t0, fallback=res.fallback, status=res.status,
-            mode=self.mode, friction_limited=limited)
+            mode=self.mode, friction_limited=limited, path_correction_radps=r_c)
 
     def safe_output(self, t_s: float, reason: str) -> ControlOutput:
         """Defined command for a node whose inputs are stale or invalid: zero drive torque.
