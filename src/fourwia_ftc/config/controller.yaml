@@ -142,6 +142,11 @@
     # in j-turn), short so that a forced torque never lasts where it cannot be compensated (e.g.
     # both wheels of one side lost, when the only safe yaw-neutral command is to stop pushing).
     diag.probe_window_s: 2.0
+    # The probe lets go of a wheel when the yaw loop leaves its boundary layer, |S_3| > guard * Phi_3
+    # (the probe torque then makes a yaw moment the other wheels cannot cancel: a wheel that
+    # delivers more than its k_hat says), or when the diagnosis calls the wheel healthy (a flag
+    # withdrawn); multiples of smc.phi[2] (-). See controller.py.
+    diag.probe_yaw_guard: 1.0
 
     # ---- open-loop baseline: speed-following driver (equal split) ------------------------------
     # Proportional gain of the driver on the speed error, m/s^2 per m/s (1/s): 1.0 = a relaxed human.

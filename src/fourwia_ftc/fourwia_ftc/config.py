@@ -59,6 +59,7 @@ class ControllerConfig:
     diag_k_max_frac: float = 1.0
     diag_probe_u: float = 1.0
     diag_probe_window_s: float = 2.0
+    diag_probe_yaw_guard: float = 1.0
     driver_speed_gain_1ps: float = 1.0
     path_feedback: bool = True
     path_heading_gain_1ps: float = 1.2
@@ -123,8 +124,8 @@ class ControllerConfig:
             val = getattr(self, name)
             if not (isinstance(val, (int, float)) and math.isfinite(val) and val >= 0.0):
                 raise ValueError(f'{name} must be a finite number >= 0, got {val!r}')
-        for name in ('diag_probe_u', 'diag_probe_window_s', 'path_heading_gain_1ps',
-                     'path_lateral_gain_1ps2', 'path_settle_s'):
+        for name in ('diag_probe_u', 'diag_probe_window_s', 'diag_probe_yaw_guard',
+                     'path_heading_gain_1ps', 'path_lateral_gain_1ps2', 'path_settle_s'):
             val = getattr(self, name)
             if not (isinstance(val, (int, float)) and math.isfinite(val) and val >= 0.0):
                 raise ValueError(f'{name} must be a finite number >= 0, got {val!r}')

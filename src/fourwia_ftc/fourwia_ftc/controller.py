@@ -15,7 +15,19 @@ Gains used in B (mode 'ftc'): k0 for every wheel the diagnosis has not flagged; 
 wheel, its k_hat (eq. 33) clipped to [0, k_max_frac*k0] and low-passed (diag.k_filter_tau_s),
 updated only while that wheel is excited (held otherwise); for diag.probe_window_s after its
 flag, a flagged wheel keeps a small lower bound diag.probe_u on its command so that its estimate
-stays excited and converges.
+stays excited and converges. The probe is a service to the diagnosis and yields to the car: it
+lets go of a wheel (for the rest of that flag's window) as soon as
+
+* the diagnosis gives that wheel a healthy verdict (excited, |e_k| <= threshold) while the fault
+  memory still holds its flag: a flag raised by mistake (or a fault that went away) is not held
+  at the probe floor; the estimate is excited anyway, so nothing is lost;
+* the yaw loop has left its boundary layer (|S_3| of the previous cycle > diag.probe_yaw_guard
+  * Phi_3): the allocation accounts for the probe torque through k_hat in B, so a wheel whose
+  k_hat says "dead" and that is dead costs nothing (the torque goes nowhere, whatever the other
+  wheels do); the harm is a wheel that delivers more than k_hat says (a mistaken flag, an
+  estimate still settling), whose unexpected yaw moment the healthy wheels may be unable to
+  cancel (both wheels of one side lost: only yaw-neutral commands remain). A yaw error outside
+  the layer is the sign of it, and yaw has priority over the estimate's excitation.
 Mode 'no-reconfig': always k0.
 Mode 'open-loop': the speed-following driver of baselines.py, no allocation.
 """
@@ -159,6 +171,8 @@ class FaultTolerantController:
         self._k_used = [self.k0] * 4
         self._k_flagged = [False] * 4
         self._flag_t = [0.0] * 4
+        self._probe_off = [False] * 4
+        self._s3_prev = 0.0
         self._t_now = 0.0
         self._u_prev = np.zeros(4)
         self._w_key = None
@@ -208,10 +222,20 @@ class FaultTolerantController:
             if not self._k_flagged[i]:
                 self._k_flagged[i] = True
                 self._flag_t[i] = self._t_now
+                self._probe_off[i] = False
                 self._k_used[i] = k
             elif bool(excited[i]):
                 self._k_used[i] += self._k_alpha * (k - self._k_used[i])
         return list(self._k_used), any(self._k_flagged)
+
+    @staticmethod
+    def _withdrawn(diag, i: int) -> bool:
+        """The diagnosis gives wheel i a healthy verdict (excited, |e_k| <= threshold) although
+        it is flagged (held by the fault memory): the flag was a mistake or is being cleared."""
+        try:
+            return bool(diag.excited[i]) and abs(float(diag.e_k[i])) <= float(diag.threshold[i])
+        except (AttributeError, TypeError, IndexError, ValueError):
+            return False
 
     # ------------------------------------------------------------------ main entry
     def update(self, sample, desired_speed_mps: float, driver_delta_rad: float,
@@ -278,8 +302,14 @@ class FaultTolerantController:
                     hi[i] = lo[i]
         if self.mode == 'ftc' and degraded:
             probe = cfg.diag_probe_u
+            yaw_lost = abs(self._s3_prev) > cfg.diag_probe_yaw_guard * cfg.smc_phi[2]
             for i in range(4):
-                if self._k_flagged[i] and self._t_now - self._flag_t[i] < cfg.diag_probe_window_s:
+                if not (self._k_flagged[i]
+                        and self._t_now - self._flag_t[i] < cfg.diag_probe_window_s):
+                    continue
+                if yaw_lost or self._withdrawn(diag, i):
+                    self._probe_off[i] = True      # let go for the rest of this flag's window
+                if not self._probe_off[i]:
                     lo[i] = max(lo[i], min(probe, hi[i]))  # keep eq. 33 excited
         u_lo = np.array(lo)
         u_hi = np.array(hi)
@@ -317,6 +347,7 @@ class FaultTolerantController:
             ff[1] += a * (f_raw[1] - ff[1])
             ff[2] += a * (f_raw[2] - ff[2])
         v, surf = self.smc.control((self._vx_f, vy, r), x_ref, dx_ref, self._f_filt)
+        self._s3_prev = surf[2]
         k_arr = np.array(gains)
         b_mat = self.allocator.effectiveness_matrix(delta, k_arr)
         weights = None

@@ -2,12 +2,25 @@
 until the diagnosis gives it a healthy verdict for clear_s.
 
 A restarted diagnosis starts with no flags and says "cannot tell" while it warms up; without the
-memory the controller would drive a failed motor again until the fault is found anew. While the
-diagnosis has not found a remembered fault again, a fault it declares on another wheel is not
-used (its single-fault isolation does not know of the first one), and the remembered wheel is
-probed again (``reprobe``: the caller restarts its controller core, so that the wheel gets the
-probe torque and the diagnosis can see it). With the diagnosis' latched flags nothing of this
-happens in a normal run: the diagnosis output passes unchanged.
+memory the controller would drive a failed motor again until the fault is found anew. A
+remembered wheel the diagnosis no longer flags is either
+
+* *forgotten*: the diagnosis cannot tell (not excited) or sees it beyond the threshold without
+  flagging it (a restart): it stays flagged with the remembered k_hat, and the wheel is probed
+  again (``reprobe``: the caller restarts its controller core, so that the wheel gets the probe
+  torque and the diagnosis can see it). While a fault is forgotten, a fault the diagnosis
+  declares on another wheel is not used: a diagnosis that has lost the first fault isolates
+  against a wrong picture of the car (its common-slip rejection assumes the other wheels
+  healthy);
+* *withdrawn*: the diagnosis gives it a healthy verdict (excited, |e_k| <= threshold): the flag
+  was a mistake or the fault went away. It stays flagged until that verdict has lasted clear_s
+  (debounce), but with the diagnosis' live k_hat (excited, so current), it does not block flags
+  on other wheels, and it is not re-probed (the controller also lets go of its probe bound,
+  see controller.py).
+
+Several wheels may be flagged at once (the diagnosis may flag two together): each flagged wheel
+is remembered as long as no remembered fault is forgotten. With the diagnosis' latched flags
+nothing of this happens in a normal run: the diagnosis output passes unchanged.
 """
 
 from __future__ import annotations
@@ -74,18 +87,28 @@ class FaultMemory:
         faulty = diag.faulty.copy()
         k_hat = diag.k_hat.copy()
         isolated = int(diag.isolated_wheel)
-        own = isolated
         memory = self.remembered
-        forgot = [i for i in memory if not faulty[i]]
+
+        def healthy(i: int) -> bool:
+            return bool(diag.excited[i]) and abs(diag.e_k[i]) <= diag.threshold[i]
+
+        forgot = [i for i in memory if not faulty[i] and not healthy(i)]
+        ignored = []
         for i in range(4):
-            if faulty[i] and not (forgot and i not in memory):
+            if faulty[i]:
+                if forgot and i not in memory:
+                    faulty[i] = False             # not used: see the module doc
+                    ignored.append(i)
+                    continue
                 memory[i] = float(k_hat[i])
                 self.healthy_since[i] = None
             elif i in memory:
-                healthy = bool(diag.excited[i]) and abs(diag.e_k[i]) <= diag.threshold[i]
-                if healthy:
+                if healthy(i):
                     if self.healthy_since[i] is None:
                         self.healthy_since[i] = diag.t_s
+                        events.append(MemoryEvent(
+                            f'withdrawn{i}', f'wheel {i}: the diagnosis calls it healthy; '
+                            f'flag kept for {self.clear_s:g} s, live gain estimate used', 'info'))
                     if diag.t_s - self.healthy_since[i] >= self.clear_s:
                         del memory[i]
                         self.healthy_since[i] = None
@@ -93,15 +116,15 @@ class FaultMemory:
                             f'cleared{i}', f'wheel {i}: healthy per the diagnosis for '
                             f'{self.clear_s:g} s; fault memory cleared', 'info'))
                         continue
+                    memory[i] = float(k_hat[i])   # excited: the live estimate
                 else:
                     self.healthy_since[i] = None
                 faulty[i] = True
                 k_hat[i] = memory[i]
-        if forgot and own >= 0 and own not in memory:
-            faulty[own] = False           # not used: see the module doc
-            events.append(MemoryEvent('ignored', f'diagnosis flags wheel {own} but has not '
-                                      f'found the remembered fault of wheel {forgot[0]} again: '
-                                      'not used'))
+        if ignored:
+            events.append(MemoryEvent('ignored', f'diagnosis flags wheel(s) {ignored} but has '
+                                      f'not found the remembered fault of wheel {forgot[0]} '
+                                      'again: not used'))
         if forgot and not self.forgotten:
             self.reprobe = True
             events.append(MemoryEvent('forgot', f'diagnosis no longer flags wheel {forgot[0]} '
