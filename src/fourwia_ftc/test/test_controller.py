@@ -176,3 +176,70 @@ def test_node_parameter_names_are_the_yaml_keys():
     assert names == keys
     assert parameter_name('smc_k') == 'smc.k'
     assert parameter_name('alloc_osqp_rho') == 'alloc.osqp.rho'
+
+
+def _diag2(faulty, k_hat, e_k, excited=(True,) * 4):
+    d = make_diag(faulty=faulty, k_hat=k_hat, excited=excited)
+    d.e_k = np.array(e_k, dtype=float)
+    return d
+
+
+def test_two_flagged_wheels_enter_b_with_their_estimates_and_both_get_the_probe(params, tire,
+                                                                              config):
+    """Both left motors flagged dead (what the diagnosis may now flag together): B has both
+    estimates, both are probed, and the right wheels stop pushing (ax cannot be made without a
+    yaw moment any more; yaw has priority)."""
+    ctrl = FaultTolerantController(params, tire, config, 0.005)
+    diag = _diag2((True, False, True, False), (0.0, 30.0, 0.0, 30.0), (-1.0, 0.0, -1.0, 0.0))
+    out = _run(ctrl, diag, n=40)
+    np.testing.assert_allclose(out.gains_used, [0.0, 30.0, 0.0, 30.0], atol=1e-9)
+    assert out.u_lo[0] == pytest.approx(config.diag_probe_u)
+    assert out.u_lo[2] == pytest.approx(config.diag_probe_u)
+    assert out.u_lo[1] == pytest.approx(0.0) and out.u_lo[3] == pytest.approx(0.0)
+    assert out.u[1] < 0.05 and out.u[3] < 0.05
+    assert abs(out.achieved[2]) < 1e-3                       # no yaw moment from the command
+    # beyond the probe window the dead wheels are released too
+    for i in range(40, int(40 + config.diag_probe_window_s / 0.005) + 5):
+        out = ctrl.update(make_sample(t_s=i * 0.005), 20.5, 0.0, diag)
+    assert np.all(out.u_lo == 0.0)
+
+
+def test_probe_lets_go_of_a_wheel_the_diagnosis_calls_healthy(params, tire, config):
+    """fr held flagged by the fault memory while the diagnosis sees it healthy (excited,
+    |e_k| <= threshold): no probe floor on fr; the real fault rl keeps its probe."""
+    ctrl = FaultTolerantController(params, tire, config, 0.005)
+    diag = _diag2((False, True, True, False), (30.0, 29.0, 3.0, 30.0), (0.0, -0.03, -0.9, 0.0))
+    out = _run(ctrl, diag, n=10)
+    assert out.u_lo[1] == 0.0 and out.u_lo[2] == pytest.approx(config.diag_probe_u)
+
+
+def test_probe_yields_to_the_yaw_loop_and_comes_back_on_a_new_flag(params, tire, config):
+    ctrl = FaultTolerantController(params, tire, config, 0.005)
+    diag = _diag2((False, False, False, True), (30.0, 30.0, 30.0, 3.0), (0.0, 0.0, 0.0, -0.9))
+    out = _run(ctrl, diag, n=5)
+    assert out.u_lo[3] == pytest.approx(config.diag_probe_u)
+    # a yaw-rate error far outside the boundary layer (0.2 rad/s against Phi_3 = 0.05)
+    ctrl.update(make_sample(t_s=0.03, r=0.2), 20.5, 0.0, diag)
+    out = ctrl.update(make_sample(t_s=0.035), 20.5, 0.0, diag)
+    assert out.u_lo[3] == 0.0
+    for i in range(8, 30):                                  # stays released for this flag
+        out = ctrl.update(make_sample(t_s=i * 0.005), 20.5, 0.0, diag)
+    assert out.u_lo[3] == 0.0
+    healthy = make_diag()
+    ctrl.update(make_sample(t_s=0.15), 20.5, 0.0, healthy)   # flag withdrawn by the diagnosis
+    out = ctrl.update(make_sample(t_s=0.155), 20.5, 0.0, diag)  # raised again: probed again
+    assert out.u_lo[3] == pytest.approx(config.diag_probe_u)
+
+
+def test_path_feedback_is_off_for_open_loop_and_refuses_a_non_finite_pose(params, tire,
+                                                                          config):
+    from types import SimpleNamespace
+    ftc = FaultTolerantController(params, tire, config, 0.005)
+    bad = SimpleNamespace(**{**vars(make_sample()), 'psi_rad': float('nan')})
+    with pytest.raises(ValueError, match='pose'):
+        ftc.update(bad, 20.5, 0.0, make_diag())
+    ol = FaultTolerantController(params, tire, config, 0.005, mode='open-loop')
+    assert ol.update(bad, 20.5, 0.0, make_diag()).path_correction_radps == 0.0
+    off = FaultTolerantController(params, tire, dataclasses.replace(config, path_feedback=False),
+                                  0.005)
+    assert np.all(np.isfinite(off.update(bad, 20.5, 0.0, make_diag()).u))

@@ -151,3 +151,51 @@ def test_safe_command_holds_then_ramps_and_counts_episodes(params, tire, config)
     np.testing.assert_allclose(out.torque_cmd_nm, [60.0, 60.0, 10.0, 0.0], atol=1e-9)
     assert safe.entries == 2 and safe.cycles == 3 and safe.active
     assert safe.leave() and not safe.leave()
+
+
+def test_memory_remembers_two_wheels_flagged_together_and_keeps_both_on_a_restart():
+    mem = FaultMemory(0.5)
+    both = diag(0.0, faulty=(True, False, True, False), k_hat=(1.0, K0, 2.0, K0), isolated=0,
+                e_k=(-0.97, 0.0, -0.93, 0.0))
+    out, events = mem.apply(both)
+    assert out is both and events == [] and mem.remembered == {0: 1.0, 2: 2.0}
+    out, events = mem.apply(diag(0.005, excited=(False,) * 4))          # restarted: no flags
+    assert list(out.faulty) == [True, False, True, False]
+    assert list(out.k_hat) == [1.0, K0, 2.0, K0] and mem.reprobe
+    # a restarted diagnosis that flags a third wheel before finding the two again: not used
+    out, events = mem.apply(diag(0.01, faulty=(False, True, False, False), isolated=1,
+                                 e_k=(-0.9, -0.5, -0.9, 0.0)))
+    assert list(out.faulty) == [True, False, True, False] and 'ignored' in [e.key for e in events]
+    # found again, one after the other: both kept, the third never remembered
+    mem.apply(diag(0.015, faulty=(True, False, False, False), k_hat=(0.5, K0, K0, K0),
+                   e_k=(-0.98, 0.0, -0.9, 0.0), isolated=0))
+    out, _ = mem.apply(diag(0.02, faulty=(True, False, True, False), k_hat=(0.5, K0, 0.4, K0),
+                            e_k=(-0.98, 0.0, -0.98, 0.0), isolated=0))
+    assert mem.remembered == {0: 0.5, 2: 0.4} and not mem.forgotten
+
+
+def test_memory_a_withdrawn_flag_does_not_block_the_real_faults_and_is_cleared():
+    """The diagnosis flags fr by mistake, then withdraws it (healthy verdict) and flags fl + rl:
+    the two are used at once, fr is held only for clear_s and with its live k_hat, and it is not
+    re-probed."""
+    mem = FaultMemory(0.5)
+    mem.apply(diag(0.0, faulty=(False, True, False, False), k_hat=(K0, 4.0, K0, K0), isolated=1,
+                   e_k=(0.0, -0.8, 0.0, 0.0)))
+    t = 0.005
+    out, events = mem.apply(diag(t, faulty=(True, False, True, False),
+                                 k_hat=(0.3, 29.0, 0.2, K0), e_k=(-0.99, -0.03, -0.99, 0.0),
+                                 isolated=0))
+    assert list(out.faulty) == [True, True, True, False]
+    assert out.k_hat[1] == 29.0 and out.k_hat[0] == 0.3 and out.k_hat[2] == 0.2
+    keys = [e.key for e in events]
+    assert 'withdrawn1' in keys and 'ignored' not in keys and 'forgot' not in keys
+    assert not mem.reprobe and not mem.forgotten
+    while 1 in mem.remembered:
+        t += 0.005
+        out, events = mem.apply(diag(t, faulty=(True, False, True, False),
+                                     k_hat=(0.3, 29.5, 0.2, K0),
+                                     e_k=(-0.99, -0.02, -0.99, 0.0), isolated=0))
+        assert t < 0.52
+    assert t == pytest.approx(0.505, abs=0.006)
+    assert list(out.faulty) == [True, False, True, False] and 'cleared1' in [e.key for e in events]
+    assert set(mem.remembered) == {0, 2}
