@@ -342,3 +342,47 @@ def plot_log(log: dict, summary: dict, out_dir: str, prefix: str | None = None) 
                      f'{fault_text()}', fontsize=10)
         save(fig, 'gain_error')
     return files
+
+
+def plot_severity_sweep(rows: list[dict], path: str, limit_m: float | None = 0.2,
+                        key: str = 'lateral_error_max_own_m') -> str:
+    """Lateral error vs fault severity, one panel per scenario, one line per controller and
+    wheel (fourwia_eval.sweeps.severity_sweep rows); hollow markers = fault not detected.
+
+    :param path: PNG file to write (its directory is created)
+    :param limit_m: a horizontal target line (None: none)
+    :param key: 'lateral_error_max_own_m' (own fault-free path) or 'lateral_error_max_m'
+    :return: path
+    """
+    plt = _plt()
+    scenarios = list(dict.fromkeys(r['scenario'] for r in rows))
+    fig, axes = plt.subplots(1, len(scenarios), figsize=(5.5 * len(scenarios), 4.2),
+                             squeeze=False)
+    markers = {'fl': 'o', 'fr': 's', 'rl': '^', 'rr': 'D'}
+    for ax, scenario in zip(axes[0], scenarios):
+        sel = [r for r in rows if r['scenario'] == scenario]
+        for controller in dict.fromkeys(r['controller'] for r in sel):
+            colour, ls = _STYLE.get(controller, ('k', '-'))
+            for wheel in dict.fromkeys(r['wheel'] for r in sel):
+                pts = sorted((r for r in sel if r['controller'] == controller
+                              and r['wheel'] == wheel), key=lambda r: -r['factor'])
+                f = np.array([r['factor'] for r in pts])
+                e = np.array([max(r[key], 1e-4) for r in pts])
+                det = np.array([r['detected'] for r in pts], dtype=bool)
+                m = markers.get(wheel, 'o')
+                ax.plot(f, e, color=colour, ls=ls, lw=1, marker=m, mfc='none', ms=5,
+                        label=f'{controller} {wheel}')
+                ax.plot(f[det], e[det], m, color=colour, ms=5)
+        if limit_m is not None:
+            ax.axhline(limit_m, color='k', lw=0.8, ls='--', alpha=0.6)
+        ax.set_yscale('log')
+        ax.invert_xaxis()
+        ax.set(xlabel='motor gain factor (1 = healthy)', ylabel=f'{key} (m)',
+               title=f'{scenario}: lateral error vs severity')
+        ax.grid(True, which='both', alpha=0.3)
+        ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

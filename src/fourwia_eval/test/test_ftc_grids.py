@@ -152,3 +152,20 @@ def test_all_wheel_pairs_with_an_oracle_diagnosis(monkeypatch, scenario):
             print(f'{scenario} {a}+{b} x{factor}: {lat:.3f} m')
             assert _no_spin(log, onset) < 0.01, (a, b, factor)
             assert lat < (3.0 if one_side_lost else LIMIT_M), (a, b, factor, lat)
+
+
+def test_severity_sweep_table_and_plot(tmp_path):
+    from fourwia_eval.plots import plot_severity_sweep
+    from fourwia_eval.sweeps import severity_markdown, severity_sweep
+    rows = severity_sweep(('straight-line',), ('ftc', 'open-loop'), ('rr',), (0.9, 0.0),
+                          duration_s=4.0)
+    assert len(rows) == 4
+    by = {(r['controller'], r['factor']): r for r in rows}
+    assert not by[('ftc', 0.9)]['detected'] and by[('ftc', 0.0)]['detected']
+    assert by[('open-loop', 0.0)]['lateral_error_max_own_m'] > \
+        10.0 * by[('ftc', 0.0)]['lateral_error_max_own_m']
+    table = severity_markdown(rows)
+    assert '| straight-line | ftc | rr |' in table and '*' in table   # undetected marked
+    path = plot_severity_sweep(rows, str(tmp_path / 'sev' / 'severity.png'))
+    with open(path, 'rb') as f:
+        assert f.read(8) == b'\x89PNG\r\n\x1a\n'
