@@ -28,8 +28,26 @@
       mu_min: 0.05                # -, lower clamp (the tire model's own shape floor is 0.05)
       mu_max: 1.2                 # -, upper clamp: above dry asphalt (~1.0-1.1)
       mu_init: 0.05               # -, mu_hat after reset: the lower bound, as the paper's Fig. 4 (0)
+      # mu_observable: mu_hat is reported as a measurement only where the slip has bent the tire
+      # curve (normalised combined slip >= observable_slip; 1 = the force peak), the force is
+      # sensitive to mu, the law has settled (|phi| <= R d0 / 2) and mu_hat is inside its clamps.
+      # Below that every mu (and a small stiffness error) explains the force alike.
+      observable_sensitivity_nm: 30.0  # N m per unit mu, least R |dFx/dmu|
+      observable_slip: 0.7        # -, least normalised combined slip (0.5 let a wrong 0.55 on a 0.8 road through in the j-turn)
       known_mu: false             # true: mu_hat fixed, phi alone diagnoses (paper Fig. 3)
       mu_known: 0.8               # -, friction used when known_mu (the runner passes the scenario mu)
+    stiffness:
+      # The common tire-stiffness factor kappa (fourwia_diagnosis.stiffness; not in the paper):
+      # Fx = Fx_nominal(kappa s, kappa alpha, Fz, mu). mu cannot absorb a slope error (at small slip
+      # the curves for all mu merge), so kappa is adapted where mu is not observable, by the median
+      # of the wheels' gradient steps (one faulty wheel does not move it; flagged wheels are left
+      # out). rate 2 /s: kappa settles in about 1.5 s, before the 2-2.3 s faults of the paper's
+      # cases; with the plant tire's B, C, D at 0.8-1.2x (one at a time) detection stays within
+      # 0.1 s of the accurate-model case (see the README's diagnosis section for the grid).
+      adaptation_rate_per_s: 2.0  # 1/s; 0 = the paper's accurate-model diagnoser (kappa = 1)
+      factor_min: 0.5             # -, B C D each 0.8x combined = 0.51x
+      factor_max: 2.0             # -, B C D each 1.2x combined = 1.73x
+      sensitivity_floor_nm: 20.0  # N m per unit kappa: where R |dFx/dkappa| << this the update fades
     model:
       # d0 bounds |d_i| of eq. 30: the tire-force model error (diag-model-error injects
       # |d| <= 15 + 10 = 25 N) and what the sensors add to Fx_hat. 25 N also covers the sensor part:
@@ -56,7 +74,11 @@
       debounce_s: 0.1             # s, |e_k| > eq. 36 threshold for 20 consecutive excited samples
       latch: true                 # a raised flag stays until reset()
       clear_s: 0.5                # s, with latch false: 100 excited samples inside the bound clear
-      single_fault: true          # paper's assumption: flag only the first (largest) wheel
+      single_fault: false         # false: every wheel through the debounce is flagged (two motor
+                                  # faults at once); true: the paper's assumption, only the first
+      loss_only: true             # only a loss of torque ((k_hat - k0) u against u) is a motor fault:
+                                  # faults on other wheels pull the common-slip median towards loss,
+                                  # which shows on a healthy wheel as a gain, never as a loss
       common_slip_rejection: true # before the eq. 36 test remove from each wheel's residual the slip
-                                  # offset common to the other three (median): a vehicle-speed error
-                                  # shifts all four slips alike; one faulty wheel does not move the median
+                                  # offset common to the other unflagged wheels (median): a vehicle-speed
+                                  # error shifts all four slips alike; one faulty wheel does not move it

@@ -28,7 +28,9 @@ from fourwia_diagnosis.decision import (
     DecisionState,
     decide,
     excited_wheels,
+    loss_only,
     reject_common_slip,
+    withdraw_flags,
 )
 from fourwia_diagnosis.friction import (
     FrictionLaw,
@@ -37,6 +39,8 @@ from fourwia_diagnosis.friction import (
 )
 from fourwia_diagnosis.gain import bounds, update_gains
 from fourwia_diagnosis.observer import WheelSpeedObservers
+from fourwia_diagnosis.sensor_check import SensorCheckRules, SensorChecks
+from fourwia_diagnosis.stiffness import StiffnessLaw
 from fourwia_model.contracts import DiagnosisOutput, SensorSample
 from fourwia_model.kinematics import (
     V_MIN_MPS,
@@ -113,7 +117,12 @@ class FaultDiagnoser:
         self._wy = [float(y) for y in params.wheel_y_m]
         self._ks_per_fz = float(tire.slip_stiffness_per_fz)
         forces = tire.forces_scalar
-        self._fx = lambda s, a, fz, mu: forces(s, a, fz, mu)[0]
+        self._forces = forces
+        self._rho = tire.normalised_slip_scalar
+        self._fx_unit = lambda s, a, fz, mu: forces(s, a, fz, mu)[0]
+        self._stiffness = StiffnessLaw(cfg.stiffness_rate_per_s, cfg.stiffness_floor_nm ** 2,
+                                       cfg.sensitivity_floor_nm ** 2, cfg.stiffness_min,
+                                       cfg.stiffness_max)
         self._observers = WheelSpeedObservers(self._i_w, cfg.l_nms_per_rad,
                                               cfg.gamma_nm_per_rad, dt_s)
         self._friction = FrictionLaw(cfg.friction_rate_per_s, cfg.sensitivity_floor_nm ** 2,
@@ -121,6 +130,9 @@ class FaultDiagnoser:
         self._rules = DecisionRules.for_period(cfg.debounce_s, cfg.clear_s, cfg.latch,
                                                cfg.single_fault, dt_s)
         self._rd0 = self._r * cfg.d0_n
+        self._sensor = SensorChecks(
+            SensorCheckRules.for_vehicle(self._k0, float(params.u_max), self._i_w, dt_s),
+            self._r, self._i_w, self._k0)
         self._speed = SpeedFusion(cfg.speed_fusion_tau_s)
         self._inputs = InputFilter(cfg.input_filter_tau_s)
         self.reset()
@@ -161,6 +173,10 @@ class FaultDiagnoser:
             if not np.isfinite(phi).all():
                 raise ValueError(f'reset: phi0 must be finite, got {phi0!r}')
         self._mu = [float(x) for x in mu]
+        self._kappa = 1.0
+        self._fx = self._fx_unit
+        self._sensor.reset()
+        self._w_dot_prev = [0.0] * _N
         self._observers.reset([float(x) for x in phi])
         self._k_hat = [self._k0] * _N
         self._speed.reset()
@@ -231,6 +247,31 @@ class FaultDiagnoser:
         return self._core(t, *args)
 
     # ------------------------------------------------------------------ the estimator
+    def _mu_observable(self, s: list, al: list, mu: list, sens_mu: list, phi: list,
+                       use: list) -> list[bool]:
+        """Per wheel: is mu_hat backed by the data? (see docs/design.md, "Honest friction")
+
+        All of: the slip has bent the curve (normalised combined slip rho >= rho_min, so the
+        force is no longer the linear K s that any mu, or a stiffness factor, explains), the
+        force is sensitive to mu (R |dFx/dmu| >= mu_observable_nm), the friction law has settled
+        (|phi| <= R d0 / 2), mu_hat is inside its clamps, and the wheel is not flagged (motor or
+        sensor). Known friction: always True.
+        """
+        cfg = self._cfg
+        if cfg.known_mu:
+            return [True] * _N
+        kap = self._kappa
+        half_rd0 = 0.5 * self._rd0
+        return [use[i] and cfg.mu_min < mu[i] < cfg.mu_max and abs(phi[i]) <= half_rd0
+                and abs(sens_mu[i]) >= cfg.mu_observable_nm
+                and self._rho(kap * s[i], kap * al[i], mu[i]) >= cfg.mu_observable_rho
+                for i in range(_N)]
+
+    def _scaled_fx(self, kappa: float):
+        """Fx of the nominal tire with its slope scaled by kappa (module .stiffness)."""
+        forces = self._forces
+        return lambda s, a, fz, mu: forces(kappa * s, kappa * a, fz, mu)[0]
+
     def _repeated(self, t: float) -> bool:
         """True for a repeated stamp (a held sample: nothing new); ValueError if time goes back."""
         if self._t_prev is None:
@@ -253,6 +294,8 @@ class FaultDiagnoser:
         else:
             dt = t - self._t_prev
         step = obs.discretisation(dt)
+        # wheel-speed sensor checks on the raw readings (module .sensor_check)
+        sensor_bad = self._sensor.update(t, omega, v_long, u, self._w_dot_prev)
         filt = self._inputs.update(slip, alpha, fz_raw, v_long, dt)
         self._t_prev = t
         s, al, fz, vl = filt.slip, filt.alpha_rad, filt.fz_n, filt.v_long_mps
@@ -264,7 +307,7 @@ class FaultDiagnoser:
             mu_bar = mu[0]
             ref = largest_slip_wheel(s)
         else:
-            mu_bar, ref = select_mu_bar(mu, s)
+            mu_bar, ref = select_mu_bar(mu, s, [not bad for bad in sensor_bad])
 
         # nominal forces: tire (eq. 10) at mu_hat and mu_bar, rolling resistance (eq. 12)
         fx = self._fx
@@ -282,7 +325,7 @@ class FaultDiagnoser:
             fx_bar[i] = fh if mu_bar == mu[i] else fx(si, ai, fzi, mu_bar)
             # small-slip stiffness R dFx/ds at s = 0 (N m per unit slip, independent of mu):
             # expresses residuals as slip offsets for the common-slip rejection
-            kslip[i] = max(r * self._ks_per_fz * fzi, 1.0)
+            kslip[i] = max(r * self._ks_per_fz * self._kappa * fzi, 1.0)
             fr = rolling_resistance_scalar(fzi, vl[i], omega[i] * r, ra, rb)
             f_roll[i] = fr
             t0 = k0 * u[i]                        # nominal torque T0 (N m)
@@ -290,13 +333,21 @@ class FaultDiagnoser:
             b[i] = t0 - r * (fh + fr)             # known torque balance of eq. 13
 
         w_dot = obs.step(step, b, omega, dt)     # eq. 13 + eq. 17
+        self._w_dot_prev = w_dot
         phi = obs.phi
 
+        sens_mu = [0.0] * n
         if cfg.known_mu:
             new_mu = list(mu)
         else:                                    # eq. 24, scheduled gain, clamp
-            new_mu = self._friction.update(fx, s, al, fz, mu, fx_hat, phi, r, dt)
+            new_mu = self._friction.update(fx, s, al, fz, mu, fx_hat, phi, r, dt, sens_mu)
         self._mu = new_mu
+        # the common stiffness factor where mu is not observable (module .stiffness)
+        use = [not (f or bad) for f, bad in zip(self._decision.faulty, sensor_bad)]
+        kappa = self._stiffness.update(self._kappa, fx_hat, phi, sens_mu, use, r, dt)
+        if kappa != self._kappa:
+            self._kappa = kappa
+            self._fx = self._scaled_fx(kappa)
 
         # gain estimate eq. 33 (low-passed, held where |k0 u| < min_torque_nm), e_k eq. 34,
         # bounds eq. 36 / 39
@@ -313,12 +364,19 @@ class FaultDiagnoser:
         warm = (t - self._t_start) >= cfg.warmup_s
         ref_ok = cfg.known_mu or abs(phi[ref]) <= cfg.reference_residual_max * self._rd0
         excited = excited_wheels(warm, ref_ok, abs_t0, u, cfg.min_torque_nm)
+        for i in range(n):
+            if sensor_bad[i]:
+                excited[i] = False          # its sensor is faulty: cannot tell its motor
         resid = [(k_hat[i] - k0) * u[i] for i in range(n)]   # (k_hat - k0) u, N m
         if cfg.common_slip_rejection:
-            resid = reject_common_slip(resid, kslip)
+            resid = reject_common_slip(resid, kslip, use)
         ratio = [abs(resid[i]) / two_rd0 for i in range(n)]
+        if cfg.loss_only:
+            ratio = loss_only(ratio, resid, u)
         state = self._decision
         exceeding = decide(state, self._rules, t, ratio, excited)
+        if any(sensor_bad):
+            withdraw_flags(state, sensor_bad)   # the sensor explains what the motor test saw
         out = DiagnosisOutput(
             t_s=t, mu_hat=np.array(new_mu), k_hat=np.array(k_hat), phi_nm=np.array(phi),
             e_k=np.array(e_k), threshold=np.array(thr), faulty=np.array(state.faulty),
@@ -326,6 +384,10 @@ class FaultDiagnoser:
             isolated_wheel=state.isolated, detection_time_s=state.t_detect_s, mu_bar=mu_bar,
             reference_wheel=ref, exceeding=np.array(exceeding), detectability=np.array(det),
             omega_dot_hat_radps2=np.array(w_dot), slip=np.array(s),
-            residual_nm=np.array(resid), decision_ratio=np.array(ratio))
+            residual_nm=np.array(resid), decision_ratio=np.array(ratio),
+            stiffness_factor=self._kappa, mu_sensitivity_nm=np.array(sens_mu),
+            mu_observable=np.array(self._mu_observable(s, al, new_mu, sens_mu, phi, use)),
+            sensor_fault=np.array(sensor_bad), sensor_fault_kind=self._sensor.kinds,
+            sensor_fault_time_s=np.array(self._sensor.detected_at))
         self._last = out
         return out
