@@ -129,6 +129,12 @@
     # Time constant of the filter on the gain estimate of a flagged wheel before it enters B, s.
     # Eq. 33 divides by u_i and is noisy; 50 ms settles within the paper's reaction time.
     diag.k_filter_tau_s: 0.05
+    # The same filter for a falling estimate, s (0 = taken at once). Asymmetric on purpose: a
+    # flagged wheel believed stronger than it is makes the allocation lean on it and turns the car
+    # where the other side may not turn it back (both left motors dead, straight line: 6.5 m of
+    # drift while k_hat fell from 6 to 0 N m per u through the 50 ms filter); believed weaker,
+    # it only leaves a little torque to the SMC's feedback.
+    diag.k_fall_tau_s: 0.0
     # Gain estimates are clipped to [0, k_max_frac * k0] before use (-).
     diag.k_max_frac: 1.0
     # Lower bound on the control signal of a flagged wheel (control-signal units), mode ftc only.
@@ -142,11 +148,13 @@
     # in j-turn), short so that a forced torque never lasts where it cannot be compensated (e.g.
     # both wheels of one side lost, when the only safe yaw-neutral command is to stop pushing).
     diag.probe_window_s: 2.0
-    # The probe lets go of a wheel when the yaw loop leaves its boundary layer, |S_3| > guard * Phi_3
-    # (the probe torque then makes a yaw moment the other wheels cannot cancel: a wheel that
-    # delivers more than its k_hat says), or when the diagnosis calls the wheel healthy (a flag
-    # withdrawn); multiples of smc.phi[2] (-). See controller.py.
-    diag.probe_yaw_guard: 1.0
+    # Yaw guard, multiples of smc.phi[2] (-): while |S_3| > guard * Phi_3 (the yaw loop outside its
+    # boundary layer; normal runs peak at 0.36) the probe lets go of its wheels for the rest of
+    # their windows and the gain estimate of a flagged wheel may fall but not rise: a wheel that
+    # delivers more than B believes (a mistaken flag, an estimate too high) turns the car where
+    # the other wheels may not turn it back. The probe also lets go of a wheel the diagnosis calls
+    # healthy (a withdrawn flag). See controller.py.
+    diag.yaw_guard: 0.6
 
     # ---- open-loop baseline: speed-following driver (equal split) ------------------------------
     # Proportional gain of the driver on the speed error, m/s^2 per m/s (1/s): 1.0 = a relaxed human.

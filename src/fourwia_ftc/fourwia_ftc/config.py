@@ -56,10 +56,11 @@ class ControllerConfig:
     alloc_osqp_adaptive_rho_interval: int = 25
     alloc_osqp_check_termination: int = 5
     diag_k_filter_tau_s: float = 0.05
+    diag_k_fall_tau_s: float = 0.0
     diag_k_max_frac: float = 1.0
     diag_probe_u: float = 1.0
     diag_probe_window_s: float = 2.0
-    diag_probe_yaw_guard: float = 1.0
+    diag_yaw_guard: float = 0.6
     driver_speed_gain_1ps: float = 1.0
     path_feedback: bool = True
     path_heading_gain_1ps: float = 1.2
@@ -124,7 +125,8 @@ class ControllerConfig:
             val = getattr(self, name)
             if not (isinstance(val, (int, float)) and math.isfinite(val) and val >= 0.0):
                 raise ValueError(f'{name} must be a finite number >= 0, got {val!r}')
-        for name in ('diag_probe_u', 'diag_probe_window_s', 'diag_probe_yaw_guard',
+        for name in ('diag_probe_u', 'diag_probe_window_s', 'diag_yaw_guard',
+                     'diag_k_fall_tau_s',
                      'path_heading_gain_1ps', 'path_lateral_gain_1ps2', 'path_settle_s'):
             val = getattr(self, name)
             if not (isinstance(val, (int, float)) and math.isfinite(val) and val >= 0.0):

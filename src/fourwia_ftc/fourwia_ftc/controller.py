@@ -13,7 +13,13 @@ mu_hat when mu_bar is absent), clipped to [mu_min, mu_max]; held when the excita
 
 Gains used in B (mode 'ftc'): k0 for every wheel the diagnosis has not flagged; for a flagged
 wheel, its k_hat (eq. 33) clipped to [0, k_max_frac*k0] and low-passed (diag.k_filter_tau_s),
-updated only while that wheel is excited (held otherwise); for diag.probe_window_s after its
+updated only while that wheel is excited (held otherwise), rising with diag.k_filter_tau_s but
+falling with diag.k_fall_tau_s (0 = at once), and not rising at all while the yaw loop is
+outside its boundary layer (the yaw guard below): believing a flagged wheel stronger than it is
+makes the allocation lean on it and turns the car where the other side cannot turn it back
+(both left motors dead on the straight line: an estimate still at 6 N m per u while the truth
+was 0 made 6.5 m of drift), believing it weaker only leaves some of its torque to the SMC's
+feedback; for diag.probe_window_s after its
 flag, a flagged wheel keeps a small lower bound diag.probe_u on its command so that its estimate
 stays excited and converges. The probe is a service to the diagnosis and yields to the car: it
 lets go of a wheel (for the rest of that flag's window) as soon as
@@ -21,13 +27,14 @@ lets go of a wheel (for the rest of that flag's window) as soon as
 * the diagnosis gives that wheel a healthy verdict (excited, |e_k| <= threshold) while the fault
   memory still holds its flag: a flag raised by mistake (or a fault that went away) is not held
   at the probe floor; the estimate is excited anyway, so nothing is lost;
-* the yaw loop has left its boundary layer (|S_3| of the previous cycle > diag.probe_yaw_guard
-  * Phi_3): the allocation accounts for the probe torque through k_hat in B, so a wheel whose
-  k_hat says "dead" and that is dead costs nothing (the torque goes nowhere, whatever the other
-  wheels do); the harm is a wheel that delivers more than k_hat says (a mistaken flag, an
-  estimate still settling), whose unexpected yaw moment the healthy wheels may be unable to
-  cancel (both wheels of one side lost: only yaw-neutral commands remain). A yaw error outside
-  the layer is the sign of it, and yaw has priority over the estimate's excitation.
+* the yaw loop has left its boundary layer (the yaw guard: |S_3| of the previous cycle >
+  diag.yaw_guard * Phi_3): the allocation accounts for the probe torque through k_hat in B,
+  so a wheel whose k_hat says "dead" and that is dead costs nothing (the torque goes nowhere,
+  whatever the other wheels do); the harm is a wheel that delivers more than k_hat says (a
+  mistaken flag, an estimate still settling), whose unexpected yaw moment the healthy wheels
+  may be unable to cancel (both wheels of one side lost: only yaw-neutral commands remain). A
+  yaw error outside the layer is the sign of it, and yaw has priority over the estimate's
+  excitation.
 Mode 'no-reconfig': always k0.
 Mode 'open-loop': the speed-following driver of baselines.py, no allocation.
 """
@@ -157,6 +164,8 @@ class FaultTolerantController:
         self.g = float(params.g_mps2)
         self._k_nominal = np.full(4, self.k0)
         self._k_alpha = 1.0 - math.exp(-self.dt_s / config.diag_k_filter_tau_s)
+        fall = config.diag_k_fall_tau_s
+        self._k_alpha_fall = 1.0 if fall <= 0.0 else 1.0 - math.exp(-self.dt_s / fall)
         self._vx_alpha = 1.0 - math.exp(-self.dt_s / config.smc_speed_filter_tau_s)
         self._f_alpha = 1.0 - math.exp(-self.dt_s / config.smc_drift_filter_tau_s)
         self.reset()
@@ -210,6 +219,7 @@ class FaultTolerantController:
             return [self.k0] * 4, False
         faulty, k_hat, excited = diag.faulty, diag.k_hat, diag.excited
         k_max = self.cfg.diag_k_max_frac * self.k0
+        yaw_lost = self._yaw_lost()
         for i in range(4):
             if not bool(faulty[i]):
                 self._k_flagged[i] = False
@@ -225,8 +235,17 @@ class FaultTolerantController:
                 self._probe_off[i] = False
                 self._k_used[i] = k
             elif bool(excited[i]):
-                self._k_used[i] += self._k_alpha * (k - self._k_used[i])
+                if k > self._k_used[i]:
+                    if not yaw_lost:              # no rise while the car turns away
+                        self._k_used[i] += self._k_alpha * (k - self._k_used[i])
+                else:
+                    self._k_used[i] += self._k_alpha_fall * (k - self._k_used[i])
         return list(self._k_used), any(self._k_flagged)
+
+    def _yaw_lost(self) -> bool:
+        """The yaw loop was outside its boundary layer in the previous cycle
+        (|S_3| > diag.yaw_guard * Phi_3)."""
+        return abs(self._s3_prev) > self.cfg.diag_yaw_guard * self.cfg.smc_phi[2]
 
     @staticmethod
     def _withdrawn(diag, i: int) -> bool:
@@ -302,7 +321,7 @@ class FaultTolerantController:
                     hi[i] = lo[i]
         if self.mode == 'ftc' and degraded:
             probe = cfg.diag_probe_u
-            yaw_lost = abs(self._s3_prev) > cfg.diag_probe_yaw_guard * cfg.smc_phi[2]
+            yaw_lost = self._yaw_lost()
             for i in range(4):
                 if not (self._k_flagged[i]
                         and self._t_now - self._flag_t[i] < cfg.diag_probe_window_s):

@@ -243,3 +243,36 @@ def test_path_feedback_is_off_for_open_loop_and_refuses_a_non_finite_pose(params
     off = FaultTolerantController(params, tire, dataclasses.replace(config, path_feedback=False),
                                   0.005)
     assert np.all(np.isfinite(off.update(bad, 20.5, 0.0, make_diag()).u))
+
+
+def test_a_flagged_gain_estimate_falls_at_once_and_rises_through_the_filter(params, tire,
+                                                                          config):
+    ctrl = FaultTolerantController(params, tire, config, 0.005)
+    hi = _diag2((False, False, False, True), (30.0, 30.0, 30.0, 12.0), (0, 0, 0, -0.6))
+    lo = _diag2((False, False, False, True), (30.0, 30.0, 30.0, 3.0), (0, 0, 0, -0.9))
+    assert _run(ctrl, hi, n=3).gains_used[3] == pytest.approx(12.0)
+    out = ctrl.update(make_sample(t_s=0.02), 20.5, 0.0, lo)
+    assert out.gains_used[3] == pytest.approx(3.0)               # the fall is taken at once
+    out = ctrl.update(make_sample(t_s=0.025), 20.5, 0.0, hi)
+    a = 1.0 - np.exp(-0.005 / config.diag_k_filter_tau_s)
+    assert out.gains_used[3] == pytest.approx(3.0 + a * 9.0)    # the rise is filtered
+    slow = FaultTolerantController(params, tire, dataclasses.replace(config,
+                                                                     diag_k_fall_tau_s=0.05),
+                                   0.005)
+    _run(slow, hi, n=3)
+    assert slow.update(make_sample(t_s=0.02), 20.5, 0.0, lo).gains_used[3] > 10.0
+
+
+def test_no_rise_of_a_flagged_gain_while_the_yaw_loop_is_out_of_its_layer(params, tire,
+                                                                           config):
+    ctrl = FaultTolerantController(params, tire, config, 0.005)
+    lo = _diag2((True, False, True, False), (0.0, 30.0, 0.0, 30.0), (-1, 0, -1, 0))
+    hi = _diag2((True, False, True, False), (15.0, 30.0, 15.0, 30.0), (-0.5, 0, -0.5, 0))
+    _run(ctrl, lo, n=3)
+    ctrl.update(make_sample(t_s=0.02, r=0.1), 20.5, 0.0, lo)    # the car turns away
+    for i in range(5, 10):
+        out = ctrl.update(make_sample(t_s=i * 0.005, r=0.1), 20.5, 0.0, hi)
+        assert out.gains_used[0] == 0.0 and out.gains_used[2] == 0.0
+    for i in range(10, 20):                                      # back in the layer
+        out = ctrl.update(make_sample(t_s=i * 0.005), 20.5, 0.0, hi)
+    assert out.gains_used[0] > 5.0

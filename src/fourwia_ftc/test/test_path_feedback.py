@@ -123,6 +123,6 @@ def test_config_names_defaults_and_validation():
     assert config_from_dict({'path.feedback': False}).path_feedback is False
     for name, bad in (('path_heading_gain_1ps', -1.0), ('path_lateral_error_limit_m', 0.0),
                       ('path_pose_filter_tau_s', 0.0), ('path_feedback', 1),
-                      ('diag_probe_yaw_guard', -0.5)):
+                      ('diag_yaw_guard', -0.5)):
         with pytest.raises(ValueError, match=name):
             dataclasses.replace(cfg, **{name: bad})
