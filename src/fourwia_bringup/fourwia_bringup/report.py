@@ -142,6 +142,8 @@ def summary_markdown(summary: dict[str, Any]) -> str:
               f"| vx rms error (m/s) | {_fmt(tr.get('vx_rms_error_mps'), 4)} |",
               f"| yaw-rate rms error (rad/s) | {_fmt(tr.get('yaw_rate_rms_error_radps'), 4)} |",
               f"| lateral error max (m) | {_fmt(tr.get('lateral_error_max_m'), 4)} |",
+              f"| lateral error max, own fault-free path (m) | "
+              f"{_fmt(tr.get('lateral_error_max_own_m'), 4)} |",
               f"| lateral error final (m) | {_fmt(tr.get('lateral_error_final_m'), 4)} |",
               f"| reference path | {tr.get('reference_path')} |"]
     final = diag.get('final') or {}
