@@ -176,7 +176,7 @@ def test_both_motors_of_one_side_lost_with_the_real_diagnosis(faults):
     """The same with the diagnosis itself (it flags both 0.15 s after the onset, with gain
     estimates that pass through 6-15 N m per u on the way to 0): the gain of a flagged wheel
     falls at once and does not rise while the yaw loop is out of its layer, so the car coasts
-    like with the oracle (measured 2.77 / 2.74 m; 6.54 / 3.36 m with the symmetric filter)."""
+    like with the oracle (measured 2.69 / 2.74 m; 6.54 / 3.36 m with the symmetric filter)."""
     log, s = run_scenario('straight-line', 'ftc', faults)
     assert {d['wheel'] for d in s['diagnosis']['detected']} == {f[:2] for f in faults}
     assert _no_spin(log, 2.5) < 0.01
