@@ -129,6 +129,12 @@
     # Time constant of the filter on the gain estimate of a flagged wheel before it enters B, s.
     # Eq. 33 divides by u_i and is noisy; 50 ms settles within the paper's reaction time.
     diag.k_filter_tau_s: 0.05
+    # The same filter for a falling estimate, s (0 = taken at once). Asymmetric on purpose: a
+    # flagged wheel believed stronger than it is makes the allocation lean on it and turns the car
+    # where the other side may not turn it back (both left motors dead, straight line: 6.5 m of
+    # drift while k_hat fell from 6 to 0 N m per u through the 50 ms filter); believed weaker,
+    # it only leaves a little torque to the SMC's feedback.
+    diag.k_fall_tau_s: 0.0
     # Gain estimates are clipped to [0, k_max_frac * k0] before use (-).
     diag.k_max_frac: 1.0
     # Lower bound on the control signal of a flagged wheel (control-signal units), mode ftc only.
@@ -142,7 +148,43 @@
     # in j-turn), short so that a forced torque never lasts where it cannot be compensated (e.g.
     # both wheels of one side lost, when the only safe yaw-neutral command is to stop pushing).
     diag.probe_window_s: 2.0
+    # Yaw guard, multiples of smc.phi[2] (-): while |S_3| > guard * Phi_3 (the yaw loop outside its
+    # boundary layer; normal runs peak at 0.36) the probe lets go of its wheels for the rest of
+    # their windows and the gain estimate of a flagged wheel may fall but not rise: a wheel that
+    # delivers more than B believes (a mistaken flag, an estimate too high) turns the car where
+    # the other wheels may not turn it back. The probe also lets go of a wheel the diagnosis calls
+    # healthy (a withdrawn flag). See controller.py.
+    diag.yaw_guard: 0.6
 
     # ---- open-loop baseline: speed-following driver (equal split) ------------------------------
     # Proportional gain of the driver on the speed error, m/s^2 per m/s (1/s): 1.0 = a relaxed human.
     driver.speed_gain_1ps: 1.0
+
+    # ---- path feedback: heading and lateral offset on the yaw-rate reference (fourwia_ftc/path_feedback.py)
+    # Correct the yaw-rate reference by the heading and lateral offset of the GPS/INS pose from the
+    # intended pose (reference heading integrated from r_ref, the car's own velocity along it)
+    # (bool). Beyond the paper: the SMC's yaw surface leaves a constant heading error under a
+    # persistent yaw disturbance (a motor fault below the detectable bound), i.e. a lateral drift
+    # that grows with distance (straight line, rr x0.8 undetected: 0.43 m without, see the README).
+    # Only ftc and no-reconfig use it (open-loop has no yaw control).
+    path.feedback: true
+    # k_psi of r_c = -(k_psi e_psi + omega_n^2 e_y / v), 1/s, and omega_n^2, 1/s^2: the outer loop
+    # s^2 + k_psi s + omega_n^2 (omega_n 0.6 rad/s, damping 1.0), slower than the SMC's yaw
+    # integral (1 1/s) and boundary layer (20 1/s) it runs on.
+    path.heading_gain_1ps: 1.2
+    path.lateral_gain_1ps2: 0.36
+    # Bound on the correction, rad/s: 0.03 rad/s at 27 m/s is 0.8 m/s^2 of lateral acceleration,
+    # a correction a driver barely feels; the friction limit of the reference applies on top.
+    path.correction_limit_radps: 0.03
+    # The reference is moved so that the errors never exceed these (no wind-up when the car
+    # cannot follow; the loop forgets what lies beyond), rad and m.
+    path.heading_error_limit_rad: 0.03
+    path.lateral_error_limit_m: 1.0
+    # Speed floor of the 1/v of the lateral term, m/s.
+    path.v_min_mps: 5.0
+    # Complementary pose filter: gyro and velocities integrated, pulled to the GPS/INS pose with
+    # this time constant, s. Default sensor noise (0.02 m, 0.002 rad) then leaves ~1 mm and 0.1 mrad.
+    path.pose_filter_tau_s: 0.5
+    # For this long after a (re)start the intended pose follows the filtered pose (no correction),
+    # so that it is anchored on an average of the pose noise rather than on one sample, s.
+    path.settle_s: 1.0

@@ -13,9 +13,28 @@ mu_hat when mu_bar is absent), clipped to [mu_min, mu_max]; held when the excita
 
 Gains used in B (mode 'ftc'): k0 for every wheel the diagnosis has not flagged; for a flagged
 wheel, its k_hat (eq. 33) clipped to [0, k_max_frac*k0] and low-passed (diag.k_filter_tau_s),
-updated only while that wheel is excited (held otherwise); for diag.probe_window_s after its
+updated only while that wheel is excited (held otherwise), rising with diag.k_filter_tau_s but
+falling with diag.k_fall_tau_s (0 = at once), and not rising at all while the yaw loop is
+outside its boundary layer (the yaw guard below): believing a flagged wheel stronger than it is
+makes the allocation lean on it and turns the car where the other side cannot turn it back
+(both left motors dead on the straight line: an estimate still at 6 N m per u while the truth
+was 0 made 6.5 m of drift), believing it weaker only leaves some of its torque to the SMC's
+feedback; for diag.probe_window_s after its
 flag, a flagged wheel keeps a small lower bound diag.probe_u on its command so that its estimate
-stays excited and converges.
+stays excited and converges. The probe is a service to the diagnosis and yields to the car: it
+lets go of a wheel (for the rest of that flag's window) as soon as
+
+* the diagnosis gives that wheel a healthy verdict (excited, |e_k| <= threshold) while the fault
+  memory still holds its flag: a flag raised by mistake (or a fault that went away) is not held
+  at the probe floor; the estimate is excited anyway, so nothing is lost;
+* the yaw loop has left its boundary layer (the yaw guard: |S_3| of the previous cycle >
+  diag.yaw_guard * Phi_3): the allocation accounts for the probe torque through k_hat in B,
+  so a wheel whose k_hat says "dead" and that is dead costs nothing (the torque goes nowhere,
+  whatever the other wheels do); the harm is a wheel that delivers more than k_hat says (a
+  mistaken flag, an estimate still settling), whose unexpected yaw moment the healthy wheels
+  may be unable to cancel (both wheels of one side lost: only yaw-neutral commands remain). A
+  yaw error outside the layer is the sign of it, and yaw has priority over the estimate's
+  excitation.
 Mode 'no-reconfig': always k0.
 Mode 'open-loop': the speed-following driver of baselines.py, no allocation.
 """
@@ -33,6 +52,7 @@ from fourwia_model.actuators import clip_u, u_to_torque
 from .allocation import ControlAllocator
 from .baselines import SpeedFollowingDriver
 from .config import MODES, ControllerConfig
+from .path_feedback import PathFeedback
 from .reference import ReferenceModel
 from .smc import SlidingModeController, VehicleTerms
 
@@ -62,6 +82,8 @@ class ControlOutput:
     :ivar mode: controller mode
     :ivar safe_mode: True when the node sent the safe command (inputs stale / invalid)
     :ivar friction_limited: True when the yaw-rate reference was clipped by friction
+    :ivar path_correction_radps: yaw-rate correction of the path feedback inside reference[2]
+        (path_feedback.py), rad/s
     """
 
     t_s: float
@@ -86,6 +108,7 @@ class ControlOutput:
     mode: str = 'ftc'
     safe_mode: bool = False
     friction_limited: bool = False
+    path_correction_radps: float = 0.0
     extra: dict = field(default_factory=dict)
 
 
@@ -137,8 +160,12 @@ class FaultTolerantController:
         self.smc = SlidingModeController(config, dt_s)
         self.allocator = ControlAllocator(params, config, setup_once=setup_once)
         self.driver = SpeedFollowingDriver(params, config)
+        self.path = PathFeedback(config, dt_s)
+        self.g = float(params.g_mps2)
         self._k_nominal = np.full(4, self.k0)
         self._k_alpha = 1.0 - math.exp(-self.dt_s / config.diag_k_filter_tau_s)
+        fall = config.diag_k_fall_tau_s
+        self._k_alpha_fall = 1.0 if fall <= 0.0 else 1.0 - math.exp(-self.dt_s / fall)
         self._vx_alpha = 1.0 - math.exp(-self.dt_s / config.smc_speed_filter_tau_s)
         self._f_alpha = 1.0 - math.exp(-self.dt_s / config.smc_drift_filter_tau_s)
         self.reset()
@@ -148,10 +175,13 @@ class FaultTolerantController:
         self.reference.reset()
         self.terms.reset()
         self.smc.reset()
+        self.path.reset()
         self._mu = self.cfg.friction_mu_nominal
         self._k_used = [self.k0] * 4
         self._k_flagged = [False] * 4
         self._flag_t = [0.0] * 4
+        self._probe_off = [False] * 4
+        self._s3_prev = 0.0
         self._t_now = 0.0
         self._u_prev = np.zeros(4)
         self._w_key = None
@@ -189,6 +219,7 @@ class FaultTolerantController:
             return [self.k0] * 4, False
         faulty, k_hat, excited = diag.faulty, diag.k_hat, diag.excited
         k_max = self.cfg.diag_k_max_frac * self.k0
+        yaw_lost = self._yaw_lost()
         for i in range(4):
             if not bool(faulty[i]):
                 self._k_flagged[i] = False
@@ -201,10 +232,29 @@ class FaultTolerantController:
             if not self._k_flagged[i]:
                 self._k_flagged[i] = True
                 self._flag_t[i] = self._t_now
+                self._probe_off[i] = False
                 self._k_used[i] = k
             elif bool(excited[i]):
-                self._k_used[i] += self._k_alpha * (k - self._k_used[i])
+                if k > self._k_used[i]:
+                    if not yaw_lost:              # no rise while the car turns away
+                        self._k_used[i] += self._k_alpha * (k - self._k_used[i])
+                else:
+                    self._k_used[i] += self._k_alpha_fall * (k - self._k_used[i])
         return list(self._k_used), any(self._k_flagged)
+
+    def _yaw_lost(self) -> bool:
+        """The yaw loop was outside its boundary layer in the previous cycle
+        (|S_3| > diag.yaw_guard * Phi_3)."""
+        return abs(self._s3_prev) > self.cfg.diag_yaw_guard * self.cfg.smc_phi[2]
+
+    @staticmethod
+    def _withdrawn(diag, i: int) -> bool:
+        """The diagnosis gives wheel i a healthy verdict (excited, |e_k| <= threshold) although
+        it is flagged (held by the fault memory): the flag was a mistake or is being cleared."""
+        try:
+            return bool(diag.excited[i]) and abs(float(diag.e_k[i])) <= float(diag.threshold[i])
+        except (AttributeError, TypeError, IndexError, ValueError):
+            return False
 
     # ------------------------------------------------------------------ main entry
     def update(self, sample, desired_speed_mps: float, driver_delta_rad: float,
@@ -232,9 +282,21 @@ class FaultTolerantController:
             raise ValueError('controller input is not finite (sensor sample, desired speed or '
                              'steering)')
         cfg = self.cfg
+        if cfg.path_feedback and self.mode != 'open-loop' and not math.isfinite(
+                float(sample.x_m) + float(sample.y_m) + float(sample.psi_rad)):
+            raise ValueError('controller input is not finite (pose x, y, psi: path feedback)')
         self._t_now = float(sample.t_s)
         mu = self._friction(diag)
         x_ref, dx_ref, limited = self.reference.update(vx, vd, dd, mu)
+        r_c = 0.0
+        if cfg.path_feedback and self.mode != 'open-loop':
+            r_c = self.path.update(float(sample.x_m), float(sample.y_m), float(sample.psi_rad),
+                                   vx, vy, r, x_ref[2])
+            r_lim = cfg.reference_friction_margin * mu * self.g / max(
+                vx, cfg.reference_v_min_mps)
+            r_total = min(max(x_ref[2] + r_c, -r_lim), r_lim)
+            r_c = r_total - x_ref[2]
+            x_ref = (x_ref[0], x_ref[1], r_total)
         terms = self.terms.evaluate(vx, vy, r, delta, omega, ax, ay, mu)
         gains, degraded = self._gains(diag)
 
@@ -259,8 +321,14 @@ class FaultTolerantController:
                     hi[i] = lo[i]
         if self.mode == 'ftc' and degraded:
             probe = cfg.diag_probe_u
+            yaw_lost = self._yaw_lost()
             for i in range(4):
-                if self._k_flagged[i] and self._t_now - self._flag_t[i] < cfg.diag_probe_window_s:
+                if not (self._k_flagged[i]
+                        and self._t_now - self._flag_t[i] < cfg.diag_probe_window_s):
+                    continue
+                if yaw_lost or self._withdrawn(diag, i):
+                    self._probe_off[i] = True      # let go for the rest of this flag's window
+                if not self._probe_off[i]:
                     lo[i] = max(lo[i], min(probe, hi[i]))  # keep eq. 33 excited
         u_lo = np.array(lo)
         u_hi = np.array(hi)
@@ -298,6 +366,7 @@ class FaultTolerantController:
             ff[1] += a * (f_raw[1] - ff[1])
             ff[2] += a * (f_raw[2] - ff[2])
         v, surf = self.smc.control((self._vx_f, vy, r), x_ref, dx_ref, self._f_filt)
+        self._s3_prev = surf[2]
         k_arr = np.array(gains)
         b_mat = self.allocator.effectiveness_matrix(delta, k_arr)
         weights = None
@@ -321,7 +390,7 @@ class FaultTolerantController:
             u_lo=u_lo, u_hi=u_hi, axis_weights=res.weights, mu_used=mu,
             iterations=res.iterations, solve_time_s=res.solve_time_s,
             update_time_s=time.perf_counter() - t0, fallback=res.fallback, status=res.status,
-            mode=self.mode, friction_limited=limited)
+            mode=self.mode, friction_limited=limited, path_correction_radps=r_c)
 
     def safe_output(self, t_s: float, reason: str) -> ControlOutput:
         """Defined command for a node whose inputs are stale or invalid: zero drive torque.
