@@ -76,16 +76,16 @@ def test_two_faults_all_pairs():
 @pytest.mark.parametrize('wheels', [('rr', 'fl'), pytest.param(('fr', 'rl'),
                                                                 marks=pytest.mark.slow)])
 def test_sensor_faults_are_not_motor_faults(wheels):
-    rows = rb.sensor_fault_grid(scenarios=('straight-line',), wheels=wheels)
-    rows += rb.sensor_fault_grid(scenarios=('j-turn',), wheels=wheels,
-                                 kinds=('bias:1.5', 'bias:-1.5', 'scale:1.05', 'stuck:hold',
-                                        'dropout:0.2'))
+    rows = rb.sensor_fault_grid(scenarios=('straight-line', 'j-turn'), wheels=wheels)
     bad = []
     for r in rows:
         wheel = r['sensor_faults'].split(':')[0]
-        if r['sensor_found'].keys() != {wheel} or r['false_alarms'] or r['detected']:
+        # found on that wheel, no motor fault anywhere, and the controller keeps the path (it
+        # drives the wheel on its free-rolling speed instead of the faulty reading)
+        if r['sensor_found'].keys() != {wheel} or r['false_alarms'] or r['detected'] or \
+                r['lateral_error_max_m'] > 0.2:
             bad.append((r['scenario'], r['sensor_faults'], r['sensor_found'],
-                        r['false_alarms']))
+                        r['false_alarms'], r['lateral_error_max_m']))
     assert not bad, bad
 
 

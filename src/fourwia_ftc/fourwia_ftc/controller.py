@@ -281,6 +281,13 @@ class FaultTolerantController:
         if not math.isfinite(vx + vy + r + ax + ay + delta + vd + dd + sum(omega)):
             raise ValueError('controller input is not finite (sensor sample, desired speed or '
                              'steering)')
+        bad = getattr(diag, 'sensor_fault', None) if diag is not None else None
+        if bad is not None and any(bool(b) for b in bad):
+            # the diagnosis found this wheel's speed sensor faulty: its reading would enter the
+            # drift estimate (wheel acceleration, slip); the wheel's free-rolling speed from the
+            # vehicle speed and yaw rate takes its place (the motor itself is fine)
+            kin = self.terms.free_rolling_omega(vx, vy, r, delta)
+            omega = [kin[i] if bool(bad[i]) else omega[i] for i in range(4)]
         cfg = self.cfg
         if cfg.path_feedback and self.mode != 'open-loop' and not math.isfinite(
                 float(sample.x_m) + float(sample.y_m) + float(sample.psi_rad)):

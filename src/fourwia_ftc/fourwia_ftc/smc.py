@@ -95,6 +95,13 @@ class VehicleTerms:
         """Normal loads with longitudinal and lateral load transfer, N (fl, fr, rl, rr)."""
         return normal_loads_scalar(self.p, ax, ay)
 
+    def free_rolling_omega(self, vx: float, vy: float, yaw_rate: float,
+                           delta: float) -> list[float]:
+        """Wheel speeds at zero slip from the body motion (eq. 8, v_long / R), rad/s."""
+        v_long, _ = wheel_velocities_scalar(self._wx, self._wy, vx, vy, yaw_rate,
+                                            math.cos(delta), math.sin(delta))
+        return [v / self.r for v in v_long]
+
     def evaluate(self, vx: float, vy: float, yaw_rate: float, delta: float, omega: list[float],
                  ax: float, ay: float, mu: float) -> dict:
         """Drift f_hat (eq. 40 without v) and per-wheel quantities.

@@ -276,3 +276,25 @@ def test_no_rise_of_a_flagged_gain_while_the_yaw_loop_is_out_of_its_layer(params
     for i in range(10, 20):                                      # back in the layer
         out = ctrl.update(make_sample(t_s=i * 0.005), 20.5, 0.0, hi)
     assert out.gains_used[0] > 5.0
+
+
+def test_a_wheel_with_a_faulty_speed_sensor_is_controlled_on_its_free_rolling_speed(
+        params, tire, config):
+    """The diagnosis says rr's speed sensor is faulty: a dead reading (0 rad/s) then gives the
+    same command as a good one (the reading is replaced); without the flag it does not."""
+    def run(reading, flag):
+        ctrl = FaultTolerantController(params, tire, config, 0.005)
+        diag = make_diag()
+        diag.sensor_fault = np.array([False, False, False, flag])
+        out = None
+        for i in range(40):
+            s = make_sample(t_s=i * 0.005, slip=0.0)
+            if reading is not None and i >= 20:
+                s.omega_radps = s.omega_radps.copy()
+                s.omega_radps[3] = reading
+            out = ctrl.update(s, 20.5, 0.0, diag)
+        return out.torque_cmd_nm
+
+    good = run(None, False)
+    assert np.allclose(run(0.0, True), good, atol=1e-6)
+    assert not np.allclose(run(0.0, False), good, atol=1.0)
