@@ -15,7 +15,7 @@ import math
 from typing import Sequence
 
 FURTHER_DEBOUNCE = 3
-"""A wheel flagged beside an already flagged one needs this many debounce times of evidence."""
+"""A wheel flagged after another one (in an earlier sample) needs this many debounce times."""
 
 
 @dataclass(frozen=True)
@@ -58,6 +58,7 @@ class DecisionState:
     wheels: list[WheelDecision] = field(
         default_factory=lambda: [WheelDecision() for _ in range(4)])
     isolated: int = -1            # isolated wheel, -1 if none
+    since_first: int = 0          # decisions since the first flag was raised (0 before it)
     t_detect_s: float = math.nan  # when the isolated wheel's flag was raised, nan if none
 
     @property
@@ -141,6 +142,8 @@ def decide(state: DecisionState, rules: DecisionRules, t_s: float, ratio: Sequen
     """
     wheels = state.wheels
     n = len(wheels)
+    if any(w.faulty for w in wheels):
+        state.since_first += 1
     for i in range(n):
         if not excited[i]:
             continue                       # cannot tell: hold the counters
@@ -174,9 +177,12 @@ def decide(state: DecisionState, rules: DecisionRules, t_s: float, ratio: Sequen
                 if any(w.faulty for w in wheels):
                     # a further fault must hold for any plausible mu, and for FURTHER_DEBOUNCE
                     # times the debounce (one fault changes the torques of all the others)
+                    # unless its evidence began before the first flag (faults together)
                     if confirm is not None and not confirm[i]:
                         continue
-                    if wheels[i].above < FURTHER_DEBOUNCE * rules.n_debounce:
+                    before_first = wheels[i].above > state.since_first
+                    if wheels[i].above < FURTHER_DEBOUNCE * rules.n_debounce and \
+                            not before_first:
                         continue
                 wheels[i].faulty = True
                 if state.isolated < 0:

@@ -418,7 +418,9 @@ class FaultDiagnoser:
         # a further fault must be a loss at the upper friction clamp, with and without the
         # common-slip correction (the correction moves with the other wheels' errors)
         raw_top = [(k_top[i] - k0) * u[i] for i in range(n)]
-        rej_top = reject_common_slip(raw_top, kslip, use) if cfg.common_slip_rejection \
+        # (the wheels beyond the bound now are fault candidates: not in the median either)
+        use_top = [use[i] and ratio[i] <= 1.0 for i in range(n)]
+        rej_top = reject_common_slip(raw_top, kslip, use_top) if cfg.common_slip_rejection \
             else raw_top
         further = [all(x[i] * u[i] < 0.0 and abs(x[i]) > two_rd0 for x in (raw_top, rej_top))
                    for i in range(n)]

@@ -5,6 +5,7 @@ import math
 import pytest
 
 from fourwia_diagnosis.decision import (
+    FURTHER_DEBOUNCE,
     DecisionRules,
     DecisionState,
     decide,
@@ -135,18 +136,25 @@ def test_loss_only_and_rejection_without_flagged_wheels():
 
 def test_decide_flags_several_and_confirms_further_ones():
     rules = DecisionRules(n_debounce=2, n_clear=5, latch=True, single_fault=False)
-    state = DecisionState()
     excited = [True] * 4
+    # two wheels through the debounce together: the larger first, the other only if confirmed
+    state = DecisionState()
     for t in (0.0, 0.005):
         decide(state, rules, t, [0.0, 2.0, 3.0, 0.0], excited,
                confirm=[False, False, True, False])
-    # wheel 2 (larger) first; wheel 1 is not confirmed as a further fault
     assert state.faulty == [False, False, True, False] and state.isolated == 2
-    for k in range(3):                 # confirmed, but 3 debounce times are needed beside one
+    decide(state, rules, 0.01, [0.0, 2.0, 3.0, 0.0], excited, confirm=[False, True, True, False])
+    assert state.faulty == [False, True, True, False]      # its evidence predates the flag
+    # evidence that starts after a flag needs FURTHER_DEBOUNCE debounce times
+    state = DecisionState()
+    for t in (0.0, 0.005):
+        decide(state, rules, t, [0.0, 0.0, 3.0, 0.0], excited)
+    assert state.faulty == [False, False, True, False]
+    for k in range(2 * FURTHER_DEBOUNCE - 1):
         decide(state, rules, 0.01 + 0.005 * k, [0.0, 2.0, 3.0, 0.0], excited,
                confirm=[False, True, True, False])
     assert state.faulty == [False, False, True, False]
-    decide(state, rules, 0.03, [0.0, 2.0, 3.0, 0.0], excited, confirm=[False, True, True, False])
+    decide(state, rules, 0.1, [0.0, 2.0, 3.0, 0.0], excited, confirm=[False, True, True, False])
     assert state.faulty == [False, True, True, False]
     # a flag may be held back entirely (confirm_any)
     other = DecisionState()
