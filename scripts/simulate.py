@@ -3,7 +3,7 @@
 
     scripts/simulate.py --scenario NAME [--mu X] [--fault WHEEL:FACTOR@SECONDS ...]
         [--controller ftc|no-reconfig|open-loop] [--driver-lag SECONDS] [--duration SECONDS]
-        [--summary FILE.json] [--plot DIR] [--seed N]
+        [--summary FILE.json] [--plot DIR] [--seed N] [--speed-scale FACTOR]
 
 --fault replaces the scenario's default faults (repeatable, or comma-separated); --fault none runs
 fault-free. --driver-lag switches on the driver's corrective steering (paper eq. 47) with that
@@ -61,6 +61,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--summary', metavar='FILE.json', help='write the summary JSON here')
     p.add_argument('--plot', metavar='DIR', help='write PNG figures into DIR')
     p.add_argument('--seed', type=int, default=0, help='sensor-noise seed (default 0)')
+    p.add_argument('--speed-scale', type=_positive, metavar='FACTOR',
+                   help="scenario's initial and desired speeds times FACTOR (default 1)")
     p.add_argument('--quiet', action='store_true', help='no progress on stderr')
     return p
 
@@ -82,7 +84,7 @@ def main(argv=None) -> int:
     def run(controller, lag=None, fault_arg=faults):
         label = f'{args.scenario} {controller}' + (f' lag {lag} s' if lag is not None else '')
         return run_scenario(scn, controller, fault_arg, lag, args.duration, args.mu,
-                            rng_seed=args.seed,
+                            rng_seed=args.seed, speed_scale=args.speed_scale,
                             progress=lambda t, d: progress(t, d, label))
 
     try:

@@ -86,6 +86,15 @@ def parse_faults(faults: Any) -> FaultSchedule | None:
     return FaultSchedule([f if not isinstance(f, str) else parse_fault(f) for f in items])
 
 
+def scaled_speed(scn: Scenario, factor: float) -> Scenario:
+    """The scenario with its initial speed and desired-speed profile times factor (> 0)."""
+    if not (isinstance(factor, (int, float)) and math.isfinite(factor) and factor > 0.0):
+        raise ValueError(f'speed scale must be > 0, got {factor!r}')
+    t, v = scn.speed_profile
+    return dataclasses.replace(scn, v0_mps=scn.v0_mps * factor,
+                               speed_profile=(tuple(t), tuple(x * factor for x in v)))
+
+
 def _is_straight(scn: Scenario) -> bool:
     return scn.steering_sine is None and all(abs(d) < 1e-12 for d in scn.steering_profile[1])
 
@@ -141,8 +150,8 @@ def run_scenario(scenario: Scenario | str, controller: str = 'ftc', faults: Any 
                  controller_config: ControllerConfig | None = None, diagnosis_config: Any = None,
                  params: Any = None, tire: Any = None, control_dt: float = 0.005,
                  reference_path: np.ndarray | None | str = 'auto',
-                 progress: Callable[[float, float], None] | None = None
-                 ) -> tuple[dict, dict]:
+                 progress: Callable[[float, float], None] | None = None,
+                 speed_scale: float | None = None) -> tuple[dict, dict]:
     """Run one scenario in-process and score it.
 
     :param scenario: Scenario or its name
@@ -164,10 +173,14 @@ def run_scenario(scenario: Scenario | str, controller: str = 'ftc', faults: Any 
     :param reference_path: 'auto' (see module docstring), None (no lateral scoring against a
         path: y = 0 line), or an (M, 2) array of x, y
     :param progress: callback(t_s, duration_s) called about every simulated second
+    :param speed_scale: None = the scenario's speeds; else its initial speed and desired-speed
+        profile times this factor (> 0; the fault-free reference path is run at the same speed)
     :return: (log dict of numpy arrays, summary dict)
     :raises ValueError: on bad options
     """
     scn = load_scenario(scenario) if isinstance(scenario, str) else scenario
+    if speed_scale is not None:
+        scn = scaled_speed(scn, speed_scale)
     if controller not in MODES:
         raise ValueError(f'controller must be one of {MODES}, got {controller!r}')
     schedule = parse_faults(faults)
@@ -216,7 +229,7 @@ def run_scenario(scenario: Scenario | str, controller: str = 'ftc', faults: Any 
         'yaw_rate_score_ref_radps', 'mu_used', 'iterations', 'solve_time_s', 'update_time_s',
         'residual', 'mu_bar')}
     for key in ('u', 'torque_nm', 'k_true', 'gains_used', 'mu_hat', 'k_hat', 'phi_nm', 'e_k',
-                'e_k_threshold', 'omega_radps'):
+                'e_k_threshold', 'omega_radps', 'decision_ratio'):
         log[key] = np.full((n1, 4), np.nan)
     for key in ('v', 'achieved'):
         log[key] = np.full((n1, 3), np.nan)
@@ -272,6 +285,8 @@ def run_scenario(scenario: Scenario | str, controller: str = 'ftc', faults: Any 
         log['e_k_threshold'][step] = diag_now.threshold
         log['faulty'][step] = diag_now.faulty
         log['excited'][step] = diag_now.excited
+        if diag_now.decision_ratio is not None:
+            log['decision_ratio'][step] = diag_now.decision_ratio
         log['mu_bar'][step] = diag_now.mu_bar
         if step == n:
             break
