@@ -37,6 +37,7 @@ import hashlib
 import itertools
 import json
 import math
+import os
 import shlex
 from typing import Any
 
@@ -45,6 +46,7 @@ import yaml
 
 from fourwia_ftc.config import MODES
 from fourwia_model import WHEELS
+from fourwia_model.params import config_dir
 from fourwia_plant.scenarios import load_scenario
 
 AXES = ('scenario', 'controller', 'fault_wheel', 'severity', 'onset_s', 'mu', 'speed_scale',
@@ -102,11 +104,27 @@ def _check_dist(where: str, value: dict) -> None:
             raise CampaignError(f'{where}: {kind} needs [lo, hi] with lo <= hi, got {arg!r}')
 
 
+def campaign_path(name_or_path: str) -> str:
+    """A campaign file path: the path itself if it exists, else the packaged campaign of that
+    name (``config/campaigns/NAME.yaml`` of fourwia_eval: smoke, standard, thresholds), from
+    the source tree this module runs from, else the installed share."""
+    if os.path.exists(name_or_path):
+        return name_or_path
+    here = os.path.dirname(os.path.realpath(__file__))
+    for folder in (os.path.join(here, '..', '..', 'config'), config_dir('fourwia_eval')):
+        packaged = os.path.join(folder, 'campaigns', f'{name_or_path}.yaml')
+        if os.path.exists(packaged):
+            return os.path.normpath(packaged)
+    return name_or_path
+
+
 def load_campaign(path: str) -> Campaign:
-    """Read and check a campaign file, and expand it (``Campaign.runs``).
+    """Read and check a campaign file (or a packaged campaign by name), and expand it.
 
     :raises CampaignError: on a malformed file, an unknown axis or a bad value
+    :raises OSError: the file cannot be read
     """
+    path = campaign_path(path)
     with open(path, encoding='utf-8') as fh:
         text = fh.read()
     return parse_campaign(text, path)
