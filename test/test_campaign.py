@@ -1,0 +1,150 @@
+"""The smoke campaign end to end on a Dask LocalCluster of 2 processes: runs, a kill half-way,
+resume without redoing finished runs, report, fit; and a sample of rows reproduced by
+scripts/simulate.py with the row's own simulate_args (same inputs and seed, the same row).
+
+About a minute on this 2-core machine (marked slow and campaign: `-m "not campaign"` skips it).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shlex
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+
+import pytest
+
+from fourwia_diagnosis.config import load_diagnosis_config
+from fourwia_eval.campaign.spec import load_campaign
+from fourwia_eval.campaign.worker import row_from_summary
+
+ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), '..'))
+SCRIPT = os.path.join(ROOT, 'scripts', 'campaign.py')
+SIMULATE = os.path.join(ROOT, 'scripts', 'simulate.py')
+
+
+def _count(db_path: str) -> int:
+    if not os.path.exists(db_path):
+        return 0
+    try:
+        with sqlite3.connect(db_path, timeout=5) as db:
+            return db.execute('SELECT count(*) FROM runs').fetchone()[0]
+    except sqlite3.OperationalError:
+        return 0
+
+
+def _rows(db_path: str) -> dict[str, dict]:
+    db = sqlite3.connect(db_path)
+    db.row_factory = sqlite3.Row
+    try:
+        return {r['key']: dict(r) for r in db.execute('SELECT * FROM runs')}
+    finally:
+        db.close()
+
+
+@pytest.mark.slow
+@pytest.mark.campaign
+def test_smoke_campaign_kill_resume_report_fit(tmp_path):
+    out = str(tmp_path / 'smoke')
+    db = os.path.join(out, 'campaign.sqlite')
+    total = len(load_campaign('smoke').runs)
+    cmd = [sys.executable, SCRIPT, 'run', 'smoke', '--out', out, '--workers', '2']
+    # 1. start, kill the whole process group (client, scheduler, nannies, workers) half-way
+    proc = subprocess.Popen(cmd, cwd=ROOT, start_new_session=True, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 240
+    try:
+        while _count(db) < 10:
+            assert proc.poll() is None, f'campaign exited early: {proc.communicate()}'
+            assert time.monotonic() < deadline, 'no 10 runs stored in 240 s'
+            time.sleep(0.2)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate(timeout=30)
+    before = _rows(db)
+    assert 10 <= len(before) < total, 'the kill came too late to test resume'
+    assert all(r['status'] == 'ok' for r in before.values())
+    # 2. resume: the stored runs are not redone, the rest are run
+    res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    summary = json.loads(res.stdout.strip().splitlines()[-1])
+    assert summary['already_stored'] == len(before)
+    assert summary['submitted'] == total - len(before)
+    assert summary['workers'] == 2
+    assert 'done' in res.stderr and 'runs/s' in res.stderr and 'left' in res.stderr
+    after = _rows(db)
+    assert len(after) == total and set(after) == {r['key'] for r in load_campaign('smoke').runs}
+    for key, row in before.items():
+        assert after[key]['finished_at'] == row['finished_at'], 'a finished run was redone'
+    failed = [r for r in after.values() if r['status'] != 'ok']
+    assert not failed, failed[0]['error']
+    # every row has its inputs, version and outcome; the workers were two processes
+    for row in after.values():
+        for col in ('scenario', 'mu', 'fault', 'controller', 'seed', 'status', 'false_alarms',
+                    'lateral_error_max_m', 'simulate_args', 'code_version', 'isolation'):
+            assert row[col] is not None, col
+    assert len({r['worker'] for r in after.values()}) >= 2
+    # a third run has nothing left to do
+    res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0 and json.loads(res.stdout.strip().splitlines()[-1])[
+        'submitted'] == 0
+
+    # 3. same inputs + seed -> the same row from scripts/simulate.py (a sample of rows)
+    rows = sorted(after.values(), key=lambda r: r['key'])
+    sample = [next(r for r in rows if r['controller'] == c and r['fault'] != 'none')
+              for c in ('ftc', 'no-reconfig', 'open-loop')]
+    sample.append(next(r for r in rows if r['fault'] == 'none'))
+    runs = {r['key']: r for r in load_campaign('smoke').runs}
+    for row in sample:
+        path = os.path.join(tmp_path, f'{row["key"]}.json')
+        sim = subprocess.run([sys.executable, SIMULATE, *shlex.split(row['simulate_args']),
+                              '--summary', path, '--quiet'], cwd=ROOT, capture_output=True,
+                             text=True, timeout=120)
+        assert sim.returncode == 0, sim.stderr
+        with open(path, encoding='utf-8') as fh:
+            again = row_from_summary(runs[row['key']], json.load(fh))
+        for col, value in again.items():
+            assert row[col] == value, (row['simulate_args'], col, row[col], value)
+
+    # 4. report: markdown + PNGs
+    res = subprocess.run([sys.executable, SCRIPT, 'report', out], cwd=ROOT,
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    rep = os.path.join(out, 'report')
+    for name in ('summary.md', 'detection_by_wheel.png', 'detection_by_mu.png', 'delays.png',
+                 'lateral_error.png', 'confusion.png'):
+        assert os.path.getsize(os.path.join(rep, name)) > 0, name
+    with open(os.path.join(rep, 'summary.md'), encoding='utf-8') as fh:
+        text = fh.read()
+    assert f'{total} runs stored' in text and 'Clopper-Pearson' in text
+
+    # 5. fit: a parameter file the diagnosis loads, the ROC
+    params = os.path.join(tmp_path, 'fitted.yaml')
+    res = subprocess.run([sys.executable, SCRIPT, 'fit', out, '--budget', '1',
+                          '--params-out', params], cwd=ROOT, capture_output=True, text=True,
+                         timeout=120)
+    assert res.returncode == 0, res.stderr
+    cfg = load_diagnosis_config(params)
+    with open(os.path.join(out, 'fit', 'fit.json'), encoding='utf-8') as fh:
+        fit = json.load(fh)
+    assert cfg.d0_n == fit['chosen']['d0_n'] and cfg.debounce_s == fit['chosen']['debounce_s']
+    assert fit['chosen']['false_alarms']['predicted_per_h'] <= 1.0
+    assert os.path.getsize(os.path.join(out, 'fit', 'roc.png')) > 0
+
+
+def test_bad_campaign_options_one_line_exit_2(tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('name: x\nblocks: []\n')
+    for args in (['run', str(bad), '--out', str(tmp_path / 'o')],
+                 ['run', 'no-such-campaign', '--out', str(tmp_path / 'o')],
+                 ['report', str(tmp_path / 'nothing')], ['fit', str(tmp_path / 'nothing')],
+                 ['fit', str(tmp_path), '--budget', '0']):
+        res = subprocess.run([sys.executable, SCRIPT, *args], cwd=ROOT, capture_output=True,
+                             text=True, timeout=60)
+        assert res.returncode == 2, args
+        lines = res.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith('campaign.py: error:'), res.stderr
