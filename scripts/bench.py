@@ -19,6 +19,7 @@ Parts (modules of scripts/benchmarks/, each figure beside its baseline from the 
   pingpong    bare rclpy round trip between two processes, per executor
   realtime    the graph on the wall clock at 200 / 500 / 1000 Hz: stamp-to-command latency,
               missed deadlines
+  campaign    the fault-campaign engine: runs/s of a serial loop vs 1 and 2 Dask workers
   (memory and start-up come from the lockstep and realtime runs)
 
 Full run about 4 minutes on an idle machine, --quick about 2. Progress goes to stderr, the table
@@ -38,10 +39,20 @@ import time
 from typing import Any
 
 from _srcpath import add_source_paths
-from benchmarks import allocation, common, cores, inprocess, lockstep, memory, pingpong, realtime
+from benchmarks import (
+    allocation,
+    campaign,
+    common,
+    cores,
+    inprocess,
+    lockstep,
+    memory,
+    pingpong,
+    realtime,
+)
 
 PARTS = {'inprocess': inprocess, 'cores': cores, 'allocation': allocation,
-         'lockstep': lockstep, 'pingpong': pingpong, 'realtime': realtime}
+         'lockstep': lockstep, 'pingpong': pingpong, 'realtime': realtime, 'campaign': campaign}
 """Part name -> module, in run order (later parts use earlier ones as baselines)."""
 
 
