@@ -18,6 +18,7 @@ blocks:
       onset_s: {uniform: [1.5, 3.5]}      # s
       mu: {uniform: [0.4, 1.0]}
       speed_scale: [0.8, 1.0, 1.2]
+      tire_mismatch: [none, 'B=0.9,D=0.95']   # plant tire factors (--plant-tire)
       seed: {randint: [0, 9999]}          # sensor-noise seed
   - name: healthy
     sample: grid

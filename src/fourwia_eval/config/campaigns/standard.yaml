@@ -17,6 +17,7 @@ blocks:
       onset_s: {uniform: [1.5, 4.0]}      # s
       mu: {uniform: [0.3, 1.0]}
       speed_scale: [0.8, 1.0, 1.2]
+      tire_mismatch: [none, none, 'B=0.9,D=0.95', 'B=1.1', 'front.D=0.9,rear.D=1.1']  # plant tire
       seed: {randint: [0, 99999]}
   - name: healthy
     sample: random
@@ -27,3 +28,4 @@ blocks:
       mu: {uniform: [0.3, 1.0]}
       speed_scale: [0.8, 1.0, 1.2]
       seed: {randint: [0, 99999]}
+      tire_mismatch: [none, none, 'B=0.9,D=0.95', 'B=1.1', 'front.D=0.9,rear.D=1.1']

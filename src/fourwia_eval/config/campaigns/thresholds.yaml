@@ -13,3 +13,4 @@ blocks:
       mu: {uniform: [0.3, 1.0]}
       speed_scale: {uniform: [0.7, 1.3]}
       seed: {randint: [0, 99999]}
+      tire_mismatch: [none, none, 'B=0.9,D=0.95', 'B=1.1', 'front.D=0.9,rear.D=1.1']
