@@ -20,7 +20,15 @@ import sys
 
 from _srcpath import add_source_paths
 
+
+def _bag_blocks(bag: str) -> list:
+    """Healthy-block fit data of a recorded bag (fourwia_bringup.calibration)."""
+    from fourwia_bringup.calibration import bag_blocks
+
+    return bag_blocks(bag)
+
+
 if __name__ == '__main__':
     add_source_paths(prefer_source=True)
     from fourwia_eval.campaign.cli import main
-    sys.exit(main())
+    sys.exit(main(bag_blocks=_bag_blocks))

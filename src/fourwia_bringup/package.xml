@@ -11,9 +11,11 @@
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>nav_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <!-- replay publishes /clock (rosgraph_msgs/Clock, loaded by type name) -->
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>fourwia_model</exec_depend>
   <exec_depend>fourwia_msgs</exec_depend>
   <exec_depend>fourwia_ros</exec_depend>
   <exec_depend>fourwia_plant</exec_depend>
@@ -29,7 +31,6 @@
   <test_depend>python3-pytest</test_depend>
   <!-- the independent reader the bag tests check against (pip: mcap-ros2-support) -->
   <test_depend>python3-mcap-ros2-support</test_depend>
-  <test_depend>nav_msgs</test_depend>
   <test_depend>diagnostic_msgs</test_depend>
 
   <export>
