@@ -148,3 +148,105 @@ def test_bad_campaign_options_one_line_exit_2(tmp_path):
         assert res.returncode == 2, args
         lines = res.stderr.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith('campaign.py: error:'), res.stderr
+
+
+@pytest.mark.graph
+@pytest.mark.slow
+def test_fit_from_a_recorded_healthy_bag(tmp_path, domain_id):
+    """bringup --record of a healthy drive -> in-process re-diagnosis reproduces the recorded
+    /fault_diagnosis exactly -> healthy blocks -> campaign.py fit --bags writes a loadable file."""
+    from fourwia_bringup.bringup import run
+    from fourwia_bringup.calibration import bag_blocks, rediagnose_in_process
+    from fourwia_bringup.options import build_parser, validate
+
+    bag = str(tmp_path / 'healthy')
+    opts = build_parser().parse_args([
+        '--scenario', 'j-turn', '--fault', 'none', '--duration', '12', '--record', bag,
+        '--log-dir', str(tmp_path / 'logs'), '--domain-id', str(domain_id), '--quiet'])
+    validate(opts)
+    summary = run(opts)
+    d = rediagnose_in_process(bag)
+    n = summary['messages']['/fault_diagnosis']
+    assert d.compared >= n - 1 and d.compared > 2000
+    assert d.max_k_hat_diff == 0.0 and d.flags_differ == 0
+    assert d.healthy_end_s == pytest.approx(12.0, abs=0.02)
+    blocks = bag_blocks(bag)
+    per_debounce = {}
+    for deb, start, length, peak in blocks:
+        per_debounce.setdefault(deb, []).append((start, length, peak))
+    assert len(per_debounce) == 4
+    for rows in per_debounce.values():
+        assert len(rows) == 12 and sum(r[1] for r in rows) == pytest.approx(12.0, abs=0.02)
+        assert all(0.0 <= r[2] < 25.0 for r in rows)   # healthy at today's d0: no alarm
+    assert max(r[2] for r in per_debounce[0.05]) >= max(r[2] for r in per_debounce[0.4])
+    params = str(tmp_path / 'fitted.yaml')
+    res = subprocess.run([sys.executable, SCRIPT, 'fit', '--bags', bag, '--budget', '1',
+                          '--params-out', params], cwd=ROOT, capture_output=True, text=True,
+                         timeout=180)
+    assert res.returncode == 0, res.stderr
+    cfg = load_diagnosis_config(params)
+    with open(os.path.join(bag + '_fit', 'fit.json'), encoding='utf-8') as fh:
+        fit = json.load(fh)
+    assert cfg.d0_n == fit['chosen']['d0_n'] > 0
+    assert fit['chosen']['false_alarms']['alarms'] == sum(
+        1 for r in per_debounce[fit['chosen']['debounce_s']] if r[2] > cfg.d0_n)
+
+
+TINY = """
+name: tiny
+seed: 1
+duration_s: 2.0
+blocks:
+  - name: h
+    sample: grid
+    axes:
+      scenario: [straight-line, diag-unknown-mu]
+      seed: [0, 1]
+"""
+
+
+def _free_port() -> int:
+    import socket
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.slow
+@pytest.mark.campaign
+def test_run_on_an_existing_cluster(tmp_path):
+    """`dask scheduler` + `dask worker` started apart (as on several machines), then
+    campaign.py run --scheduler ADDRESS: the rows come from that worker's process."""
+    camp = tmp_path / 'tiny.yaml'
+    camp.write_text(TINY)
+    port = _free_port()
+    address = f'tcp://127.0.0.1:{port}'
+    dask = os.path.join(os.path.dirname(sys.executable), 'dask')
+    procs = [subprocess.Popen([dask, 'scheduler', '--host', '127.0.0.1', '--port', str(port),
+                               '--no-dashboard'], cwd=str(tmp_path), start_new_session=True,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    try:
+        procs.append(subprocess.Popen([dask, 'worker', address, '--nworkers', '1',
+                                       '--nthreads', '1', '--no-dashboard'], cwd=str(tmp_path),
+                                      start_new_session=True, stdout=subprocess.DEVNULL,
+                                      stderr=subprocess.DEVNULL))
+        out = str(tmp_path / 'out')
+        res = subprocess.run([sys.executable, SCRIPT, 'run', str(camp), '--out', out,
+                              '--scheduler', address, '--quiet'], cwd=ROOT,
+                             capture_output=True, text=True, timeout=180)
+        assert res.returncode == 0, res.stderr[-2000:]
+        info = json.loads(res.stdout.strip().splitlines()[-1])
+        assert info['ok'] == 4 and info['failed'] == 0 and info['workers'] == 1
+        rows = _rows(os.path.join(out, 'campaign.sqlite'))
+        workers = {r['worker'] for r in rows.values()}
+        assert len(workers) == 1
+        pid = int(next(iter(workers)).rsplit(':', 1)[1])
+        assert pid not in (os.getpid(), procs[0].pid, procs[1].pid)   # the worker process
+    finally:
+        for p in procs:
+            os.killpg(p.pid, signal.SIGTERM)
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)

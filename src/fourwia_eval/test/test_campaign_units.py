@@ -264,11 +264,12 @@ def test_failing_run_is_recorded_and_stored(tmp_path, monkeypatch):
     def boom(_run):
         raise RuntimeError('simulated crash')
     monkeypatch.setattr(worker, 'simulate', boom)
-    res = worker.run_one(run, 't', 'v1')
+    res = worker.run_one(run, 't')
     assert res['row']['status'] == 'failed' and 'simulated crash' in res['row']['error']
     store = Store(str(tmp_path))
     store.add([res])
     assert store.finished() == {run['key']: 'failed'}
     (row,) = store.rows()
-    assert row['simulate_args'].startswith('--scenario') and row['code_version'] == 'v1'
+    assert row['simulate_args'].startswith('--scenario')
+    assert row['code_version'] == worker.code_version() != 'unknown'
     store.close()

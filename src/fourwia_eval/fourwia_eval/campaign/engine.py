@@ -15,7 +15,6 @@ core is what scales (threads would share one interpreter lock).
 from __future__ import annotations
 
 import os
-import subprocess
 import sys
 import time
 import traceback
@@ -23,24 +22,7 @@ from typing import Any, Callable, TextIO
 
 from .spec import Campaign, group_runs
 from .store import Store, now_text
-from .worker import input_columns, run_group
-
-
-def code_version() -> str:
-    """``git describe --always --dirty`` of the source tree, else the package version."""
-    here = os.path.dirname(os.path.realpath(__file__))
-    try:
-        out = subprocess.run(['git', 'describe', '--always', '--dirty', '--tags'], cwd=here,
-                             capture_output=True, text=True, timeout=10, check=True)
-        if out.stdout.strip():
-            return 'git ' + out.stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        pass
-    try:
-        from importlib.metadata import version
-        return 'fourwia_eval ' + version('fourwia_eval')
-    except Exception:  # noqa: BLE001
-        return 'unknown'
+from .worker import code_version, input_columns, run_group
 
 
 class Progress:
@@ -145,7 +127,7 @@ def run_campaign(camp: Campaign, out_dir: str, *, workers: int | None = None,
         from dask.distributed import as_completed
 
         result['workers'] = len(client.scheduler_info(n_workers=-1)['workers'])
-        futures = {client.submit(run_group, g, camp.name, version, pure=False): g
+        futures = {client.submit(run_group, g, camp.name, pure=False): g
                    for g in groups}
         for fut in as_completed(futures):
             group = futures.pop(fut)

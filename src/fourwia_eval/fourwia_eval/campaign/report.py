@@ -147,6 +147,7 @@ def summarize(rows: list[dict]) -> dict[str, Any]:
     out['lateral_error'] = lat
     walls = [r['wall_time_s'] for r in rows if r['wall_time_s'] is not None]
     out['wall_time_s_sum'] = float(np.sum(walls)) if walls else 0.0
+    out['code_versions'] = sorted({r['code_version'] or '?' for r in rows})
     out['errors'] = sorted({(r['error'] or '').splitlines()[0] for r in rows
                             if r['status'] != 'ok'})[:10]
     return out
@@ -245,7 +246,7 @@ def markdown(s: dict[str, Any], meta: dict[str, str]) -> str:
     """The summary as markdown."""
     fa = s['false_alarms']
     lines = [f'# Campaign {meta.get("campaign", "?")}', '',
-             f'Code version {meta.get("code_version", "?")}; {s["runs"]} runs stored: '
+             f'Code version {", ".join(s["code_versions"]) or "?"}; {s["runs"]} runs stored: '
              f'{s["ok"]} ok ({s["fault_runs"]} with a fault, {s["healthy_runs"]} healthy), '
              f'{s["failed"]} failed. Sum of run wall times {s["wall_time_s_sum"]:.0f} s.', '',
              '## False alarms per hour of healthy driving', '',

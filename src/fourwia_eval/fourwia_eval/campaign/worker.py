@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import os
 import socket
+import subprocess
 import time
 import traceback
 from typing import Any
@@ -37,6 +38,35 @@ ROW_COLUMNS = (
     # bookkeeping
     'wall_time_s', 'realtime_factor', 'worker', 'finished_at')
 """Columns of the store's ``runs`` table, in order."""
+
+
+_VERSION: str | None = None
+
+
+def code_version() -> str:
+    """``git describe --always --dirty`` of the source tree this module runs from, else the
+    package version (cached per process: a worker records the code it really ran)."""
+    global _VERSION
+    if _VERSION is not None:
+        return _VERSION
+    _VERSION = _describe()
+    return _VERSION
+
+
+def _describe() -> str:
+    here = os.path.dirname(os.path.realpath(__file__))
+    try:
+        out = subprocess.run(['git', 'describe', '--always', '--dirty', '--tags'], cwd=here,
+                             capture_output=True, text=True, timeout=10, check=True)
+        if out.stdout.strip():
+            return 'git ' + out.stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        pass
+    try:
+        from importlib.metadata import version
+        return 'fourwia_eval ' + version('fourwia_eval')
+    except Exception:  # noqa: BLE001
+        return 'unknown'
 
 
 def _num(x: Any) -> float | None:
@@ -131,10 +161,10 @@ def simulate(run: dict) -> tuple[dict, dict]:
                         run['duration_s'], run['mu'], **_kwargs(run))
 
 
-def run_one(run: dict, campaign: str = '', code_version: str = '', with_traces: bool = True
-            ) -> dict:
-    """One run -> {'row': dict, 'blocks': [...], 'crossings': [...]} (never raises)."""
-    row = input_columns(run, campaign, code_version)
+def run_one(run: dict, campaign: str = '', with_traces: bool = True) -> dict:
+    """One run -> {'row': dict, 'blocks': [...], 'crossings': [...]} (never raises); the
+    row's code_version is this process's."""
+    row = input_columns(run, campaign, code_version())
     row['worker'] = f'{socket.gethostname()}:{os.getpid()}'
     t0 = time.perf_counter()
     blocks: list = []
@@ -164,6 +194,6 @@ def run_one(run: dict, campaign: str = '', code_version: str = '', with_traces: 
     return {'row': row, 'blocks': blocks, 'crossings': crossings}
 
 
-def run_group(runs: list[dict], campaign: str = '', code_version: str = '') -> list[dict]:
+def run_group(runs: list[dict], campaign: str = '') -> list[dict]:
     """The Dask task: the runs of one group, in order (see spec.group_runs)."""
-    return [run_one(r, campaign, code_version) for r in runs]
+    return [run_one(r, campaign) for r in runs]
