@@ -273,3 +273,16 @@ def test_failing_run_is_recorded_and_stored(tmp_path, monkeypatch):
     assert row['simulate_args'].startswith('--scenario')
     assert row['code_version'] == worker.code_version() != 'unknown'
     store.close()
+
+
+def test_merged_halves_fit_like_the_whole():
+    data = _fake_data()
+    halves = []
+    for part in (slice(0, 1500), slice(1500, 3000)):
+        halves.append(fitting.FitData({d: v[part] for d, v in data.peaks.items()},
+                                      {d: h / 2 for d, h in data.hours.items()},
+                                      data.faults[:20] if part.start == 0 else data.faults[20:]))
+    merged = fitting.merge(halves)
+    a, b = fitting.fit(data, 0.1), fitting.fit(merged, 0.1)
+    assert a['chosen']['d0_n'] == b['chosen']['d0_n']
+    assert a['chosen']['detection'] == b['chosen']['detection']

@@ -33,7 +33,8 @@ def build_parser() -> argparse.ArgumentParser:
     rep = sub.add_parser('report', help='statistics and plots of a campaign directory')
     rep.add_argument('dir')
     f = sub.add_parser('fit', help='fit d0 and debounce for a false-alarm budget')
-    f.add_argument('dir', nargs='?', help='campaign directory (healthy and fault runs)')
+    f.add_argument('dir', nargs='*', help='campaign directories (their healthy and fault runs '
+                   'together; the first gets the fit/ folder)')
     f.add_argument('--bags', nargs='+', metavar='BAGDIR',
                    help='fit on recorded bags of healthy drives instead of the healthy runs')
     f.add_argument('--faults', metavar='DIR',
@@ -110,15 +111,14 @@ def _fit(args: argparse.Namespace, bag_blocks: Callable[[str], list] | None) -> 
                 blocks += bag_blocks(bag)
             data = fitting.from_blocks(blocks, f'{len(args.bags)} bag(s): '
                                        + ', '.join(args.bags))
-            fault_dir = args.faults or args.dir
-            if fault_dir:
-                data.faults = fitting.load_store(fault_dir, with_healthy=False).faults
+            for fault_dir in ([args.faults] if args.faults else args.dir):
+                data.faults += fitting.load_store(fault_dir, with_healthy=False).faults
         else:
-            data = fitting.load_store(args.dir)
+            data = fitting.merge([fitting.load_store(d) for d in args.dir])
         res = fitting.fit(data, args.budget)
     except (FileNotFoundError, ValueError) as err:
         return _err(str(err))
-    base = args.dir or (args.bags[0].rstrip('/') + '_fit')
+    base = args.dir[0] if args.dir else (args.bags[0].rstrip('/') + '_fit')
     out_dir = os.path.join(base, 'fit') if args.dir else base
     os.makedirs(out_dir, exist_ok=True)
     params = args.params_out or os.path.join(out_dir, 'diagnosis_fitted.yaml')

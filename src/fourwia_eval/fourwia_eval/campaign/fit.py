@@ -100,6 +100,20 @@ def load_store(out_dir: str, *, with_healthy: bool = True) -> FitData:
                    f'campaign store {path}')
 
 
+def merge(parts: list[FitData]) -> FitData:
+    """Several campaigns' fit data as one (healthy blocks and fault runs together)."""
+    peaks: dict[float, list] = {}
+    hours: dict[float, float] = {}
+    faults: list[FaultRun] = []
+    for p in parts:
+        for d, v in p.peaks.items():
+            peaks.setdefault(d, []).extend(v.tolist())
+            hours[d] = hours.get(d, 0.0) + p.hours[d]
+        faults += p.faults
+    return FitData({d: np.asarray(v) for d, v in peaks.items()}, hours, faults,
+                   '; '.join(p.source for p in parts))
+
+
 def from_blocks(blocks: Iterable[tuple], source: str = '') -> FitData:
     """Fit data from healthy block tuples (debounce_s, block_start_s, block_len_s, peak_n)."""
     peaks: dict[float, list] = {}
