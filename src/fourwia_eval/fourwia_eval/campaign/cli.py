@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 import os
+import sqlite3
 import sys
 from typing import Any, Callable, Sequence
 
@@ -39,6 +40,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help='fit on recorded bags of healthy drives instead of the healthy runs')
     f.add_argument('--faults', metavar='DIR',
                    help='with --bags: campaign directory whose fault runs give the detection')
+    f.add_argument('--where', default='', metavar='SQL',
+                   help="only the runs matching this condition, e.g. \"tire_mismatch = 'none'\"")
     f.add_argument('--budget', type=float, default=0.1, metavar='ALARMS_PER_HOUR',
                    help='false-alarm budget per hour of healthy driving (default 0.1)')
     f.add_argument('--params-out', metavar='FILE.yaml',
@@ -112,11 +115,12 @@ def _fit(args: argparse.Namespace, bag_blocks: Callable[[str], list] | None) -> 
             data = fitting.from_blocks(blocks, f'{len(args.bags)} bag(s): '
                                        + ', '.join(args.bags))
             for fault_dir in ([args.faults] if args.faults else args.dir):
-                data.faults += fitting.load_store(fault_dir, with_healthy=False).faults
+                data.faults += fitting.load_store(fault_dir, with_healthy=False,
+                                                  where=args.where).faults
         else:
-            data = fitting.merge([fitting.load_store(d) for d in args.dir])
+            data = fitting.merge([fitting.load_store(d, where=args.where) for d in args.dir])
         res = fitting.fit(data, args.budget)
-    except (FileNotFoundError, ValueError) as err:
+    except (FileNotFoundError, ValueError, sqlite3.Error) as err:
         return _err(str(err))
     base = args.dir[0] if args.dir else (args.bags[0].rstrip('/') + '_fit')
     out_dir = os.path.join(base, 'fit') if args.dir else base

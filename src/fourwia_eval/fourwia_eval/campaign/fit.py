@@ -59,14 +59,19 @@ class FitData:
     source: str = ''
 
 
-def load_store(out_dir: str, *, with_healthy: bool = True) -> FitData:
-    """Fit data of a campaign directory's store (healthy blocks of every ok run, fault runs)."""
+def load_store(out_dir: str, *, with_healthy: bool = True, where: str = '') -> FitData:
+    """Fit data of a campaign directory's store (healthy blocks of every ok run, fault runs).
+
+    :param where: an SQL condition on the runs table selecting the runs used (e.g.
+        ``tire_mismatch = 'none'``); empty: all
+    """
     path = os.path.join(out_dir, 'campaign.sqlite')
     if not os.path.isfile(path):
         raise FileNotFoundError(f'{path}: no campaign store')
     db = sqlite3.connect(path)
     try:
-        ok = "SELECT key FROM runs WHERE status = 'ok'"
+        cond = f' AND ({where})' if where else ''
+        ok = f"SELECT key FROM runs WHERE status = 'ok'{cond}"
         peaks: dict[float, list] = {}
         hours: dict[float, float] = {}
         pre: dict[tuple, float] = {}
@@ -80,7 +85,7 @@ def load_store(out_dir: str, *, with_healthy: bool = True) -> FitData:
         grid = {d: i for i, d in enumerate(D0_GRID_N)}
         faults = []
         runs = db.execute("SELECT key, fault_wheel, severity FROM runs WHERE status = 'ok' "
-                          "AND fault_wheel != 'none'").fetchall()
+                          f"AND fault_wheel != 'none'{cond}").fetchall()
         cross: dict[str, list] = {}
         for row in db.execute('SELECT key, debounce_s, d0_n, delay_s, other_s FROM crossings'):
             cross.setdefault(row[0], []).append(row[1:])
@@ -97,7 +102,7 @@ def load_store(out_dir: str, *, with_healthy: bool = True) -> FitData:
     finally:
         db.close()
     return FitData({d: np.asarray(v) for d, v in peaks.items()}, hours, faults,
-                   f'campaign store {path}')
+                   f'campaign store {path}' + (f' where {where}' if where else ''))
 
 
 def merge(parts: list[FitData]) -> FitData:
