@@ -176,7 +176,8 @@ def test_fit_from_a_recorded_healthy_bag(tmp_path, domain_id):
         per_debounce.setdefault(deb, []).append((start, length, peak))
     assert len(per_debounce) == 4
     for rows in per_debounce.values():
-        assert len(rows) == 12 and sum(r[1] for r in rows) == pytest.approx(12.0, abs=0.02)
+        assert len([r for r in rows if r[1] > 0.99]) == 12   # + the last sample's sliver
+        assert sum(r[1] for r in rows) == pytest.approx(12.0, abs=0.02)
         assert all(0.0 <= r[2] < 25.0 for r in rows)   # healthy at today's d0: no alarm
     assert max(r[2] for r in per_debounce[0.05]) >= max(r[2] for r in per_debounce[0.4])
     params = str(tmp_path / 'fitted.yaml')

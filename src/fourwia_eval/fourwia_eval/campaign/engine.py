@@ -70,7 +70,17 @@ def make_client(workers: int | None = None, scheduler: str | None = None):
     from dask.distributed import Client, LocalCluster
 
     if scheduler:
-        return Client(scheduler, timeout='30s')
+        try:
+            client = Client(scheduler, timeout='30s')
+        except OSError as err:
+            raise ValueError(f'cannot reach the Dask scheduler {scheduler}: {err}') from None
+        try:
+            client.wait_for_workers(1, timeout=60)
+        except TimeoutError:
+            client.close()
+            raise ValueError(f'no worker joined the Dask scheduler {scheduler} in 60 s '
+                             '(start them with: dask worker ADDRESS --nthreads 1)') from None
+        return client
     n = workers or os.cpu_count() or 1
     # one single-threaded process per core; no numeric-library threads under them either
     for var in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
