@@ -181,6 +181,24 @@ def test_tail_fit_recovers_an_exponential_tail():
         stats.fit_tail(x[:5], 0.01)
 
 
+def test_tail_fit_follows_a_heavy_tail_and_never_a_bounded_one():
+    from scipy import stats as sps
+    x = 10.0 + sps.genpareto.rvs(0.3, scale=2.0, size=20000, random_state=3)
+    hours = len(x) / 3600.0
+    tail = stats.fit_tail(x, hours)
+    assert tail.shape == pytest.approx(0.3, abs=0.08)
+    p = 0.01 / 3600.0                                  # rate 0.01/h at one block per second
+    want = 10.0 + 2.0 / 0.3 * (p ** -0.3 - 1.0)
+    got = tail.threshold_for_rate(0.01)
+    assert got == pytest.approx(want, rel=0.3)
+    expo = tail.u + np.mean(x[x > tail.u] - tail.u) * math.log(tail.p_u / p)
+    assert got > 1.5 * expo                            # the exponential would be far too low
+    bounded = 10.0 + sps.uniform.rvs(0, 5.0, size=5000, random_state=4)   # shape -1
+    tb = stats.fit_tail(bounded, len(bounded) / 3600.0)
+    assert tb.gpd_shape < -0.5 and tb.shape == 0.0
+    assert tb.threshold_for_rate(0.01) > 15.0          # beyond the bounded tail's end point
+
+
 def _fake_data():
     rng = np.random.default_rng(2)
     peaks = {d: 5.0 + rng.exponential(2.0 / (1 + 3 * d), 3000) for d in traces.DEBOUNCE_GRID_S}
@@ -208,6 +226,9 @@ def test_fit_meets_the_budget_and_tighter_budget_costs_detection():
         assert c['detection']['p_detect'] == max(e['detection']['p_detect']
                                                  for e in res['per_debounce'])
     assert tight['chosen']['d0_n'] > loose['chosen']['d0_n']
+    for res, budget in ((loose, 1.0), (tight, 0.001)):     # never over budget on the data
+        fa = res['chosen']['false_alarms']
+        assert fa['alarms'] <= budget * fa['hours']
     assert tight['chosen']['detection']['p_detect'] <= loose['chosen']['detection']['p_detect']
     assert 'fitted' in fitting.fit_markdown(tight)
     with pytest.raises(ValueError):

@@ -22,6 +22,7 @@ from typing import Any, Callable, TextIO
 
 from .spec import Campaign, group_runs
 from .store import Store, now_text
+from .traces import D0_GRID_N
 from .worker import code_version, input_columns, run_group
 
 
@@ -112,7 +113,8 @@ def run_campaign(camp: Campaign, out_dir: str, *, workers: int | None = None,
     version = code_version()
     if not meta:
         store.set_meta(campaign=camp.name, campaign_file=camp.path, campaign_yaml=camp.text,
-                       created=now_text(), code_version=version)
+                       created=now_text(), code_version=version,
+                       d0_grid_max_n=max(D0_GRID_N))
         with open(os.path.join(out_dir, 'campaign.yaml'), 'w', encoding='utf-8') as fh:
             fh.write(camp.text)
     stored = store.finished()

@@ -5,11 +5,13 @@ residual ``max m_n`` (N) for every debounce value n of the grid; a block raises 
 threshold d0 exactly when d0 < its maximum. So the false-alarm rate of (d0, n) is the rate of
 blocks whose maximum exceeds d0. Within the data it is counted; beyond it (a budget of one alarm
 in hundreds of hours from a campaign of a few hours) the tail of the block maxima is fitted
-(:func:`.stats.fit_tail`: exponential excesses over the 90 % quantile) and extrapolated. For each
-debounce the fit takes the smallest d0 (rounded up to 0.5 N) whose predicted rate meets the
-budget, then reads off the fault runs the detection probability (faulty wheel crossing d0 after
-the onset, before any other wheel, with no alarm before the onset) and delays that d0 gives; the
-debounce with the highest detection probability (then the shortest median delay) is chosen.
+(:func:`.stats.fit_tail`: generalised Pareto excesses over the 90 % quantile, shape >= 0) and
+extrapolated. For each debounce the fit takes the smallest d0 (rounded up to 0.5 N) whose
+predicted rate meets the budget and that the data do not already show over it (no more than
+budget x hours blocks above it), then reads off the fault runs the detection probability
+(faulty wheel crossing d0 after the onset, before any other wheel, with no alarm before the
+onset) and delays that d0 gives; the debounce with the highest detection probability (then
+the shortest median delay) is chosen.
 
 The same data come from recorded bags of healthy drives (fourwia_bringup.calibration
 re-diagnoses each bag in-process and gives the same per-block numbers).
@@ -47,6 +49,7 @@ class FaultRun:
     pre_peak: dict[float, float]                 # debounce -> largest pre-onset block max
     delay: dict[float, np.ndarray]               # debounce -> delay per D0_GRID_N (nan: none)
     other: dict[float, np.ndarray]               # debounce -> first other-wheel crossing
+    grid_max_n: float = max(D0_GRID_N)           # largest d0 its store holds crossings for
 
 
 @dataclass
@@ -83,6 +86,8 @@ def load_store(out_dir: str, *, with_healthy: bool = True, where: str = '') -> F
                 hours[deb] = hours.get(deb, 0.0) + blen / 3600.0
             pre[(key, deb)] = max(pre.get((key, deb), 0.0), peak)
         grid = {d: i for i, d in enumerate(D0_GRID_N)}
+        meta = dict(db.execute('SELECT name, value FROM meta'))
+        grid_max = float(meta.get('d0_grid_max_n', 80.0))   # stores before the meta key: 80
         faults = []
         runs = db.execute("SELECT key, fault_wheel, severity FROM runs WHERE status = 'ok' "
                           f"AND fault_wheel != 'none'{cond}").fetchall()
@@ -98,7 +103,7 @@ def load_store(out_dir: str, *, with_healthy: bool = True, where: str = '') -> F
                     other[deb][grid[d0]] = np.nan if ot is None else ot
             faults.append(FaultRun(key, wheel, float(sev),
                                    {d: pre.get((key, d), 0.0) for d in DEBOUNCE_GRID_S},
-                                   delay, other))
+                                   delay, other, grid_max))
     finally:
         db.close()
     return FitData({d: np.asarray(v) for d, v in peaks.items()}, hours, faults,
@@ -140,10 +145,14 @@ def _grid_index(d0: float) -> int | None:
 def detection(faults: list[FaultRun], d0: float, debounce_s: float) -> dict[str, Any]:
     """Detection of the fault runs at (d0, debounce): counts, interval, delays."""
     j = _grid_index(d0)
+    if j is None or any(d0 > f.grid_max_n for f in faults):   # above the stored grid: unknown
+        return {'detected': 0, 'runs': len(faults), 'p_detect': math.nan,
+                'ci': [math.nan, math.nan], 'delay_median_s': math.nan,
+                'delay_p90_s': math.nan}
     delays = []
     n_det = 0
     for f in faults:
-        if j is None or f.pre_peak.get(debounce_s, 0.0) > d0:
+        if f.pre_peak.get(debounce_s, 0.0) > d0:
             continue
         dl, ot = f.delay[debounce_s][j], f.other[debounce_s][j]
         if math.isfinite(dl) and not (math.isfinite(ot) and ot <= dl):
@@ -181,11 +190,17 @@ def fit(data: FitData, budget_per_h: float, debounces_s=DEBOUNCE_GRID_S) -> dict
         tail = stats.fit_tail(peaks, data.hours[deb])
         tails[deb] = tail
         d0 = math.ceil(tail.threshold_for_rate(budget_per_h) * 2.0) / 2.0
+        # never a d0 the data already show over budget: k blocks above it in T hours
+        k_allowed = int(math.floor(budget_per_h * data.hours[deb]))
+        top = np.sort(peaks)[::-1]
+        if k_allowed < len(top):
+            d0 = max(d0, math.floor(top[k_allowed] * 2.0) / 2.0 + 0.5)
         d0 = max(d0, 0.5)
         entry = {'debounce_s': deb, 'd0_n': d0,
                  'tail': {'u_n': tail.u, 'scale_n': tail.scale, 'p_u': tail.p_u,
                           'blocks': tail.n_blocks, 'excesses': tail.n_excess,
-                          'gpd_shape': tail.gpd_shape, 'blocks_per_h': tail.blocks_per_hour},
+                          'gpd_shape': tail.gpd_shape, 'shape_used': tail.shape,
+                          'blocks_per_h': tail.blocks_per_hour},
                  'false_alarms': false_alarms(data, d0, deb, tail),
                  'detection': detection(data.faults, d0, deb) if data.faults else None,
                  'roc': []}
@@ -201,8 +216,8 @@ def fit(data: FitData, budget_per_h: float, debounces_s=DEBOUNCE_GRID_S) -> dict
 
     def score(e):
         det = e['detection']
-        if det is None:
-            return (0.0, -e['d0_n'])
+        if det is None or not math.isfinite(det['p_detect']):
+            return (-1.0, -e['d0_n'])
         md = det['delay_median_s']
         return (det['p_detect'], -(md if math.isfinite(md) else 1e9))
 
@@ -267,11 +282,12 @@ def fit_markdown(res: dict[str, Any]) -> str:
              f'{det(cur["detection"])} |', '',
              '## Per debounce', '',
              '| debounce (s) | d0 for budget (N) | tail u (N) | scale (N) | excesses | GPD shape |'
-             ' false alarms | detection |', '|---|---|---|---|---|---|---|---|']
+             ' shape used | false alarms | detection |', '|---|---|---|---|---|---|---|---|---|']
     for e in res['per_debounce']:
         t = e['tail']
         lines.append(f'| {e["debounce_s"]:g} | {e["d0_n"]:g} | {t["u_n"]:.2f} | '
                      f'{t["scale_n"]:.2f} | {t["excesses"]} | {t["gpd_shape"]:.2f} | '
+                     f'{t["shape_used"]:.2f} | '
                      f'{fa(e["false_alarms"])} | {det(e["detection"])} |')
     lines += ['', '## ROC (false alarms per hour: counted / predicted; detection probability)',
               '', '| debounce (s) | d0 (N) | counted /h | predicted /h | P(detect) |',

@@ -3,11 +3,13 @@
 * Detection probability: k of n runs, the exact Clopper-Pearson interval (beta quantiles).
 * False alarms per hour: k alarms in T hours, the exact Poisson interval (chi-square
   quantiles); with k = 0 the upper bound is -ln(alpha) / T (3.0 / T at 95 %).
-* Tail of the healthy block maxima: peaks over a high threshold u fitted with an exponential
-  excess (the generalised Pareto law with shape 0, maximum likelihood: scale = mean excess).
-  The block maxima of a filtered, Gaussian-like residual lie in the Gumbel domain, whose
-  excesses are exponential; the generalised Pareto shape is estimated too and reported, and a
-  negative shape (a bounded tail) means the exponential extrapolation is on the safe side.
+* Tail of the healthy block maxima: the excesses over a high threshold u (peaks over
+  threshold) fitted by maximum likelihood with the generalised Pareto law,
+  P(X > x | X > u) = (1 + xi (x - u) / sigma)^(-1/xi). A fitted shape xi > 0 (a heavy tail:
+  the campaigns here give 0.1-0.25) is used as it is; a fitted xi <= 0 (a bounded or light
+  tail, whose extrapolation would end at a finite upper point) is replaced by xi = 0, the
+  exponential tail with sigma = the mean excess, which lies above it: the prediction errs
+  towards more false alarms, never fewer.
 """
 
 from __future__ import annotations
@@ -47,21 +49,30 @@ def poisson_rate(k: int, hours: float, confidence: float = CONFIDENCE
 
 @dataclass
 class TailFit:
-    """Exponential-excess fit of block maxima: P(M > x) = p_u exp(-(x - u) / scale), x >= u."""
+    """Peaks-over-threshold fit of block maxima: for x >= u,
+    P(M > x) = p_u (1 + shape (x - u) / scale)^(-1 / shape) (shape 0: p_u exp(-(x - u) / scale)).
+    """
 
     u: float              # threshold (N)
-    scale: float          # exponential scale (N)
+    scale: float          # generalised Pareto scale sigma (N)
     p_u: float            # fraction of blocks above u
     n_blocks: int
     n_excess: int
-    gpd_shape: float      # generalised Pareto shape of the same excesses (0 = exponential)
+    gpd_shape: float      # the fitted generalised Pareto shape xi (reported)
     blocks_per_hour: float
+    shape: float = 0.0    # the shape used: max(gpd_shape, 0)
+
+    def _tail(self, x: np.ndarray) -> np.ndarray:
+        z = np.maximum(x - self.u, 0.0) / self.scale
+        if self.shape > 0:
+            return self.p_u * (1.0 + self.shape * z) ** (-1.0 / self.shape)
+        return self.p_u * np.exp(-z)
 
     def exceed_prob(self, x: np.ndarray | float, empirical: np.ndarray) -> np.ndarray:
         """P(block max > x): empirical below u, the fitted tail above."""
         x = np.asarray(x, dtype=float)
         emp = np.array([np.mean(empirical > xi) for xi in np.atleast_1d(x)]).reshape(x.shape)
-        tail = self.p_u * np.exp(-(x - self.u) / self.scale) if self.scale > 0 else 0.0 * x
+        tail = self._tail(x) if self.scale > 0 else 0.0 * x
         return np.where(x >= self.u, tail, emp)
 
     def rate_per_hour(self, x, empirical: np.ndarray) -> np.ndarray:
@@ -72,6 +83,8 @@ class TailFit:
         p = rate_per_hour / self.blocks_per_hour
         if p >= self.p_u or self.scale <= 0:
             return self.u
+        if self.shape > 0:
+            return self.u + self.scale / self.shape * ((self.p_u / p) ** self.shape - 1.0)
         return self.u + self.scale * math.log(self.p_u / p)
 
 
@@ -95,9 +108,12 @@ def fit_tail(maxima: np.ndarray, hours: float, quantile: float = 0.9,
     exc = x[x > u] - u
     if len(exc) == 0:       # all maxima equal (e.g. never excited): a degenerate tail
         return TailFit(u, 0.0, 0.0, n, 0, math.nan, n / hours)
-    scale = float(np.mean(exc))
-    try:
-        shape = float(sps.genpareto.fit(exc, floc=0.0)[0]) if len(exc) >= 5 else math.nan
-    except Exception:  # noqa: BLE001 - the shape is informative only
-        shape = math.nan
-    return TailFit(u, scale, len(exc) / n, n, len(exc), shape, n / hours)
+    shape, gpd_scale = math.nan, math.nan
+    if len(exc) >= 5 and np.ptp(exc) > 0:
+        try:
+            shape, _, gpd_scale = (float(v) for v in sps.genpareto.fit(exc, floc=0.0))
+        except Exception:  # noqa: BLE001 - no shape: the exponential tail below
+            shape = math.nan
+    if math.isfinite(shape) and shape > 0 and gpd_scale > 0:
+        return TailFit(u, gpd_scale, len(exc) / n, n, len(exc), shape, n / hours, shape)
+    return TailFit(u, float(np.mean(exc)), len(exc) / n, n, len(exc), shape, n / hours, 0.0)

@@ -31,8 +31,9 @@ BLOCK_S = 1.0
 """Healthy driving per block (s)."""
 DEBOUNCE_GRID_S = (0.05, 0.1, 0.2, 0.4)
 """Debounce times the fit considers (s); 0.1 s is today's."""
-D0_GRID_N = tuple(float(x) for x in range(2, 81))
-"""d0 values (N) at which fault-run crossings are stored."""
+D0_GRID_N = tuple(float(x) for x in [*range(2, 101), *range(105, 305, 5)])
+"""d0 values (N) at which fault-run crossings are stored: 1 N steps to 100 N, then 5 N to
+300 N (a total loss of 300 N m on a wheel is d = 300 / 2R = 455 N)."""
 
 
 def running_min(t_s: np.ndarray, d_n: np.ndarray, excited: np.ndarray, n: int
