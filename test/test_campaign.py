@@ -88,6 +88,23 @@ def test_smoke_campaign_kill_resume_report_fit(tmp_path):
                     'lateral_error_max_m', 'simulate_args', 'code_version', 'isolation'):
             assert row[col] is not None, col
     assert len({r['worker'] for r in after.values()}) >= 2
+    # the fit's offline numbers agree with what the runs did at today's d0 25 N / 0.1 s: each
+    # correct detection's delay, and the healthy blocks of runs with and without an alarm
+    with sqlite3.connect(db) as con:
+        pairs = con.execute(
+            'SELECT r.detection_delay_s, c.delay_s FROM runs r LEFT JOIN crossings c ON '
+            'c.key = r.key AND c.debounce_s = 0.1 AND c.d0_n = 25.0 '
+            "WHERE r.isolation = 'correct'").fetchall()
+        peaks = con.execute(
+            'SELECT r.isolation, r.first_false_alarm_s, r.onset_s, max(b.peak_n) FROM runs r '
+            'JOIN healthy_blocks b ON b.key = r.key AND b.debounce_s = 0.1 '
+            'GROUP BY r.key').fetchall()
+    assert len(pairs) >= 10
+    for real, offline in pairs:
+        assert offline is not None and abs(offline - real) < 0.0051, (real, offline)
+    for isolation, first_fa, onset, peak in peaks:
+        alarm_before_onset = first_fa is not None and (onset is None or first_fa < onset)
+        assert (peak > 25.0) == alarm_before_onset, (isolation, first_fa, onset, peak)
     # a third run has nothing left to do
     res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert res.returncode == 0 and json.loads(res.stdout.strip().splitlines()[-1])[
