@@ -5,13 +5,16 @@ straight-line with faults, three controllers, 6 s each; N = 24, --quick 12), gro
 tasks as the campaign groups them, three ways:
 
 1. a plain serial loop in this process over ``worker.run_group`` (the baseline);
-2. a LocalCluster of 1 worker process (threads_per_worker=1), tasks submitted and gathered
-   with ``as_completed`` as ``engine.run_campaign`` does;
+2. the campaign's LocalCluster (``engine.make_client``: processes, threads_per_worker=1, the
+   workers' profiler off) of 1 worker, tasks submitted and gathered with ``as_completed`` as
+   ``engine.run_campaign`` does;
 3. the same with 2 worker processes.
 
 Each figure is runs per wall second from the first submission to the last result (cluster
 start-up is reported apart: a campaign pays it once). Every process is warmed up first (one
-run, so imports and the first OSQP set-up are not in the figures). The machine is shared, so
+run outside the measured ones, so imports and the first OSQP set-up are not in the figures),
+and the cached fault-free reference paths are cleared before each round (every round simulates
+the same references once per task). The machine is shared, so
 the three are measured in interleaved rounds (2, --quick 1) and each keeps its best round;
 the load average is reported beside them. Targets: 1 worker >= 0.9x
 the serial loop (engine overhead), 2 workers >= 1.8x 1 worker (scaling on this 2-core machine).
@@ -27,26 +30,36 @@ from typing import Any
 from .common import dig, say
 
 
-def _runs(quick: bool) -> list[dict]:
+def _runs(quick: bool) -> tuple[list[dict], dict]:
+    """The measured runs, and a warm-up run outside them (healthy: no shared reference)."""
     from fourwia_eval.campaign.spec import load_campaign
 
-    runs = [r for r in load_campaign('smoke').runs if r['fault_wheel'] != 'none']
-    return runs[:12 if quick else 24]
+    runs = load_campaign('smoke').runs
+    faults = [r for r in runs if r['fault_wheel'] != 'none']
+    warm = next(r for r in runs if r['fault_wheel'] == 'none')
+    return faults[:12 if quick else 24], warm
 
 
-def _cluster_rate(groups: list, n_runs: int, workers: int) -> dict[str, Any]:
-    from dask.distributed import Client, LocalCluster, as_completed
+def _clear_reference_cache() -> None:
+    """Forget the cached fault-free reference paths (each round simulates its own)."""
+    from fourwia_eval import closed_loop
 
+    closed_loop._REFERENCE_CACHE.clear()
+
+
+def _cluster_rate(groups: list, n_runs: int, workers: int, warm: dict) -> dict[str, Any]:
+    from dask.distributed import as_completed
+
+    from fourwia_eval.campaign.engine import make_client
     from fourwia_eval.campaign.worker import run_group, run_one
 
     t0 = time.perf_counter()
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=40)
-    client = Client(cluster)
+    client = make_client(workers)       # the campaign's own LocalCluster
+    cluster = client.cluster
     try:
         startup = time.perf_counter() - t0
-        warm = groups[0][0]
         client.run(run_one, warm)     # every worker: imports + one run
+        client.run(lambda: _clear_reference_cache())
         t1 = time.perf_counter()
         futures = [client.submit(run_group, g, pure=False) for g in groups]
         done = sum(len(_checked(f.result())) for f in as_completed(futures))
@@ -70,14 +83,15 @@ def run(quick: bool, results: dict[str, Any]) -> dict[str, Any]:
     from fourwia_eval.campaign.spec import group_runs
     from fourwia_eval.campaign.worker import run_group, run_one
 
-    runs = _runs(quick)
+    runs, warm = _runs(quick)
     groups = group_runs(runs)
     out: dict[str, Any] = {'runs': len(runs), 'tasks': len(groups),
                            'load_avg_start': list(os.getloadavg())}
     say(f'campaign: {len(runs)} smoke runs in {len(groups)} tasks: serial loop, 1 and 2 '
         'Dask workers')
-    run_one(runs[0])                           # warm-up in this process
+    run_one(warm)                              # warm-up in this process
     for rnd in range(1 if quick else 2):
+        _clear_reference_cache()
         t0 = time.perf_counter()
         n = sum(len(_checked(run_group(g))) for g in groups)
         wall = time.perf_counter() - t0
@@ -85,7 +99,7 @@ def run(quick: bool, results: dict[str, Any]) -> dict[str, Any]:
             out['serial'] = {'wall_s': wall, 'runs_per_s': n / wall}
         say(f'   round {rnd + 1}: serial loop {n / wall:.2f} runs/s')
         for w in (1, 2):
-            fig = _cluster_rate(groups, len(runs), w)
+            fig = _cluster_rate(groups, len(runs), w, warm)
             key = f'workers_{w}'
             if key not in out or fig['wall_s'] < out[key]['wall_s']:
                 out[key] = fig

@@ -66,8 +66,16 @@ class Progress:
             self.stream.flush()
 
 
+PROFILE_OFF = 'DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED'
+"""Environment switch of the workers' statistical profiler: it samples every thread's stack
+every 10 ms and, on these pure-Python runs, took the interpreter lock from the task often
+enough to cost a third of a worker's throughput (measured: 1 worker 0.71x a serial loop with it,
+see the bench part campaign); the campaign's workers run without it."""
+
+
 def make_client(workers: int | None = None, scheduler: str | None = None):
     """A dask.distributed Client: on ``scheduler`` (an address), else a new LocalCluster."""
+    import dask
     from dask.distributed import Client, LocalCluster
 
     if scheduler:
@@ -86,6 +94,9 @@ def make_client(workers: int | None = None, scheduler: str | None = None):
     # one single-threaded process per core; no numeric-library threads under them either
     for var in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
         os.environ.setdefault(var, '1')
+    os.environ.setdefault(PROFILE_OFF, 'False')
+    dask.config.set({'distributed.worker.profile.enabled':
+                     os.environ[PROFILE_OFF].lower() not in ('false', '0', 'no')})
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                            dashboard_address=None, silence_logs=40)
     return Client(cluster)
