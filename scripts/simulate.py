@@ -4,7 +4,7 @@
     scripts/simulate.py --scenario NAME [--mu X] [--fault WHEEL:FACTOR@SECONDS ...]
         [--controller ftc|no-reconfig|open-loop] [--driver-lag SECONDS] [--duration SECONDS]
         [--summary FILE.json] [--plot DIR] [--seed N] [--plant-tire KEY=FACTOR,...]
-        [--sensor-fault WHEEL:KIND:VALUE@SECONDS ...]
+        [--sensor-fault WHEEL:KIND:VALUE@SECONDS ...] [--speed-scale FACTOR]
 
 --fault replaces the scenario's default faults (repeatable, or comma-separated); --fault none runs
 fault-free. --driver-lag switches on the driver's corrective steering (paper eq. 47) with that
@@ -69,6 +69,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help='wheel-speed sensor fault, KIND bias [rad/s], scale [-], stuck '
                         '[rad/s or hold], dropout [probability]; repeatable')
     p.add_argument('--seed', type=int, default=0, help='sensor-noise seed (default 0)')
+    p.add_argument('--speed-scale', type=_positive, metavar='FACTOR',
+                   help="scenario's initial and desired speeds times FACTOR (default 1)")
     p.add_argument('--quiet', action='store_true', help='no progress on stderr')
     return p
 
@@ -91,7 +93,7 @@ def main(argv=None) -> int:
         label = f'{args.scenario} {controller}' + (f' lag {lag} s' if lag is not None else '')
         return run_scenario(scn, controller, fault_arg, lag, args.duration, args.mu,
                             rng_seed=args.seed, plant_tire=args.plant_tire,
-                            sensor_faults=args.sensor_fault,
+                            sensor_faults=args.sensor_fault, speed_scale=args.speed_scale,
                             progress=lambda t, d: progress(t, d, label))
 
     try:

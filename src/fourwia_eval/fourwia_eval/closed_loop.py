@@ -97,6 +97,15 @@ def parse_faults(faults: Any) -> FaultSchedule | None:
     return FaultSchedule([f if not isinstance(f, str) else parse_fault(f) for f in items])
 
 
+def scaled_speed(scn: Scenario, factor: float) -> Scenario:
+    """The scenario with its initial speed and desired-speed profile times factor (> 0)."""
+    if not (isinstance(factor, (int, float)) and math.isfinite(factor) and factor > 0.0):
+        raise ValueError(f'speed scale must be > 0, got {factor!r}')
+    t, v = scn.speed_profile
+    return dataclasses.replace(scn, v0_mps=scn.v0_mps * factor,
+                               speed_profile=(tuple(t), tuple(x * factor for x in v)))
+
+
 def _is_straight(scn: Scenario) -> bool:
     return scn.steering_sine is None and all(abs(d) < 1e-12 for d in scn.steering_profile[1])
 
@@ -168,8 +177,8 @@ def run_scenario(scenario: Scenario | str, controller: str = 'ftc', faults: Any 
                  params: Any = None, tire: Any = None, control_dt: float = 0.005,
                  reference_path: np.ndarray | None | str = 'auto',
                  progress: Callable[[float, float], None] | None = None,
-                 plant_tire: str | None = None, sensor_faults: Any = None
-                 ) -> tuple[dict, dict]:
+                 plant_tire: str | None = None, sensor_faults: Any = None,
+                 speed_scale: float | None = None) -> tuple[dict, dict]:
     """Run one scenario in-process and score it.
 
     :param scenario: Scenario or its name
@@ -195,10 +204,14 @@ def run_scenario(scenario: Scenario | str, controller: str = 'ftc', faults: Any 
         (fourwia_plant.mismatch: 'B=0.8', 'front.D=1.2,rear.B=0.9'); the diagnoser and the
         controller keep the nominal model. None: the plant's tire is the nominal one
     :param sensor_faults: wheel-speed sensor faults ('rr:bias:1.5@3', a list of them)
+    :param speed_scale: None = the scenario's speeds; else its initial speed and desired-speed
+        profile times this factor (> 0; the fault-free reference path is run at the same speed)
     :return: (log dict of numpy arrays, summary dict)
     :raises ValueError: on bad options
     """
     scn = load_scenario(scenario) if isinstance(scenario, str) else scenario
+    if speed_scale is not None:
+        scn = scaled_speed(scn, speed_scale)
     if controller not in MODES:
         raise ValueError(f'controller must be one of {MODES}, got {controller!r}')
     schedule = parse_faults(faults)
@@ -249,7 +262,8 @@ def run_scenario(scenario: Scenario | str, controller: str = 'ftc', faults: Any 
         'yaw_rate_score_ref_radps', 'mu_used', 'iterations', 'solve_time_s', 'update_time_s',
         'residual', 'mu_bar', 'stiffness_factor')}
     for key in ('u', 'torque_nm', 'k_true', 'gains_used', 'mu_hat', 'k_hat', 'phi_nm', 'e_k',
-                'e_k_threshold', 'omega_radps', 'slip', 'mu_sensitivity_nm'):
+                'e_k_threshold', 'omega_radps', 'slip', 'mu_sensitivity_nm',
+                'decision_ratio'):
         log[key] = np.full((n1, 4), np.nan)
     for key in ('v', 'achieved'):
         log[key] = np.full((n1, 3), np.nan)
@@ -307,6 +321,8 @@ def run_scenario(scenario: Scenario | str, controller: str = 'ftc', faults: Any 
         log['e_k_threshold'][step] = diag_now.threshold
         log['faulty'][step] = diag_now.faulty
         log['excited'][step] = diag_now.excited
+        if diag_now.decision_ratio is not None:
+            log['decision_ratio'][step] = diag_now.decision_ratio
         log['mu_bar'][step] = diag_now.mu_bar
         log['stiffness_factor'][step] = diag_now.stiffness_factor
         if diag_now.mu_observable is not None:
