@@ -39,7 +39,7 @@ from fourwia_model import WHEELS
 from fourwia_model.actuators import SafeRamp, applied_u
 from fourwia_plant.plant_node import PlantNode
 from fourwia_ros.diagnostics import diagnostic_array, diagnostic_status
-from fourwia_ros.params import ParameterError
+from fourwia_ros.params import ParameterError, check_by
 from fourwia_ros.run import run_node
 
 FAULT_KINDS = {'overcurrent': 'FaultOverCurrent', 'overtemp': 'FaultOverTemp',
@@ -61,14 +61,6 @@ def parse_inverter_fault(spec: str) -> tuple[int, str, float] | None:
     except (ValueError, KeyError):
         raise ValueError(f"inverter_fault {spec!r}: use 'WHEEL:KIND@SECONDS' with WHEEL in "
                          f'{list(WHEELS)} and KIND in {sorted(FAULT_KINDS)}') from None
-
-
-def _fault_check(spec: str) -> str | None:
-    try:
-        parse_inverter_fault(spec)
-    except ValueError as err:
-        return str(err)
-    return None
 
 
 class CanVehicleNode(PlantNode):
@@ -97,7 +89,7 @@ class CanVehicleNode(PlantNode):
                     'kt), N m/A', lo=0.01, hi=100.0, read_only=True)
         self.inverter_fault = parse_inverter_fault(
             p('inverter_fault', 'none', "an inverter's own fault bit, 'WHEEL:KIND@SECONDS' or "
-              "'none'", check=_fault_check, read_only=True))
+              "'none'", check=check_by(parse_inverter_fault), read_only=True))
         self.codec = CanCodec()
         self.rng = np.random.default_rng(drop_seed)
         self.cmd_ids = {self.codec.frame_id(n): i for i, n in enumerate(COMMAND_FRAMES)}

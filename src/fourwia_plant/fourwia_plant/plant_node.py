@@ -54,43 +54,14 @@ from fourwia_ros.base_node import FourwiaNode
 from fourwia_ros.diagnostics import diagnostic_array, diagnostic_status, refused_values
 from fourwia_ros.gate import InvalidInputError
 from fourwia_ros.messages import decode_command, encode_sensors, ns_to_stamp, s_to_ns
-from fourwia_ros.params import ParameterError
+from fourwia_ros.params import ParameterError, check_by
 from fourwia_ros.qos import CLOCK_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, OUTPUT_QOS, SENSOR_QOS
 from fourwia_ros.run import run_node
 
 
-def _scenario_check(name: str) -> str | None:
-    try:
-        load_scenario(name)
-    except ValueError as err:
-        return str(err)
-    return None
-
-
-def _tire_check(spec: str) -> str | None:
-    try:
-        parse_plant_tire(spec)
-    except ValueError as err:
-        return str(err)
-    return None
-
-
-def _sensor_fault_check(spec: str) -> str | None:
-    try:
-        parse_sensor_faults(spec)
-    except ValueError as err:
-        return str(err)
-    return None
-
-
-def _faults_check(spec: str) -> str | None:
-    if spec == 'scenario':
-        return None
-    try:
+def _parse_faults(spec: str) -> None:
+    if spec != 'scenario':
         parse_faults(spec)
-    except ValueError as err:
-        return str(err)
-    return None
 
 
 class PlantNode(FourwiaNode):
@@ -104,11 +75,13 @@ class PlantNode(FourwiaNode):
         super().__init__(name)
         p = self.param
         scenario = p('scenario', 'j-turn', 'scenario name (' + ', '.join(list_scenarios())
-                     + ') or path of a scenario YAML', check=_scenario_check, read_only=True)
+                     + ') or path of a scenario YAML', check=check_by(load_scenario),
+                     read_only=True)
         mu = p('mu', -1.0, 'true tire-road friction; < 0 keeps the scenario value', lo=-1.0,
                hi=1.5, read_only=True)
         faults = p('faults', 'scenario', "fault schedule, e.g. 'rr:0.3@2.3' or 'none'; "
-                   "'scenario' keeps the scenario's", check=_faults_check, read_only=True)
+                   "'scenario' keeps the scenario's", check=check_by(_parse_faults),
+                   read_only=True)
         driver_lag = p('driver_lag_s', -1.0, 'driver response lag tau3 (eq. 47), s; < 0: the '
                        'driver does not correct', lo=-1.0, hi=30.0, read_only=True)
         duration = p('duration_s', 0.0, 'run length, s; 0 keeps the scenario duration',
@@ -122,10 +95,10 @@ class PlantNode(FourwiaNode):
         seed = p('seed', 0, 'sensor-noise seed', lo=0, hi=2**31 - 1, read_only=True)
         plant_tire = p('plant_tire', '', "the plant's true tire as factors on the nominal "
                        "Magic Formula B, C, D, E ('B=0.8,rear.D=1.2'); '' = nominal",
-                       check=_tire_check, read_only=True)
+                       check=check_by(parse_plant_tire), read_only=True)
         sensor_faults = p('sensor_faults', '', "wheel-speed sensor faults, comma-separated "
                           "'WHEEL:KIND:VALUE@SECONDS' (bias, scale, stuck, dropout); '' = none",
-                          check=_sensor_fault_check, read_only=True)
+                          check=check_by(parse_sensor_faults), read_only=True)
         sensors = p('sensor_preset', 'default', 'sensor model preset',
                     choices=('default', 'perfect'), read_only=True)
         self.command_timeout_s = p('command_timeout_s', 0.05, 'realtime: command age after '

@@ -25,6 +25,17 @@ class ParameterError(ValueError):
     one-line ``[fatal] invalid parameter: <reason>``, exit code 2)."""
 
 
+def check_by(parse: Callable[[Any], Any]) -> Callable[[Any], str | None]:
+    """A parameter ``check`` from a parser that raises ValueError: the reason, None if fine."""
+    def check(value: Any) -> str | None:
+        try:
+            parse(value)
+        except ValueError as err:
+            return str(err)
+        return None
+    return check
+
+
 def make_descriptor(default: Any, description: str, *, lo: float | None = None,
                     hi: float | None = None, choices: Sequence[str] | None = None,
                     read_only: bool = False) -> ParameterDescriptor:
