@@ -11,4 +11,9 @@ cd "$root"
 echo '[test] ruff check' >&2
 ruff check --quiet .
 echo '[test] pytest' >&2
+# In CI (CI=true) without a marker expression of the caller's: everything but the tests marked
+# slow, except the smoke campaign (slow + campaign), which CI runs end to end.
+if [ "${CI:-}" = true ] && ! printf '%s\n' "$@" | grep -qx -- '-m'; then
+    set -- -m 'not slow or campaign' "$@"
+fi
 exec python -m pytest "$@"

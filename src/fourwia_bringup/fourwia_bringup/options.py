@@ -199,6 +199,9 @@ def node_commands(opts: argparse.Namespace,
     vehicle = [('plant_node', 'fourwia_plant', 'plant_node', ros_args(params={**plant, **base}))]
     if getattr(opts, 'vehicle', 'sim') == 'can':
         vehicle = can_commands(opts, plant, base, scenario)
+        # no frame of this CAN carries a position: the bridge's pose is dead-reckoned, so the
+        # controller's path feedback (which needs a GPS/INS pose) is off
+        ctrl['path.feedback'] = False
     return vehicle + [
             ('diagnosis_node', 'fourwia_diagnosis', 'diagnosis_node',
              ros_args(params={**diag, **base})),

@@ -124,8 +124,7 @@ def loss_only(ratio: Sequence[float], resid_nm: Sequence[float],
 
 
 def decide(state: DecisionState, rules: DecisionRules, t_s: float, ratio: Sequence[float],
-           excited: Sequence[bool], confirm: Sequence[bool] | None = None,
-           confirm_any: Sequence[bool] | None = None) -> list[bool]:
+           excited: Sequence[bool], confirm: Sequence[bool] | None = None) -> list[bool]:
     """Debounce, latch / clear and isolate (updates ``state``).
 
     :param state: the decision state (modified).
@@ -136,8 +135,6 @@ def decide(state: DecisionState, rules: DecisionRules, t_s: float, ratio: Sequen
     :param confirm: without single_fault: per wheel, whether the loss holds for every plausible
         friction too; a wheel is flagged beside an already flagged one (or beside the first
         flag of the same sample) only when True. None: no such condition.
-    :param confirm_any: per wheel, whether a flag may be raised at all this sample (e.g. the
-        loss also shows in the uncorrected residual); the debounce counts on regardless.
     :return: the debounced ``exceeding`` flags (flagged or not).
     """
     wheels = state.wheels
@@ -163,8 +160,7 @@ def decide(state: DecisionState, rules: DecisionRules, t_s: float, ratio: Sequen
                 if state.isolated == i:
                     state.isolated = -1
                     state.t_detect_s = math.nan
-    candidates = [i for i in range(n) if exceeding[i] and not wheels[i].faulty
-                  and (confirm_any is None or confirm_any[i])]
+    candidates = [i for i in range(n) if exceeding[i] and not wheels[i].faulty]
     if candidates:
         if rules.single_fault:
             if state.isolated < 0:

@@ -407,13 +407,16 @@ class FaultDiagnoser:
                 since[i] = None
             if excited[i] and t - since[i] + 1e-9 < settle and t - self._t_start > settle:
                 excited[i] = False
-        resid = [(k_hat[i] - k0) * u[i] for i in range(n)]   # (k_hat - k0) u, N m
-        raw_loss = [resid[i] * u[i] < 0.0 and abs(resid[i]) > two_rd0 for i in range(n)]
-        if cfg.common_slip_rejection:
-            resid = reject_common_slip(resid, kslip, use)
+        raw = [(k_hat[i] - k0) * u[i] for i in range(n)]      # (k_hat - k0) u, N m
+        resid = reject_common_slip(raw, kslip, use) if cfg.common_slip_rejection else raw
         ratio = [abs(resid[i]) / two_rd0 for i in range(n)]
         if cfg.loss_only:
+            # the loss must show without the common-slip correction too (the correction assumes
+            # a common slip offset; a common stiffness error with uneven torques makes it charge
+            # the least-loaded wheel with a loss): the decision ratio is the smaller of the two
             ratio = loss_only(ratio, resid, u)
+            raw_ratio = loss_only([abs(x) / two_rd0 for x in raw], raw, u)
+            ratio = [min(a, b) for a, b in zip(ratio, raw_ratio)]
         state = self._decision
         # a further fault must be a loss at the upper friction clamp, with and without the
         # common-slip correction (the correction moves with the other wheels' errors)
@@ -424,12 +427,7 @@ class FaultDiagnoser:
             else raw_top
         further = [all(x[i] * u[i] < 0.0 and abs(x[i]) > two_rd0 for x in (raw_top, rej_top))
                    for i in range(n)]
-        # any flag: the loss shows without the common-slip correction too (the correction
-        # assumes a common slip offset; a common stiffness error with uneven torques makes it
-        # charge the least-loaded wheel with a loss)
-        if not cfg.loss_only:
-            raw_loss = [True] * n
-        exceeding = decide(state, self._rules, t, ratio, excited, further, raw_loss)
+        exceeding = decide(state, self._rules, t, ratio, excited, further)
         if any(sensor_bad):
             withdraw_flags(state, sensor_bad)   # the sensor explains what the motor test saw
         observable = self._mu_observable(s, al, new_mu, sens_mu, phi, use)

@@ -156,11 +156,6 @@ def test_decide_flags_several_and_confirms_further_ones():
     assert state.faulty == [False, False, True, False]
     decide(state, rules, 0.1, [0.0, 2.0, 3.0, 0.0], excited, confirm=[False, True, True, False])
     assert state.faulty == [False, True, True, False]
-    # a flag may be held back entirely (confirm_any)
-    other = DecisionState()
-    for t in (0.0, 0.005, 0.01):
-        decide(other, rules, t, [2.0] * 4, excited, confirm_any=[False] * 4)
-    assert other.faulty == [False] * 4
     withdraw_flags(state, [False, False, True, False])
     assert state.faulty == [False, True, False, False] and state.isolated == 1
     assert math.isnan(state.t_detect_s)

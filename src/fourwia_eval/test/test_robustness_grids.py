@@ -17,11 +17,16 @@ def _fault_wheels(row):
 
 
 def _check_mismatch(rows):
+    """Never a false alarm or a wrong wheel; the fault found within the tolerance of the
+    accurate-model run's delay wherever that run found it (where it did not, the fault was
+    below what the torques make detectable, eq. 39, and a miss is no error)."""
     bad = []
     for r in rows:
         wheels = _fault_wheels(r)
-        ok = sorted(r['detected']) == wheels and not r['false_alarms']
-        if r['plant_tire'] != 'nominal':
+        ok = set(r['detected']) <= set(wheels) and not r['false_alarms']
+        if r['plant_tire'] == 'nominal' or r.get('nominal_detection_s') is not None:
+            ok = ok and sorted(r['detected']) == wheels
+        if r['plant_tire'] != 'nominal' and r.get('nominal_detection_s') is not None:
             d = r.get('delay_vs_nominal_s')
             ok = ok and d is not None and d <= DELAY_TOLERANCE_S
         if not ok:
