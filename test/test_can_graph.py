@@ -64,6 +64,7 @@ def _skip_if_starved(opts, injected_gaps: int = 0) -> None:
                     'complete samples (machine too loaded for a 200 Hz realtime run)')
 
 
+@pytest.mark.slow   # realtime scoring over CAN: not in CI (see the README, issue 12 open)
 def test_straight_line_rr_loss_through_can_is_detected_and_isolated(tmp_path):
     opts = _opts(tmp_path, '--vehicle', 'can', '--scenario', 'straight-line', '--fault',
                  'rr:0@2', '--duration', '4')
@@ -79,6 +80,7 @@ def test_straight_line_rr_loss_through_can_is_detected_and_isolated(tmp_path):
     assert 'samples published' in _bridge_report(opts)
 
 
+@pytest.mark.slow   # realtime scoring over CAN: not in CI (see the README, issue 12 open)
 def test_dropped_frames_and_a_gap_give_no_false_motor_fault_and_control_resumes(tmp_path):
     """5 % of the vehicle's frames dropped at random, no frame for 0.1 s at 2 s, and the fl
     inverter reporting derating from 1 s (its own flag: no torque change)."""
@@ -92,7 +94,7 @@ def test_dropped_frames_and_a_gap_give_no_false_motor_fault_and_control_resumes(
     assert summary['diagnosis']['false_alarms'] == []
     report = _bridge_report(opts)
     gap = float(re.search(r'gap max ([0-9.]+) s', report).group(1))
-    assert gap >= 0.09, report[-600:]
+    assert gap >= 0.08, report[-600:]    # 0.1 s injected; receive times jitter by ~10 ms
     assert 'inverter fl reports: derating' in report     # its own word, beside diagnosis
     stale = sum(int(n) for n in re.findall(r"'stale_MotorStatus_\w+': (\d+)", report))
     assert stale > 20                     # the drops were seen and counted

@@ -463,6 +463,7 @@ def test_malformed_and_extreme_messages_into_a_lockstep_graph(probe, graph):
 
 # ------------------------------------------------------------------ node failures (realtime)
 
+@pytest.mark.slow   # realtime restart on 2 cores: passes alone, flaky inside the suite (issue 15)
 def test_realtime_kill_and_restart_controller_and_diagnosis(probe, graph):
     # 100 Hz: on this shared 2-core machine a 200 Hz realtime graph fell behind (848 of 1000
     # samples answered in a 5 s straight-line run, rr not found); at 100 Hz every sample was

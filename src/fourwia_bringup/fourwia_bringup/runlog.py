@@ -72,8 +72,14 @@ def build_log(truth: Mapping[int, Any], diag: Mapping[int, Any], cmd: Mapping[in
                        ('e_k', 'e_k'), ('e_k_threshold', 'threshold')):
         log[key] = np.array([list(getattr(diag[s], field)) if s in diag else nan4
                              for s in stamps], dtype=float).reshape(n, 4)
-    log['faulty'] = np.array([list(diag[s].faulty) if s in diag else [False] * 4
-                              for s in stamps], dtype=bool).reshape(n, 4)
+    # the flags are latched: a stamp without a diagnosis (lost or late in realtime) keeps the
+    # last ones, so a missing message is not scored as a flag falling and rising again
+    flags, last = [], [False] * 4
+    for s in stamps:
+        if s in diag:
+            last = list(diag[s].faulty)
+        flags.append(last)
+    log['faulty'] = np.array(flags, dtype=bool).reshape(n, 4)
     log['excited'] = np.array([list(diag[s].excited) if s in diag else [False] * 4
                                for s in stamps], dtype=bool).reshape(n, 4)
     for key in ('mu_observable', 'sensor_fault'):
