@@ -11,7 +11,12 @@ applied command u and nominal parameters only:
 5. the decision: excitation, common-slip rejection, debounce, latch, isolation
    (:mod:`.decision`).
 
-The design reasoning is in docs/design.md, section "Diagnosis".
+Beyond the paper: the wheel-speed sensor checks before everything (:mod:`.sensor_check`), the
+common tire-stiffness factor beside mu (:mod:`.stiffness`), eq. 33 at the upper friction clamp
+where mu_bar is not observable, several faults with a loss-only rule, and the friction
+observability of each mu_hat.
+
+The design reasoning is in docs/design.md, sections "Diagnosis" and "Beyond the paper".
 """
 
 from __future__ import annotations
