@@ -152,12 +152,7 @@ class CanVehicleNode(PlantNode):
             self.last_good_cmd_wall = t_s
 
     def realtime_tick(self) -> None:
-        if not self.started:
-            if self.autostart and self.ready_to_start():
-                self.start()
-            else:
-                return
-        if self.done:
+        if not self.stepping():
             return
         self.drain()        # the command frames received since the last step
         now = time.time()   # the clock of the frames' receive times

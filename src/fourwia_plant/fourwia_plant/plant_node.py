@@ -351,13 +351,16 @@ class PlantNode(FourwiaNode):
             self.publish_sample()
 
     # ------------------------------------------------------------ realtime
-    def realtime_tick(self) -> None:
+    def stepping(self) -> bool:
+        """Realtime: start once ready (autostart) and say whether the run steps now."""
         if not self.started:
-            if self.autostart and self.ready_to_start():
-                self.start()
-            else:
-                return
-        if self.done:
+            if not (self.autostart and self.ready_to_start()):
+                return False
+            self.start()
+        return not self.done
+
+    def realtime_tick(self) -> None:
+        if not self.stepping():
             return
         now = time.monotonic()
         fresh = (self.last_good_cmd_wall is not None
