@@ -99,17 +99,36 @@ if [ "$mode" = pip ]; then
 fi
 
 # ---------------------------------------------------------------- colcon build (skipped when unchanged)
+# True when a package of that name is in the underlay's ament index (AMENT_PREFIX_PATH without
+# this workspace's install/).
+have_underlay_pkg() {
+    local prefix
+    IFS=: read -r -a prefixes <<< "${AMENT_PREFIX_PATH:-}"
+    for prefix in "${prefixes[@]}"; do
+        case "$prefix" in "$root"/install*|'') continue;; esac
+        [ -f "$prefix/share/ament_index/resource_index/packages/$1" ] && return 0
+    done
+    return 1
+}
 # shellcheck source=env.sh
 FOURWIA_ENV_NO_OVERLAY=1 source "$root/scripts/env.sh"
+# src/tf2_msgs (TFMessage of /tf, /tf_static) stands in for the ROS package the PyPI wheels lack:
+# built only where the underlay (system ROS or the wheels) has no tf2_msgs of its own, so a full
+# ROS install keeps its own package (and the workspace never overlays it).
+skip=()
+if have_underlay_pkg tf2_msgs; then
+    skip=(--packages-skip tf2_msgs)
+    rm -rf "$root/install/tf2_msgs" "$root/build/tf2_msgs"   # a copy built before ROS came
+fi
 src_hash="$( (cd "$root" && find src -type f ! -path '*/__pycache__/*' ! -name '*.pyc' -print0 \
-              | sort -z | xargs -0 sha256sum) | sha256sum | cut -c1-16)-$mode"
+              | sort -z | xargs -0 sha256sum) | sha256sum | cut -c1-16)-$mode${skip[*]:+-skip}"
 if [ "$src_hash" != "$(cat "$stamp_dir/build" 2>/dev/null || true)" ] || [ ! -f "$root/install/setup.bash" ] \
    || [ -n "${FOURWIA_FORCE:-}" ]; then
     say "colcon build ..."
     log="$root/log/fourwia-build.log"
     mkdir -p "$root/log"
     if ! (cd "$root" && "$venv/bin/python" -m colcon build --symlink-install \
-            --event-handlers console_direct- \
+            --event-handlers console_direct- "${skip[@]}" \
             --cmake-args -DBUILD_TESTING=OFF -DPython3_EXECUTABLE="$venv/bin/python" \
             >"$log" 2>&1); then
         tail -30 "$log" >&2

@@ -133,7 +133,9 @@ def recorded_extra_endpoints(opts: argparse.Namespace,
     """Endpoints to wait for so that the recorder has subscribed every node-published topic."""
     lockstep = opts.clock == 'lockstep'
     extra = {'/controller/status': (1, 1), '/plant/done': (1, 1), '/diagnostics': (3, 0),
-             '/clock': (1, 2 if lockstep else 0)}   # diagnosis and controller use sim time
+             '/clock': (1, 2 if lockstep else 0),   # diagnosis and controller use sim time
+             # the odometry source's frames (fourwia_ros.frames)
+             '/tf': (1, 0), '/tf_static': (1, 0), '/robot_description': (1, 0)}
     return {t: v for t, v in extra.items() if t not in expected}
 
 

@@ -40,6 +40,7 @@ from fourwia_msgs.msg import DriverReference
 from fourwia_ros import cdr
 from fourwia_ros.base_node import FourwiaNode
 from fourwia_ros.diagnostics import diagnostic_array, diagnostic_status, refused_values
+from fourwia_ros.frames import FrameBroadcaster
 from fourwia_ros.gate import InvalidInputError
 from fourwia_ros.messages import WHEEL_JOINTS, decode_command, encode_sensors, ns_to_stamp
 from fourwia_ros.params import ParameterError
@@ -104,6 +105,9 @@ class CanBridgeNode(FourwiaNode):
         self.pub_ref = self.create_publisher(DriverReference, 'driver/reference', OUTPUT_QOS)
         self.pub_motor = self.create_publisher(JointState, 'motor/states', OUTPUT_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
+        # the odometry source broadcasts odom -> base_link and the wheel frames (REP-105)
+        self.frames = FrameBroadcaster(self, vehicle)
+        self.frames.publish_static()
         self._decode_js = cdr.codec_for(JointState).decode
         self.sub_cmd = self.create_subscription(JointState, 'wheel_torque_cmd', self.on_command,
                                                 SENSOR_QOS, raw=True)
@@ -185,23 +189,27 @@ class CanBridgeNode(FourwiaNode):
                               ax_mps2=s.ax_mps2, ay_mps2=s.ay_mps2, delta_rad=s.delta_rad,
                               x_m=self.pose[0], y_m=self.pose[1], psi_rad=self.pose[2])
         new = self.new_message
-        wheels, odom, imu = encode_sensors(sample, t_ns, self.wheel_angle, new=new)
+        frames = self.frames
+        wheels, odom, imu = encode_sensors(sample, t_ns, self.wheel_angle, new=new,
+                                           frame_id=frames.base_frame,
+                                           odom_frame=frames.odom_frame)
         ref = new(DriverReference)
         ref.header.stamp = ns_to_stamp(t_ns)
-        ref.header.frame_id = 'base_link'
+        ref.header.frame_id = frames.base_frame
         ref.desired_speed = float(s.desired_speed_mps)
         ref.road_wheel_angle = float(s.reference_angle_rad)
         ref.corrective_angle = float(s.corrective_angle_rad)
         self.publish(self.pub_ref, ref)
         self.publish(self.pub_imu, imu)
         self.publish(self.pub_odom, odom)
+        frames.publish_odom(t_ns, self.pose[0], self.pose[1], self.pose[2])
         self.publish(self.pub_wheels, wheels)
         self.samples_published += 1
         if s.t_s - self.last_telemetry >= self.telemetry_dt - 1e-4:
             self.last_telemetry = s.t_s
             js = new(JointState)
             js.header.stamp = ns_to_stamp(t_ns)
-            js.header.frame_id = 'base_link'
+            js.header.frame_id = frames.base_frame
             js.name = list(WHEEL_JOINTS)
             js.position = []
             js.velocity = [float(m.wheel_speed_radps) for m in self.sup.motors]

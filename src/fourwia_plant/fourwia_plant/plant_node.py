@@ -52,6 +52,7 @@ from fourwia_plant.motors import Fault, parse_faults
 from fourwia_plant.scenarios import list_scenarios, load_scenario
 from fourwia_ros.base_node import FourwiaNode
 from fourwia_ros.diagnostics import diagnostic_array, diagnostic_status, refused_values
+from fourwia_ros.frames import FrameBroadcaster
 from fourwia_ros.gate import InvalidInputError
 from fourwia_ros.messages import decode_command, encode_sensors, ns_to_stamp, s_to_ns
 from fourwia_ros.params import ParameterError, check_by
@@ -138,6 +139,9 @@ class PlantNode(FourwiaNode):
             self.pub_odom = self.create_publisher(Odometry, 'odom', OUTPUT_QOS)
             self.pub_imu = self.create_publisher(Imu, 'imu', OUTPUT_QOS)
             self.pub_ref = self.create_publisher(DriverReference, 'driver/reference', OUTPUT_QOS)
+            # the odometry source broadcasts odom -> base_link and the wheel frames (REP-105)
+            self.frames = FrameBroadcaster(self, self.sim.params)
+            self.frames.publish_static()
         self.pub_truth = self.create_publisher(PlantTruth, 'truth/plant', OUTPUT_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
         self.pub_done = self.create_publisher(Bool, 'plant/done', LATCHED_QOS)
@@ -249,17 +253,21 @@ class PlantNode(FourwiaNode):
             clock = new(ClockMsg)
             clock.clock = stamp
             self.publish(self.pub_clock, clock)
-        wheels, odom, imu = encode_sensors(self.sample, t_ns, self.wheel_angle, new=new)
+        frames = self.frames
+        wheels, odom, imu = encode_sensors(self.sample, t_ns, self.wheel_angle, new=new,
+                                           frame_id=frames.base_frame,
+                                           odom_frame=frames.odom_frame)
         v_des, delta = self.sim.driver_reference()
         ref = new(DriverReference)
         ref.desired_speed = float(v_des)
         ref.road_wheel_angle = float(delta)
         ref.corrective_angle = float(truth['delta_correction_rad'])
         ref.header.stamp = stamp
-        ref.header.frame_id = 'base_link'
+        ref.header.frame_id = frames.base_frame
         self.publish(self.pub_ref, ref)
         self.publish(self.pub_imu, imu)
         self.publish(self.pub_odom, odom)
+        frames.publish_odom(t_ns, self.sample.x_m, self.sample.y_m, self.sample.psi_rad)
         self.publish(self.pub_wheels, wheels)
 
     def advance(self, u: np.ndarray) -> None:

@@ -75,8 +75,12 @@ def quaternion_to_yaw(q: Quaternion) -> float:
 
 def encode_sensors(sample: SensorSample, t_ns: int, wheel_angle_rad: Sequence[float],
                    frame_id: str = 'base_link',
-                   new: Callable[[type], Any] | None = None) -> tuple[JointState, Odometry, Imu]:
+                   new: Callable[[type], Any] | None = None,
+                   odom_frame: str = 'odom') -> tuple[JointState, Odometry, Imu]:
     """Build the three sensor messages of one sample, all stamped ``t_ns``.
+
+    :param frame_id: the body frame (REP-105 base_link; odom's child frame)
+    :param odom_frame: the frame odom's pose is in
 
     :param new: makes an empty message of a type (default: the type itself); a node passes
         FourwiaNode.new_message to get fourwia_ros.cdr views (same fields, cheaper)
@@ -92,7 +96,7 @@ def encode_sensors(sample: SensorSample, t_ns: int, wheel_angle_rad: Sequence[fl
 
     odom = new(Odometry)
     odom.header.stamp = stamp
-    odom.header.frame_id = 'odom'
+    odom.header.frame_id = odom_frame
     odom.child_frame_id = frame_id
     odom.pose.pose.position.x = float(sample.x_m)
     odom.pose.pose.position.y = float(sample.y_m)

@@ -27,6 +27,11 @@
   rclpy's time source subscribes best effort, volatile, depth 1 (matches, takes the newest); a
   recorder subscribes reliable transient local and gets every tick (with depth 1 a recorder lost
   17 of 801 ticks).
+* :data:`TF_QOS` for ``/tf``: RELIABLE, VOLATILE, KEEP_LAST 100, as tf2's broadcaster and
+  listener use it (a transform is only worth its stamp: no history for late joiners).
+* :data:`TF_STATIC_QOS` for ``/tf_static`` (and ``robot_description`` uses LATCHED_QOS, the
+  same): RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 1, as tf2's static broadcaster: a late listener
+  gets the fixed frames at once.
 """
 
 from __future__ import annotations
@@ -46,3 +51,5 @@ DIAGNOSIS_QOS = _reliable(100, DurabilityPolicy.TRANSIENT_LOCAL)
 LATCHED_QOS = _reliable(1, DurabilityPolicy.TRANSIENT_LOCAL)
 DIAGNOSTICS_QOS = _reliable(10, DurabilityPolicy.TRANSIENT_LOCAL)
 CLOCK_QOS = _reliable(100, DurabilityPolicy.TRANSIENT_LOCAL)
+TF_QOS = _reliable(100, DurabilityPolicy.VOLATILE)
+TF_STATIC_QOS = _reliable(1, DurabilityPolicy.TRANSIENT_LOCAL)

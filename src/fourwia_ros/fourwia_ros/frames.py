@@ -1,0 +1,191 @@
+"""Frames of the vehicle on the graph (REP-105): ``/tf``, ``/tf_static`` and ``robot_description``.
+
+The odometry source (plant_node, or can_bridge_node on a car) broadcasts, beside each ``odom``
+message and with its stamp, the transform ``odom -> base_link`` on ``/tf``; once, latched, the
+wheel-centre frames ``base_link -> wheel_<w>_hub`` on ``/tf_static`` and the URDF of the
+vehicle it runs with on ``robot_description`` (std_msgs/String), as robot_state_publisher
+would for the fixed joints. The moving joints (steering, wheel spin) are in ``wheel_states``;
+on a full ROS install a robot_state_publisher fed with it animates them.
+
+QoS as tf2 uses them: ``/tf`` reliable, volatile, depth 100; ``/tf_static`` and
+``robot_description`` reliable, transient local, depth 1 (fourwia_ros.qos).
+
+Node parameters (declared by :class:`FrameBroadcaster`): ``frame_prefix`` (put before every
+frame name, e.g. ``car1/`` for a namespaced vehicle, as robot_state_publisher's frame_prefix),
+``odom_frame``, ``base_frame`` and ``tf_every`` (broadcast /tf every N-th sample; 0 = never).
+
+The TFMessage bytes are built here (:func:`encode_tf_message`, plain CDR as rmw_fastrtps
+writes it; the tests compare with rclpy.serialization) because fourwia_ros.cdr does not encode
+sequences of messages; one odom transform costs a single struct pack.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from typing import Any, NamedTuple, Sequence
+
+from std_msgs.msg import String
+from tf2_msgs.msg import TFMessage
+
+from fourwia_model.params import VehicleParams
+from fourwia_model.urdf import vehicle_urdf, wheel_mounts
+from fourwia_ros.params import ParameterError
+from fourwia_ros.qos import LATCHED_QOS, TF_QOS, TF_STATIC_QOS
+
+_HEADER_LE = b'\x00\x01\x00\x00'
+
+
+class Transform(NamedTuple):
+    """One TransformStamped: stamp, parent and child frame, translation (m), rotation (x, y,
+    z, w)."""
+
+    stamp_ns: int
+    parent: str
+    child: str
+    translation: tuple[float, float, float]
+    rotation: tuple[float, float, float, float]
+
+
+def _string(text: str, offset: int) -> tuple[bytes, int]:
+    """CDR string at ``offset`` (from the data start): padding to 4, uint32 length with the
+    NUL, the bytes."""
+    raw = text.encode('utf-8') + b'\x00'
+    pad = (-offset) % 4
+    out = b'\x00' * pad + struct.pack('<I', len(raw)) + raw
+    return out, offset + len(out)
+
+
+def _frames_block(parent: str, child: str, offset: int) -> tuple[bytes, int]:
+    """The two frame-id strings and the padding to the 8-aligned translation."""
+    a, offset = _string(parent, offset)
+    b, offset = _string(child, offset)
+    pad = (-offset) % 8
+    return a + b + b'\x00' * pad, offset + pad
+
+
+def _split_ns(t_ns: int) -> tuple[int, int]:
+    sec, nsec = divmod(int(t_ns), 1_000_000_000)
+    return sec, nsec
+
+
+def encode_tf_message(transforms: Sequence[Transform]) -> bytes:
+    """Serialize a tf2_msgs/TFMessage (little-endian plain CDR, with the encapsulation header).
+
+    :raises ValueError: a non-finite translation or rotation, or a stamp outside int32 seconds.
+    """
+    parts = [struct.pack('<I', len(transforms))]
+    offset = 4
+    for tf in transforms:
+        values = tuple(tf.translation) + tuple(tf.rotation)
+        if len(values) != 7 or not all(math.isfinite(v) for v in values):
+            raise ValueError(f'transform {tf.parent} -> {tf.child}: non-finite or wrong-length '
+                             f'translation/rotation {values}')
+        sec, nsec = _split_ns(tf.stamp_ns)
+        if not -2**31 <= sec < 2**31:
+            raise ValueError(f'stamp {tf.stamp_ns} ns outside int32 seconds')
+        pad = (-offset) % 4
+        parts.append(b'\x00' * pad + struct.pack('<iI', sec, nsec))
+        offset += pad + 8
+        block, offset = _frames_block(tf.parent, tf.child, offset)
+        parts.append(block)
+        parts.append(struct.pack('<7d', *values))
+        offset += 56
+    return _HEADER_LE + b''.join(parts)
+
+
+class PlanarTfEncoder:
+    """The bytes of a one-transform TFMessage ``parent -> child`` for a planar pose, fast.
+
+    The layout of the frame names is fixed once; :meth:`encode` packs stamp and pose.
+    """
+
+    def __init__(self, parent: str, child: str) -> None:
+        block, end = _frames_block(parent, child, 12)
+        assert end % 8 == 0
+        self._fmt = struct.Struct(f'<4sIiI{len(block)}s7d')
+        self._block = block
+
+    def encode(self, t_ns: int, x_m: float, y_m: float, yaw_rad: float) -> bytes:
+        """TFMessage bytes for the pose (x, y, yaw) at stamp ``t_ns``.
+
+        :raises ValueError: a non-finite pose (nothing is published for it).
+        """
+        if not (math.isfinite(x_m) and math.isfinite(y_m) and math.isfinite(yaw_rad)):
+            raise ValueError(f'non-finite pose ({x_m}, {y_m}, {yaw_rad})')
+        sec, nsec = _split_ns(t_ns)
+        half = 0.5 * yaw_rad
+        return self._fmt.pack(_HEADER_LE, 1, sec, nsec, self._block, x_m, y_m, 0.0,
+                              0.0, 0.0, math.sin(half), math.cos(half))
+
+
+def wheel_transforms(p: VehicleParams, base_frame: str, prefix: str = '',
+                     stamp_ns: int = 0) -> list[Transform]:
+    """The static transforms ``base_frame -> <prefix>wheel_<w>_hub`` of the wheel centres."""
+    return [Transform(stamp_ns, base_frame, prefix + m.frame, (m.x_m, m.y_m, m.z_m),
+                      (0.0, 0.0, 0.0, 1.0)) for m in wheel_mounts(p)]
+
+
+def _frame_rule(name: str) -> str | None:
+    """A tf2 frame id: not empty, no leading '/' (tf2 refuses it), no blanks."""
+    if not name or name.startswith('/') or any(c.isspace() for c in name):
+        return f'{name!r} is not a frame name (empty, leading / or blanks)'
+    return None
+
+
+def _prefix_rule(prefix: str) -> str | None:
+    return None if prefix == '' else _frame_rule(prefix)
+
+
+class FrameBroadcaster:
+    """A node's /tf, /tf_static and robot_description (see the module doc).
+
+    :param node: a fourwia_ros.base_node.FourwiaNode (its ``param``, ``create_publisher`` and
+        counted ``publish`` are used)
+    :param vehicle: the parameters the node runs with (wheel positions, the URDF)
+    """
+
+    def __init__(self, node: Any, vehicle: VehicleParams) -> None:
+        p = node.param
+        self.prefix = p('frame_prefix', '', "put before every frame name (e.g. 'car1/' under "
+                        'a namespace)', check=_prefix_rule, read_only=True)
+        self.odom_frame = self.prefix + p('odom_frame', 'odom', 'odometry frame (REP-105)',
+                                          check=_frame_rule, read_only=True)
+        self.base_frame = self.prefix + p('base_frame', 'base_link', 'body frame (REP-105)',
+                                          check=_frame_rule, read_only=True)
+        self.every = p('tf_every', 1, 'broadcast odom -> base_link on /tf every N-th sample; '
+                       '0: never', lo=0, hi=100000, read_only=True)
+        if self.odom_frame == self.base_frame:
+            raise ParameterError(f'odom_frame and base_frame are both {self.odom_frame!r}')
+        self.node = node
+        self.vehicle = vehicle
+        self.pub_tf = node.create_publisher(TFMessage, '/tf', TF_QOS)
+        self.pub_static = node.create_publisher(TFMessage, '/tf_static', TF_STATIC_QOS)
+        self.pub_description = node.create_publisher(String, 'robot_description', LATCHED_QOS)
+        self._odom_tf = PlanarTfEncoder(self.odom_frame, self.base_frame)
+        self._count = 0
+        self.refused = 0
+
+    def publish_static(self, stamp_ns: int = 0) -> None:
+        """Latch the wheel-centre frames and the URDF (once; again after a change)."""
+        self.node.publish(self.pub_static, encode_tf_message(
+            wheel_transforms(self.vehicle, self.base_frame, self.prefix, stamp_ns)))
+        self.node.publish(self.pub_description, String(data=vehicle_urdf(self.vehicle)))
+
+    def publish_odom(self, t_ns: int, x_m: float, y_m: float, yaw_rad: float) -> None:
+        """odom -> base_link at the odometry sample's stamp (every ``tf_every``-th call).
+
+        A non-finite pose is not broadcast (counted in ``refused``): tf2 would refuse it too.
+        """
+        if self.every <= 0:
+            return
+        self._count += 1
+        if self._count < self.every:
+            return
+        self._count = 0
+        try:
+            data = self._odom_tf.encode(t_ns, x_m, y_m, yaw_rad)
+        except ValueError:
+            self.refused += 1
+            return
+        self.node.publish(self.pub_tf, data)

@@ -1,0 +1,123 @@
+"""fourwia_ros.frames and fourwia_model.urdf: /tf bytes, wheel frames, the robot description."""
+
+import json
+import math
+import os
+import xml.etree.ElementTree as ET
+
+from ament_index_python.packages import get_package_share_directory
+from geometry_msgs.msg import TransformStamped
+import pytest
+from rclpy.serialization import deserialize_message
+from tf2_msgs.msg import TFMessage
+
+from fourwia_model.params import VehicleParams, load_vehicle_params
+from fourwia_model.urdf import packaged_urdf_path, vehicle_urdf
+from fourwia_ros.frames import PlanarTfEncoder, Transform, encode_tf_message, wheel_transforms
+from fourwia_ros.messages import SENSOR_JOINTS, STEER_JOINT, WHEEL_JOINTS
+
+# RIHS01 hash of tf2_msgs/msg/TFMessage in ROS 2 Jazzy, as the rosbags library (an
+# implementation independent of rosidl) computes it from its Jazzy type store
+# (Typestore.hash_rihs01, rosbags 0.11.9, checked 2026-12-16).
+UPSTREAM_TFMESSAGE_HASH = \
+    'RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087'
+
+
+def _plain(tf: TransformStamped) -> tuple:
+    t, r = tf.transform.translation, tf.transform.rotation
+    return (tf.header.stamp.sec, tf.header.stamp.nanosec, tf.header.frame_id,
+            tf.child_frame_id, (t.x, t.y, t.z), (r.x, r.y, r.z, r.w))
+
+
+def test_tf2_msgs_has_the_upstream_type_hash():
+    path = os.path.join(get_package_share_directory('tf2_msgs'), 'msg', 'TFMessage.json')
+    with open(path, encoding='utf-8') as f:
+        hashes = {h['type_name']: h['hash_string'] for h in json.load(f)['type_hashes']}
+    assert hashes['tf2_msgs/msg/TFMessage'] == UPSTREAM_TFMESSAGE_HASH
+
+
+def test_planar_transform_bytes_decode_as_tfmessage():
+    enc = PlanarTfEncoder('odom', 'base_link')
+    msg = deserialize_message(enc.encode(12_345_000_001, 1.5, -2.0, 0.3), TFMessage)
+    (tf,) = msg.transforms
+    assert _plain(tf)[:4] == (12, 345_000_001, 'odom', 'base_link')
+    t, r = tf.transform.translation, tf.transform.rotation
+    assert (t.x, t.y, t.z) == (1.5, -2.0, 0.0)
+    assert math.atan2(2 * r.w * r.z, 1 - 2 * r.z * r.z) == pytest.approx(0.3, abs=1e-12)
+    assert r.x == r.y == 0.0 and r.z * r.z + r.w * r.w == pytest.approx(1.0)
+    # names of every length mod 4 (the padding before the 8-aligned translation)
+    for n in range(1, 9):
+        enc = PlanarTfEncoder('o' * n, 'car1/base_link')
+        (tf,) = deserialize_message(enc.encode(5, 1.0, 2.0, -1.0), TFMessage).transforms
+        assert tf.header.frame_id == 'o' * n and tf.transform.translation.y == 2.0
+
+
+def test_encode_many_transforms_and_refusals():
+    tfs = [Transform(7_000_000_000 + i, 'b' * (i + 1), f'child_{i}', (i, -i, 0.5),
+                     (0.0, 0.0, 0.0, 1.0)) for i in range(5)]
+    msg = deserialize_message(encode_tf_message(tfs), TFMessage)
+    assert [_plain(t) for t in msg.transforms] == [
+        (7, i, 'b' * (i + 1), f'child_{i}', (float(i), float(-i), 0.5), (0.0, 0.0, 0.0, 1.0))
+        for i in range(5)]
+    assert deserialize_message(encode_tf_message([]), TFMessage).transforms == []
+    with pytest.raises(ValueError, match='non-finite'):
+        encode_tf_message([Transform(0, 'a', 'b', (math.nan, 0, 0), (0, 0, 0, 1))])
+    with pytest.raises(ValueError, match='non-finite'):
+        PlanarTfEncoder('odom', 'base_link').encode(0, 0.0, math.inf, 0.0)
+
+
+def test_wheel_frames_from_the_vehicle_geometry():
+    p = VehicleParams(l_f_m=1.1, l_r_m=1.4, l_s_m=0.75, r_eff_m=0.3)
+    tfs = wheel_transforms(p, 'car1/base_link', 'car1/')
+    assert [t.child for t in tfs] == [f'car1/wheel_{w}_hub' for w in ('fl', 'fr', 'rl', 'rr')]
+    assert {t.parent for t in tfs} == {'car1/base_link'}
+    assert [t.translation for t in tfs] == [(1.1, 0.75, 0.3), (1.1, -0.75, 0.3),
+                                            (-1.4, 0.75, 0.3), (-1.4, -0.75, 0.3)]
+
+
+def _joints(root):
+    return {j.get('name'): j for j in root.iter('joint')}
+
+
+def test_urdf_joints_match_the_joint_states_and_dimensions_the_params():
+    with open(packaged_urdf_path(), encoding='utf-8') as f:
+        text = f.read()
+    p = load_vehicle_params()
+    assert text == vehicle_urdf(p), 'urdf/fourwia.urdf is stale: regenerate it from ' \
+        'fourwia_model.urdf.vehicle_urdf()'
+    root = ET.fromstring(text)
+    joints = _joints(root)
+    links = {link.get('name') for link in root.iter('link')}
+    # every JointState name of wheel_states / wheel_torque_cmd is a joint of the description
+    assert set(SENSOR_JOINTS) <= set(joints)
+    for name in WHEEL_JOINTS:
+        assert joints[name].get('type') == 'continuous'
+        assert joints[name].find('axis').get('xyz') == '0 1 0'
+    assert joints[STEER_JOINT].get('type') == 'revolute'
+    assert joints[STEER_JOINT].find('axis').get('xyz') == '0 0 1'
+    mimic = joints['front_steer_right'].find('mimic')
+    assert mimic is not None and mimic.get('joint') == STEER_JOINT
+    # a tree: every joint's parent and child are links, each link has at most one parent
+    children = [j.find('child').get('link') for j in joints.values()]
+    assert len(children) == len(set(children))
+    assert all(j.find('parent').get('link') in links for j in joints.values())
+    assert set(children) | {'base_link'} == links
+    # wheel centres where the model has them; wheels of the rolling radius
+    want = dict(zip(('fl', 'fr', 'rl', 'rr'), zip(p.wheel_x_m, p.wheel_y_m)))
+    for w, (x, y) in want.items():
+        mount = joints[f'wheel_{w}_mount']
+        assert mount.get('type') == 'fixed'
+        assert mount.find('parent').get('link') == 'base_link'
+        xyz = [float(v) for v in mount.find('origin').get('xyz').split()]
+        assert xyz == pytest.approx([x, y, p.r_eff_m])
+    radii = {float(c.get('radius')) for c in root.iter('cylinder')}
+    assert radii == {p.r_eff_m}
+    # the static frames published are the description's fixed joints
+    assert {t.child for t in wheel_transforms(p, 'base_link')} == {
+        j.find('child').get('link') for j in joints.values() if j.get('type') == 'fixed'}
+
+
+def test_urdf_follows_other_parameters():
+    root = ET.fromstring(vehicle_urdf(VehicleParams(l_f_m=1.2, l_s_m=0.8, r_eff_m=0.31)))
+    xyz = _joints(root)['wheel_fr_mount'].find('origin').get('xyz')
+    assert [float(v) for v in xyz.split()] == pytest.approx([1.2, -0.8, 0.31])
