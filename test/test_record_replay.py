@@ -163,6 +163,37 @@ def test_bag_is_decoded_whole_by_the_independent_reader(recorded):
     assert summary['graph']['recorded']['/wheel_states'] == counts['/wheel_states']
 
 
+def test_frames_and_description_are_recorded(recorded):
+    """/tf (one odom -> base_link per odom sample, same stamp and pose), /tf_static (the four
+    wheel-centre frames, latched) and robot_description (the URDF) are in the bag and decode."""
+    decoded = _decode_independently(recorded['bag'])
+    info = baglib.read_metadata_yaml(recorded['bag'])
+    meta = {e['topic_metadata']['name']: e['topic_metadata']
+            for e in info['topics_with_message_count']}
+    assert meta['/tf']['type'] == meta['/tf_static']['type'] == 'tf2_msgs/msg/TFMessage'
+    assert meta['/tf']['type_description_hash'].startswith('RIHS01_')
+    assert [q['durability'] for q in meta['/tf']['offered_qos_profiles']] == ['volatile']
+    assert [q['durability'] for q in meta['/tf_static']['offered_qos_profiles']] == \
+        ['transient_local']
+    odom = [m for *_, m in decoded['/odom']]
+    tf = [m for *_, m in decoded['/tf']]
+    assert len(tf) == len(odom) == recorded['summary']['messages']['/odom']
+    for o, t in zip(odom, tf):
+        (tr,) = t.transforms
+        assert (tr.header.frame_id, tr.child_frame_id) == ('odom', 'base_link')
+        assert (tr.header.stamp.sec, tr.header.stamp.nanosec) == \
+            (o.header.stamp.sec, o.header.stamp.nanosec)
+        assert (tr.transform.translation.x, tr.transform.translation.y) == \
+            (o.pose.pose.position.x, o.pose.pose.position.y)
+        q, r = o.pose.pose.orientation, tr.transform.rotation
+        assert (r.z, r.w) == pytest.approx((q.z, q.w), abs=1e-12)
+    (static,) = [m for *_, m in decoded['/tf_static']]
+    assert sorted(t.child_frame_id for t in static.transforms) == [
+        f'wheel_{w}_hub' for w in ('fl', 'fr', 'rl', 'rr')]
+    (description,) = [m for *_, m in decoded['/robot_description']]
+    assert description.data.startswith('<?xml') and '<robot name="fourwia">' in description.data
+
+
 def test_rediagnosis_reproduces_the_recorded_diagnosis(recorded, tmp_path):
     result = rediagnose(recorded['bag'], log_dir=str(tmp_path / 'logs'),
                         domain_id=pick_domain_id())

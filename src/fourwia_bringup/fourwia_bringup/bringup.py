@@ -33,7 +33,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 
-from fourwia_bringup.graph import GraphError, ProcessGraph, pick_domain_id
+from fourwia_bringup.graph import GraphError, ProcessGraph, pick_domain_id, ros_args
 from fourwia_bringup.options import (
     CAN_PORT_BASE,
     RUN_INFO_KEY,
@@ -154,6 +154,14 @@ def start_recorder(graph: ProcessGraph, node: Any, opts: argparse.Namespace) -> 
                       '--custom-data', f'{RUN_INFO_KEY}={info}'])
 
 
+def start_liveview(graph: ProcessGraph, opts: argparse.Namespace) -> None:
+    """--foxglove: the live view (fourwia_bringup.liveview) as one more process, on the sim
+    clock in lockstep; it takes the streams best effort, so it never holds the graph back."""
+    graph.start_node('liveview', 'fourwia_bringup', 'liveview',
+                     ['--host', opts.foxglove_host, '--port', str(opts.foxglove),
+                      *ros_args(params={'use_sim_time': opts.clock == 'lockstep'})])
+
+
 def stop_graph(graph: ProcessGraph, last: Sequence[str] = ('recorder',),
                timeout_s: float = 10.0) -> dict[str, int]:
     """Stop the nodes (SIGINT together), then the processes in ``last`` (the recorder).
@@ -218,6 +226,9 @@ def run(opts: argparse.Namespace, progress: Any = None,
         monitor = Monitor(node)
         if opts.record:
             start_recorder(graph, node, opts)
+        if getattr(opts, 'foxglove', None) is not None:
+            start_liveview(graph, opts)
+            say(f'live view: Foxglove -> ws://{opts.foxglove_host}:{opts.foxglove}')
         can = getattr(opts, 'vehicle', 'sim') == 'can'
         if can:
             monitor.align_lag_ns = int(4e9 / opts.rate)   # 4 periods

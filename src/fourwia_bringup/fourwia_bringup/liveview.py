@@ -9,11 +9,10 @@ definition text the bag writer stores, from :class:`fourwia_bringup.bag.MessageD
 ``cdr`` encoding; the node subscribes raw and forwards the serialized bytes unchanged, logged at
 the node's clock (``use_sim_time``: the sim clock in lockstep), which it also broadcasts as the
 server time. Streams are taken best effort (a viewer that falls behind loses frames, never slows
-the graph); latched topics (offered transient local with a depth of at most
-:data:`LATCHED_MAX_DEPTH`: ``/tf_static``, ``robot_description``, ``/diagnostics``,
-``plant/done``) are taken reliable, transient local, so a viewer that connects late still has
-them: the server keeps each latched topic's newest message and logs it again for every new
-client (foxglove-sdk delivers only what is logged after a client subscribes).
+the graph); the latched topics (:data:`LATCHED_TOPICS`: ``/tf_static``, ``robot_description``,
+``/diagnostics``, ``plant/done``) are taken reliable, transient local, so a viewer that connects
+late still has them: the server keeps each latched topic's newest message and logs it again
+for every new client (foxglove-sdk delivers only what is logged after a client subscribes).
 
 The server listens on 127.0.0.1 unless another host is given (``--host 0.0.0.0`` exposes it to
 the network: the protocol has no authentication).
@@ -41,7 +40,10 @@ from fourwia_bringup.rosutil import adapt_request_to_offers, message_class
 DEFAULT_PORT = 8765
 DEFAULT_HOST = '127.0.0.1'
 SUBPROTOCOL = 'foxglove.sdk.v1'
-LATCHED_MAX_DEPTH = 10
+LATCHED_TOPICS = ('/tf_static', '/diagnostics', 'robot_description', 'plant/done')
+"""Latched topics of the graph: absolute names as ROS defines them, relative ones under any
+namespace."""
+LATCHED_DEPTH = 10
 STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                         reliability=ReliabilityPolicy.BEST_EFFORT,
                         durability=DurabilityPolicy.VOLATILE)
@@ -52,11 +54,17 @@ def _is_hidden(topic: str) -> bool:
     return any(part.startswith('_') for part in topic.split('/') if part)
 
 
-def is_latched(offered: Sequence[QoSProfile]) -> bool:
-    """True when every offer is transient local with a small depth (a latched value)."""
-    return bool(offered) and all(
-        q.durability == DurabilityPolicy.TRANSIENT_LOCAL and 0 < q.depth <= LATCHED_MAX_DEPTH
-        for q in offered)
+def is_latched(topic: str, offered: Sequence[QoSProfile]) -> bool:
+    """True for a latched topic: one of :data:`LATCHED_TOPICS` (under any namespace) offered
+    transient local by every publisher.
+
+    By name because discovery does not carry the offered depth, and the graph's streams are
+    offered transient local too (fourwia_ros.qos.OUTPUT_QOS).
+    """
+    named = any(topic == t or (not t.startswith('/') and topic.endswith('/' + t))
+                for t in LATCHED_TOPICS)
+    return named and bool(offered) and all(
+        q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
 
 
 class _Listener(foxglove.ServerListener):
@@ -66,7 +74,9 @@ class _Listener(foxglove.ServerListener):
         self.view = view
 
     def on_subscribe(self, client: Any, channel: Any) -> None:
-        self.view.replay_latched(channel.topic)
+        # Called before the server sends to the new subscription: replay from the node's
+        # next time tick (0.1 s), not from here.
+        self.view.request_replay(channel.topic)
 
 
 class LiveView(Node):
@@ -94,6 +104,7 @@ class LiveView(Node):
         self._channels: dict[str, Any] = {}
         self._subs: dict[str, Any] = {}
         self._latched: dict[str, tuple[bytes, int] | None] = {}
+        self._replay: set[str] = set()
         self._failed: set[str] = set()
         self.received: dict[str, int] = {}
         self.server = foxglove.start_server(
@@ -101,7 +112,7 @@ class LiveView(Node):
             capabilities=[foxglove.Capability.Time], server_listener=_Listener(self))
         self._discover()
         self.create_timer(discovery_period_s, self._discover)
-        self.create_timer(0.1, self._broadcast_time)
+        self.create_timer(0.1, self._tick)
         self.get_logger().info(f'Foxglove live view on ws://{host}:{self.port} '
                                f'(subprotocol {SUBPROTOCOL})')
 
@@ -147,11 +158,10 @@ class LiveView(Node):
                                  data=definition.encode('utf-8'))
         self._channels[topic] = foxglove.Channel(topic, schema=schema, message_encoding='cdr',
                                                  context=self._fox)
-        latched = is_latched(offered)
+        latched = is_latched(topic, offered)
         if latched:
             self._latched[topic] = None
-        qos = adapt_request_to_offers(offered, max(q.depth for q in offered)) if latched \
-            else STREAM_QOS
+        qos = adapt_request_to_offers(offered, LATCHED_DEPTH) if latched else STREAM_QOS
         self.received[topic] = 0
         self._subs[topic] = self.create_subscription(
             msg_type, topic, lambda data, t=topic: self._forward(t, data), qos, raw=True)
@@ -166,14 +176,20 @@ class LiveView(Node):
                 self._latched[topic] = (data, log_ns)
         self._channels[topic].log(data, log_time=log_ns)
 
-    def replay_latched(self, topic: str) -> None:
-        """Log a latched topic's newest message again (for a client that just subscribed)."""
+    def request_replay(self, topic: str) -> None:
+        """Log a latched topic's newest message again at the next tick (a client subscribed;
+        the other subscribers of the channel get the copy too)."""
         with self._lock:
-            held = self._latched.get(topic)
-        if held is not None:
-            self._channels[topic].log(held[0], log_time=held[1])
+            if topic in self._latched:
+                self._replay.add(topic)
 
-    def _broadcast_time(self) -> None:
+    def _tick(self) -> None:
+        with self._lock:
+            held = [(t, self._latched[t]) for t in self._replay]
+            self._replay.clear()
+        for topic, item in held:
+            if item is not None:
+                self._channels[topic].log(item[0], log_time=item[1])
         self.server.broadcast_time(self.get_clock().now().nanoseconds)
 
     def destroy_node(self) -> None:

@@ -42,6 +42,8 @@ RUN_INFO_FIELDS = ('scenario', 'mu', 'fault', 'controller', 'driver_lag', 'durat
                    'vehicle')
 
 
+FOXGLOVE_PORT = 8765
+FOXGLOVE_HOST = '127.0.0.1'
 CAN_CHANNEL = '239.74.163.2'
 CAN_PORT_BASE = 43200
 
@@ -108,6 +110,13 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument('--can-param', action='append', default=None, metavar='NAME:=VALUE',
                     help='extra can_vehicle parameter (bus fault injection, e.g. '
                     'drop_fraction:=0.05, gap_at_s:=3); repeatable')
+    # Live view (issue 13): the graph's topics served to Foxglove (fourwia_bringup.liveview).
+    ap.add_argument('--foxglove', type=int, nargs='?', const=FOXGLOVE_PORT, default=None,
+                    metavar='PORT', help='serve every topic to Foxglove over its WebSocket '
+                    f'protocol on PORT (default {FOXGLOVE_PORT}) while the run lasts')
+    ap.add_argument('--foxglove-host', default=FOXGLOVE_HOST, metavar='ADDR',
+                    help=f'address the live view binds (default {FOXGLOVE_HOST}; 0.0.0.0 '
+                    'exposes it to the network, without authentication)')
     ap.add_argument('--quiet', action='store_true', help='no progress lines')
     return ap
 
@@ -139,6 +148,8 @@ def validate(opts: argparse.Namespace) -> None:
         for item in opts.can_param or ():
             if ':=' not in item:
                 raise ValueError(f'--can-param {item!r}: use NAME:=VALUE')
+    if getattr(opts, 'foxglove', None) is not None and not 1 <= opts.foxglove <= 65535:
+        raise ValueError(f'--foxglove {opts.foxglove}: a TCP port in [1, 65535]')
     if opts.profile is not None and Path(opts.profile).exists() and \
             not Path(opts.profile).is_dir():
         raise ValueError(f'--profile {opts.profile}: exists and is not a directory')
