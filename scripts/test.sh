@@ -16,4 +16,10 @@ echo '[test] pytest' >&2
 if [ "${CI:-}" = true ] && ! printf '%s\n' "$@" | grep -qx -- '-m'; then
     set -- -m 'not slow or campaign' "$@"
 fi
+# Coverage of the src packages in the pytest process, a terminal table at the end (.coveragerc
+# says what is measured); FOURWIA_COVERAGE=0 runs without it (measured: the in-process unit
+# tests took 1.7x as long traced (31 s vs 19 s); the graph tests' node processes are not traced).
+if [ "${FOURWIA_COVERAGE:-1}" != 0 ]; then
+    set -- --cov --cov-config="$root/.coveragerc" --cov-report=term "$@"
+fi
 exec python -m pytest "$@"
