@@ -21,6 +21,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/layouts', glob('layouts/*.json')),
     ] + config_files(),
     install_requires=['setuptools'],
     zip_safe=True,
