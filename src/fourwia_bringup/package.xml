@@ -27,11 +27,16 @@
   <exec_depend>python3-yaml</exec_depend>
   <!-- pip: mcap (requirements/python.txt; brings zstandard and lz4 for chunk compression) -->
   <exec_depend>python3-mcap</exec_depend>
+  <!-- the live view's WebSocket server (pip: foxglove-sdk) -->
+  <exec_depend>python3-foxglove-sdk</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <!-- the independent reader the bag tests check against (pip: mcap-ros2-support) -->
   <test_depend>python3-mcap-ros2-support</test_depend>
   <test_depend>diagnostic_msgs</test_depend>
+  <!-- the live view test's WebSocket client (pip: websockets) -->
+  <test_depend>python3-websockets</test_depend>
+  <test_depend>tf2_msgs</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

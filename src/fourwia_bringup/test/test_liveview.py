@@ -240,3 +240,16 @@ def test_bringup_serves_the_running_graph(tmp_path):
     assert '<robot name="fourwia">' in deserialize_message(desc, String).data
     (_, static), *_ = got['/tf_static']
     assert len(deserialize_message(static, TFMessage).transforms) == 4
+
+
+def test_bringup_foxglove_options():
+    parse = build_parser().parse_args
+    assert parse([]).foxglove is None
+    opts = parse(['--foxglove'])
+    assert (opts.foxglove, opts.foxglove_host) == (8765, '127.0.0.1')
+    opts = parse(['--foxglove', '9001', '--foxglove-host', '0.0.0.0'])
+    assert (opts.foxglove, opts.foxglove_host) == (9001, '0.0.0.0')
+    validate(opts)
+    for bad in ('0', '70000'):
+        with pytest.raises(ValueError, match='a TCP port'):
+            validate(parse(['--foxglove', bad]))
