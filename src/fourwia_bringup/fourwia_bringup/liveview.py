@@ -35,7 +35,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.utilities import remove_ros_args
 
 from fourwia_bringup.bag import MessageDefinitionCache, full_type_name
-from fourwia_bringup.rosutil import adapt_request_to_offers, message_class
+from fourwia_bringup.rosutil import adapt_request_to_offers, is_hidden_topic, message_class
 
 DEFAULT_PORT = 8765
 DEFAULT_HOST = '127.0.0.1'
@@ -49,9 +49,6 @@ STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                         durability=DurabilityPolicy.VOLATILE)
 """What the live view takes the streams with (matches reliable and best-effort offers)."""
 
-
-def _is_hidden(topic: str) -> bool:
-    return any(part.startswith('_') for part in topic.split('/') if part)
 
 
 def is_latched(topic: str, offered: Sequence[QoSProfile]) -> bool:
@@ -131,7 +128,7 @@ class LiveView(Node):
             return False
         if self._wanted:
             return topic in self._wanted
-        return not _is_hidden(topic)
+        return not is_hidden_topic(topic)
 
     def _discover(self) -> None:
         for topic, types in self.get_topic_names_and_types():

@@ -28,13 +28,15 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
 from fourwia_bringup.bag import BagWriter, full_type_name
-from fourwia_bringup.rosutil import adapt_request_to_offers, message_class, qos_to_dict
+from fourwia_bringup.rosutil import (
+    adapt_request_to_offers,
+    is_hidden_topic,
+    message_class,
+    qos_to_dict,
+)
 
 DEFAULT_QOS_DEPTH = 1000
 
-
-def _is_hidden(topic: str) -> bool:
-    return any(part.startswith('_') for part in topic.split('/') if part)
 
 
 class Recorder(Node):
@@ -115,7 +117,7 @@ class Recorder(Node):
             return False
         if topic in self._wanted:
             return True
-        return self._record_all and (self._include_hidden or not _is_hidden(topic))
+        return self._record_all and (self._include_hidden or not is_hidden_topic(topic))
 
     def _discover(self) -> None:
         if self._closed:

@@ -1,4 +1,5 @@
-"""rclpy helpers shared by the recorder and the player: QoS <-> rosbag2 dicts, message classes."""
+"""rclpy helpers shared by the recorder, the player and the live view: QoS <-> rosbag2 dicts,
+message classes, hidden topics."""
 
 from __future__ import annotations
 
@@ -17,6 +18,11 @@ from rclpy.qos import (
 from fourwia_bringup.bag import normalize_qos_profile, split_type_name
 
 _INFINITE_NS = 9223372036854775807  # RMW_DURATION_INFINITE
+
+
+def is_hidden_topic(topic: str) -> bool:
+    """True for a hidden topic: a path component starting with '_' (ROS 2 convention)."""
+    return any(part.startswith('_') for part in topic.split('/') if part)
 
 
 def message_class(type_name: str) -> type:

@@ -28,7 +28,9 @@
   recorder subscribes reliable transient local and gets every tick (with depth 1 a recorder lost
   17 of 801 ticks).
 * :data:`TF_QOS` for ``/tf``: RELIABLE, VOLATILE, KEEP_LAST 100, as tf2's broadcaster and
-  listener use it (a transform is only worth its stamp: no history for late joiners).
+  listener use it (a transform is only worth its stamp: no history for late joiners). A reader
+  must ask volatile: a transient-local request (RECORD_QOS) does not match this offer (seen:
+  Fast DDS reports the incompatible DURABILITY and delivers nothing); the recorder adapts.
 * :data:`TF_STATIC_QOS` for ``/tf_static`` (and ``robot_description`` uses LATCHED_QOS, the
   same): RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 1, as tf2's static broadcaster: a late listener
   gets the fixed frames at once.
