@@ -11,7 +11,9 @@ QoS as tf2 uses them: ``/tf`` reliable, volatile, depth 100; ``/tf_static`` and
 ``robot_description`` reliable, transient local, depth 1 (fourwia_ros.qos).
 
 Node parameters (declared by :class:`FrameBroadcaster`): ``frame_prefix`` (put before every
-frame name, e.g. ``car1/`` for a namespaced vehicle, as robot_state_publisher's frame_prefix),
+frame name, as robot_state_publisher's frame_prefix; by default the node's namespace, so that
+two vehicles under ``/car1`` and ``/car2`` broadcast ``car1/odom -> car1/base_link`` and
+``car2/odom -> car2/base_link`` on the one ``/tf``),
 ``odom_frame``, ``base_frame`` and ``tf_every`` (broadcast /tf every N-th sample; 0 = never).
 
 The TFMessage bytes are built here (:func:`encode_tf_message`, plain CDR as rmw_fastrtps
@@ -126,6 +128,12 @@ def wheel_transforms(p: VehicleParams, base_frame: str, prefix: str = '',
                       (0.0, 0.0, 0.0, 1.0)) for m in wheel_mounts(p)]
 
 
+def namespace_prefix(namespace: str) -> str:
+    """The frame prefix of a node namespace: '/car1' -> 'car1/', '/' -> ''."""
+    ns = namespace.strip('/')
+    return ns + '/' if ns else ''
+
+
 def _frame_rule(name: str) -> str | None:
     """A tf2 frame id: not empty, no leading '/' (tf2 refuses it), no blanks."""
     if not name or name.startswith('/') or any(c.isspace() for c in name):
@@ -147,8 +155,9 @@ class FrameBroadcaster:
 
     def __init__(self, node: Any, vehicle: VehicleParams) -> None:
         p = node.param
-        self.prefix = p('frame_prefix', '', "put before every frame name (e.g. 'car1/' under "
-                        'a namespace)', check=_prefix_rule, read_only=True)
+        self.prefix = p('frame_prefix', namespace_prefix(node.get_namespace()),
+                        "put before every frame name; default: the node's namespace ('car1/' "
+                        "under /car1, '' at the root)", check=_prefix_rule, read_only=True)
         self.odom_frame = self.prefix + p('odom_frame', 'odom', 'odometry frame (REP-105)',
                                           check=_frame_rule, read_only=True)
         self.base_frame = self.prefix + p('base_frame', 'base_link', 'body frame (REP-105)',

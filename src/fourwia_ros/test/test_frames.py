@@ -8,13 +8,24 @@ import xml.etree.ElementTree as ET
 from ament_index_python.packages import get_package_share_directory
 from geometry_msgs.msg import TransformStamped
 import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
 from tf2_msgs.msg import TFMessage
 
 from fourwia_model.params import VehicleParams, load_vehicle_params
 from fourwia_model.urdf import packaged_urdf_path, vehicle_urdf
-from fourwia_ros.frames import PlanarTfEncoder, Transform, encode_tf_message, wheel_transforms
+from fourwia_ros.base_node import FourwiaNode
+from fourwia_ros.frames import (
+    FrameBroadcaster,
+    PlanarTfEncoder,
+    Transform,
+    encode_tf_message,
+    wheel_transforms,
+)
 from fourwia_ros.messages import SENSOR_JOINTS, STEER_JOINT, WHEEL_JOINTS
+from fourwia_ros.params import ParameterError
 
 # RIHS01 hash of tf2_msgs/msg/TFMessage in ROS 2 Jazzy, as the rosbags library (an
 # implementation independent of rosidl) computes it from its Jazzy type store
@@ -121,3 +132,43 @@ def test_urdf_follows_other_parameters():
     root = ET.fromstring(vehicle_urdf(VehicleParams(l_f_m=1.2, l_s_m=0.8, r_eff_m=0.31)))
     xyz = _joints(root)['wheel_fr_mount'].find('origin').get('xyz')
     assert [float(v) for v in xyz.split()] == pytest.approx([1.2, -0.8, 0.31])
+
+
+class _Node(FourwiaNode):
+    def __init__(self, name: str, context, **kwargs) -> None:
+        super().__init__(name, context=context, **kwargs)
+        self.frames = FrameBroadcaster(self, VehicleParams())
+
+
+def test_broadcaster_frames_follow_the_namespace_and_parameters():
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=1 + (int(os.environ.get('FOURWIA_TEST_DOMAIN_BASE',
+                                                               os.getpid())) + 41) % 100)
+    try:
+        root = _Node('a', ctx)
+        assert (root.frames.odom_frame, root.frames.base_frame) == ('odom', 'base_link')
+        car = _Node('b', ctx, namespace='/car1')
+        assert (car.frames.odom_frame, car.frames.base_frame) == ('car1/odom', 'car1/base_link')
+        assert car.frames.pub_description.topic_name == '/car1/robot_description'
+        assert car.frames.pub_tf.topic_name == '/tf'      # /tf is absolute, as ROS defines it
+        named = _Node('c', ctx, namespace='/car2', parameter_overrides=[
+            Parameter('frame_prefix', value=''), Parameter('odom_frame', value='world'),
+            Parameter('tf_every', value=4)])
+        assert (named.frames.odom_frame, named.frames.base_frame) == ('world', 'base_link')
+        with pytest.raises(ParameterError, match='frame name'):
+            _Node('d', ctx, parameter_overrides=[Parameter('base_frame', value='/base')])
+        with pytest.raises(ParameterError, match='both'):
+            _Node('e', ctx, parameter_overrides=[Parameter('base_frame', value='odom')])
+        # tf_every = 4: one broadcast in four calls; a non-finite pose is never broadcast
+        sent = []
+        named.publish = lambda pub, data: sent.append(data)
+        for i in range(8):
+            named.frames.publish_odom(i, 1.0, 2.0, 0.0)
+        assert len(sent) == 2
+        named.frames.every = 1
+        named.frames.publish_odom(9, math.nan, 0.0, 0.0)
+        assert len(sent) == 2 and named.frames.refused == 1
+        for node in (root, car, named):
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
