@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import array
 import json
+import math
 import os
 from pathlib import Path
 import re
@@ -164,8 +165,9 @@ def test_bag_is_decoded_whole_by_the_independent_reader(recorded):
 
 
 def test_frames_and_description_are_recorded(recorded):
-    """/tf (one odom -> base_link per odom sample, same stamp and pose), /tf_static (the four
-    wheel-centre frames, latched) and robot_description (the URDF) are in the bag and decode."""
+    """/tf (one odom -> base_link per odom sample, same stamp and pose, with the moving joints),
+    /tf_static (the four wheel-centre frames, latched) and robot_description (the URDF) are in
+    the bag and decode."""
     decoded = _decode_independently(recorded['bag'])
     info = baglib.read_metadata_yaml(recorded['bag'])
     meta = {e['topic_metadata']['name']: e['topic_metadata']
@@ -178,9 +180,15 @@ def test_frames_and_description_are_recorded(recorded):
     odom = [m for *_, m in decoded['/odom']]
     tf = [m for *_, m in decoded['/tf']]
     assert len(tf) == len(odom) == recorded['summary']['messages']['/odom']
-    for o, t in zip(odom, tf):
-        (tr,) = t.transforms
+    wheels = [m for *_, m in decoded['/wheel_states']]
+    for o, w, t in zip(odom, wheels, tf):
+        tr, *moving = t.transforms
         assert (tr.header.frame_id, tr.child_frame_id) == ('odom', 'base_link')
+        # the moving joints at the sample's steering and wheel angles (wheel_states positions)
+        assert [m.child_frame_id for m in moving] == ['wheel_fl_knuckle', 'wheel_fr_knuckle'] + [
+            f'wheel_{x}_link' for x in ('fl', 'fr', 'rl', 'rr')]
+        steer = 2 * math.atan2(moving[0].transform.rotation.z, moving[0].transform.rotation.w)
+        assert steer == pytest.approx(w.position[4], abs=1e-9)
         assert (tr.header.stamp.sec, tr.header.stamp.nanosec) == \
             (o.header.stamp.sec, o.header.stamp.nanosec)
         assert (tr.transform.translation.x, tr.transform.translation.y) == \

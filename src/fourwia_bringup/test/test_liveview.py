@@ -231,7 +231,8 @@ def test_bringup_serves_the_running_graph(tmp_path):
     runner.join(120.0)
     assert 'summary' in result, 'the run did not finish'
     for log_ns, payload in got['/tf']:
-        (tf,) = deserialize_message(payload, TFMessage).transforms
+        tf, *moving = deserialize_message(payload, TFMessage).transforms
+        assert len(moving) == 6          # steering x 2, spin x 4
         assert (tf.header.frame_id, tf.child_frame_id) == ('odom', 'base_link')
         stamp_ns = tf.header.stamp.sec * 10**9 + tf.header.stamp.nanosec
         assert stamp_ns <= 3.0e9

@@ -202,7 +202,8 @@ class CanBridgeNode(FourwiaNode):
         self.publish(self.pub_ref, ref)
         self.publish(self.pub_imu, imu)
         self.publish(self.pub_odom, odom)
-        frames.publish_odom(t_ns, self.pose[0], self.pose[1], self.pose[2])
+        frames.publish_odom(t_ns, self.pose[0], self.pose[1], self.pose[2], self.wheel_angle,
+                            s.delta_rad)
         self.publish(self.pub_wheels, wheels)
         self.samples_published += 1
         if s.t_s - self.last_telemetry >= self.telemetry_dt - 1e-4:

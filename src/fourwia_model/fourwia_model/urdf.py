@@ -54,6 +54,27 @@ def hub_frame(wheel: str) -> str:
     return f'wheel_{wheel}_hub'
 
 
+def knuckle_frame(wheel: str) -> str:
+    """Name of a front wheel's steered frame (child of ``front_steer``/``_right``)."""
+    return f'wheel_{wheel}_knuckle'
+
+
+def wheel_link(wheel: str) -> str:
+    """Name of a wheel's spinning link (child of its continuous joint)."""
+    return f'wheel_{wheel}_link'
+
+
+def moving_joints() -> list[tuple[str, str, str, str]]:
+    """The moving joints as (joint, parent frame, child frame, axis 'y' or 'z'), in the order
+    steering fl, fr, then spin fl, fr, rl, rr (what a node broadcasts on /tf)."""
+    out = [(STEER_JOINT, hub_frame('fl'), knuckle_frame('fl'), 'z'),
+           (STEER_MIMIC_JOINT, hub_frame('fr'), knuckle_frame('fr'), 'z')]
+    for w in WHEELS:
+        parent = knuckle_frame(w) if w in ('fl', 'fr') else hub_frame(w)
+        out.append((wheel_joint(w), parent, wheel_link(w), 'y'))
+    return out
+
+
 class Mount(NamedTuple):
     """A frame fixed on the body: its name and its translation from ``base_link``, m."""
 
@@ -115,7 +136,7 @@ def vehicle_urdf(p: VehicleParams | None = None) -> str:
         ]
         spin_parent = mount.frame
         if wheel in ('fl', 'fr'):
-            knuckle = f'wheel_{wheel}_knuckle'
+            knuckle = knuckle_frame(wheel)
             name = STEER_JOINT if wheel == 'fl' else STEER_MIMIC_JOINT
             lines += [
                 f'  <link name="{knuckle}"/>',
@@ -131,7 +152,7 @@ def vehicle_urdf(p: VehicleParams | None = None) -> str:
                 lines.append(f'    <mimic joint="{STEER_JOINT}" multiplier="1" offset="0"/>')
             lines.append('  </joint>')
             spin_parent = knuckle
-        link = f'wheel_{wheel}_link'
+        link = wheel_link(wheel)
         lines += [
             f'  <link name="{link}">',
             '    <visual>',

@@ -267,7 +267,8 @@ class PlantNode(FourwiaNode):
         self.publish(self.pub_ref, ref)
         self.publish(self.pub_imu, imu)
         self.publish(self.pub_odom, odom)
-        frames.publish_odom(t_ns, self.sample.x_m, self.sample.y_m, self.sample.psi_rad)
+        frames.publish_odom(t_ns, self.sample.x_m, self.sample.y_m, self.sample.psi_rad,
+                            self.wheel_angle, self.sample.delta_rad)
         self.publish(self.pub_wheels, wheels)
 
     def advance(self, u: np.ndarray) -> None:

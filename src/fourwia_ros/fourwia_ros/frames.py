@@ -1,11 +1,13 @@
 """Frames of the vehicle on the graph (REP-105): ``/tf``, ``/tf_static`` and ``robot_description``.
 
 The odometry source (plant_node, or can_bridge_node on a car) broadcasts, beside each ``odom``
-message and with its stamp, the transform ``odom -> base_link`` on ``/tf``; once, latched, the
-wheel-centre frames ``base_link -> wheel_<w>_hub`` on ``/tf_static`` and the URDF of the
-vehicle it runs with on ``robot_description`` (std_msgs/String), as robot_state_publisher
-would for the fixed joints. The moving joints (steering, wheel spin) are in ``wheel_states``;
-on a full ROS install a robot_state_publisher fed with it animates them.
+message and with its stamp, the transform ``odom -> base_link`` on ``/tf``, and with it (unless
+``tf_joints`` is false) the moving joints of the description at the same sample's steering and
+wheel rotation angles (``wheel_<w>_hub -> wheel_<w>_knuckle`` for the front steering,
+``-> wheel_<w>_link`` for the spin), as robot_state_publisher would from ``wheel_states``
+(run one instead with ``tf_joints:=false``); once, latched, the wheel-centre frames
+``base_link -> wheel_<w>_hub`` on ``/tf_static`` and the URDF of the vehicle it runs with on
+``robot_description`` (std_msgs/String).
 
 QoS as tf2 uses them: ``/tf`` reliable, volatile, depth 100; ``/tf_static`` and
 ``robot_description`` reliable, transient local, depth 1 (fourwia_ros.qos).
@@ -14,11 +16,12 @@ Node parameters (declared by :class:`FrameBroadcaster`): ``frame_prefix`` (put b
 frame name, as robot_state_publisher's frame_prefix; by default the node's namespace, so that
 two vehicles under ``/car1`` and ``/car2`` broadcast ``car1/odom -> car1/base_link`` and
 ``car2/odom -> car2/base_link`` on the one ``/tf``),
-``odom_frame``, ``base_frame`` and ``tf_every`` (broadcast /tf every N-th sample; 0 = never).
+``odom_frame``, ``base_frame``, ``tf_every`` (broadcast /tf every N-th sample; 0 = never) and
+``tf_joints``.
 
 The TFMessage bytes are built here (:func:`encode_tf_message`, plain CDR as rmw_fastrtps
 writes it; the tests compare with rclpy.serialization) because fourwia_ros.cdr does not encode
-sequences of messages; one odom transform costs a single struct pack.
+sequences of messages; one broadcast costs a single struct pack.
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 
 from fourwia_model.params import VehicleParams
-from fourwia_model.urdf import vehicle_urdf, wheel_mounts
+from fourwia_model.urdf import moving_joints, vehicle_urdf, wheel_mounts
 from fourwia_ros.params import ParameterError
 from fourwia_ros.qos import LATCHED_QOS, TF_QOS, TF_STATIC_QOS
 
@@ -96,29 +99,41 @@ def encode_tf_message(transforms: Sequence[Transform]) -> bytes:
     return _HEADER_LE + b''.join(parts)
 
 
-class PlanarTfEncoder:
-    """The bytes of a one-transform TFMessage ``parent -> child`` for a planar pose, fast.
+class TfEncoder:
+    """The bytes of a TFMessage with a fixed list of (parent, child) frames, fast.
 
-    The layout of the frame names is fixed once; :meth:`encode` packs stamp and pose.
+    The layout of the frame names is fixed once; :meth:`encode` packs one stamp and a
+    translation and rotation per transform.
     """
 
-    def __init__(self, parent: str, child: str) -> None:
-        block, end = _frames_block(parent, child, 12)
-        assert end % 8 == 0
-        self._fmt = struct.Struct(f'<4sIiI{len(block)}s7d')
-        self._block = block
+    def __init__(self, pairs: Sequence[tuple[str, str]]) -> None:
+        fmt, blocks, offset = '<4sI', [], 4
+        for parent, child in pairs:
+            block, offset = _frames_block(parent, child, offset + 8)
+            fmt += f'iI{len(block)}s7d'
+            blocks.append(block)
+            offset += 56
+        self._struct = struct.Struct(fmt)
+        self._blocks = blocks
 
-    def encode(self, t_ns: int, x_m: float, y_m: float, yaw_rad: float) -> bytes:
-        """TFMessage bytes for the pose (x, y, yaw) at stamp ``t_ns``.
+    def encode(self, t_ns: int, poses: Sequence[Sequence[float]]) -> bytes:
+        """TFMessage bytes: every transform stamped ``t_ns``; ``poses[i]`` = (x, y, z, qx, qy,
+        qz, qw) of transform i.
 
-        :raises ValueError: a non-finite pose (nothing is published for it).
+        :raises ValueError: a non-finite value (nothing is published for it).
         """
-        if not (math.isfinite(x_m) and math.isfinite(y_m) and math.isfinite(yaw_rad)):
-            raise ValueError(f'non-finite pose ({x_m}, {y_m}, {yaw_rad})')
         sec, nsec = _split_ns(t_ns)
-        half = 0.5 * yaw_rad
-        return self._fmt.pack(_HEADER_LE, 1, sec, nsec, self._block, x_m, y_m, 0.0,
-                              0.0, 0.0, math.sin(half), math.cos(half))
+        values: list = [_HEADER_LE, len(self._blocks)]
+        for block, pose in zip(self._blocks, poses, strict=True):
+            if not all(math.isfinite(v) for v in pose):
+                raise ValueError(f'non-finite transform {tuple(pose)}')
+            values += (sec, nsec, block, *pose)
+        return self._struct.pack(*values)
+
+
+def _about(axis: str, angle: float) -> tuple[float, float, float, float]:
+    s, c = math.sin(0.5 * angle), math.cos(0.5 * angle)
+    return (0.0, s, 0.0, c) if axis == 'y' else (0.0, 0.0, s, c)
 
 
 def wheel_transforms(p: VehicleParams, base_frame: str, prefix: str = '',
@@ -164,6 +179,8 @@ class FrameBroadcaster:
                                           check=_frame_rule, read_only=True)
         self.every = p('tf_every', 1, 'broadcast odom -> base_link on /tf every N-th sample; '
                        '0: never', lo=0, hi=100000, read_only=True)
+        self.joints = p('tf_joints', True, 'with odom -> base_link, broadcast the moving joints '
+                        '(steering, wheel spin) as robot_state_publisher would', read_only=True)
         if self.odom_frame == self.base_frame:
             raise ParameterError(f'odom_frame and base_frame are both {self.odom_frame!r}')
         self.node = node
@@ -171,9 +188,16 @@ class FrameBroadcaster:
         self.pub_tf = node.create_publisher(TFMessage, '/tf', TF_QOS)
         self.pub_static = node.create_publisher(TFMessage, '/tf_static', TF_STATIC_QOS)
         self.pub_description = node.create_publisher(String, 'robot_description', LATCHED_QOS)
-        self._odom_tf = PlanarTfEncoder(self.odom_frame, self.base_frame)
+        pairs = [(self.odom_frame, self.base_frame)]
+        self._joints = moving_joints()
+        if self.joints:
+            pairs += [(self.prefix + parent, self.prefix + child)
+                      for _, parent, child, _ in self._joints]
+        self._tf = TfEncoder(pairs)
+        self._tf_odom = TfEncoder(pairs[:1])
         self._count = 0
         self.refused = 0
+        self.joints_refused = 0
 
     def publish_static(self, stamp_ns: int = 0) -> None:
         """Latch the wheel-centre frames and the URDF (once; again after a change)."""
@@ -181,10 +205,15 @@ class FrameBroadcaster:
             wheel_transforms(self.vehicle, self.base_frame, self.prefix, stamp_ns)))
         self.node.publish(self.pub_description, String(data=vehicle_urdf(self.vehicle)))
 
-    def publish_odom(self, t_ns: int, x_m: float, y_m: float, yaw_rad: float) -> None:
-        """odom -> base_link at the odometry sample's stamp (every ``tf_every``-th call).
+    def publish_odom(self, t_ns: int, x_m: float, y_m: float, yaw_rad: float,
+                     wheel_angle_rad: Sequence[float] = (0.0,) * 4,
+                     delta_rad: float = 0.0) -> None:
+        """odom -> base_link at the odometry sample's stamp (every ``tf_every``-th call), with
+        (``tf_joints``) the steering angle and the wheel rotation angles (fl, fr, rl, rr) of
+        the same sample.
 
-        A non-finite pose is not broadcast (counted in ``refused``): tf2 would refuse it too.
+        A non-finite pose is not broadcast (counted in ``refused``): tf2 would refuse it too; a
+        non-finite joint angle leaves the joints out of that broadcast (``joints_refused``).
         """
         if self.every <= 0:
             return
@@ -192,8 +221,19 @@ class FrameBroadcaster:
         if self._count < self.every:
             return
         self._count = 0
+        half = 0.5 * yaw_rad
+        poses = [(x_m, y_m, 0.0, 0.0, 0.0, math.sin(half), math.cos(half))]
+        encoder = self._tf_odom
+        if self.joints:
+            angles = [float(delta_rad), float(delta_rad), *(float(a) for a in wheel_angle_rad)]
+            if all(math.isfinite(a) for a in angles):
+                encoder = self._tf
+                poses += [(0.0, 0.0, 0.0, *_about(axis, a))
+                          for (_, _, _, axis), a in zip(self._joints, angles, strict=True)]
+            else:
+                self.joints_refused += 1     # stale steering or wheel reading: pose only
         try:
-            data = self._odom_tf.encode(t_ns, x_m, y_m, yaw_rad)
+            data = encoder.encode(t_ns, poses)
         except ValueError:
             self.refused += 1
             return

@@ -15,11 +15,11 @@ from rclpy.serialization import deserialize_message
 from tf2_msgs.msg import TFMessage
 
 from fourwia_model.params import VehicleParams, load_vehicle_params
-from fourwia_model.urdf import packaged_urdf_path, vehicle_urdf
+from fourwia_model.urdf import moving_joints, packaged_urdf_path, vehicle_urdf
 from fourwia_ros.base_node import FourwiaNode
 from fourwia_ros.frames import (
     FrameBroadcaster,
-    PlanarTfEncoder,
+    TfEncoder,
     Transform,
     encode_tf_message,
     wheel_transforms,
@@ -47,20 +47,28 @@ def test_tf2_msgs_has_the_upstream_type_hash():
     assert hashes['tf2_msgs/msg/TFMessage'] == UPSTREAM_TFMESSAGE_HASH
 
 
-def test_planar_transform_bytes_decode_as_tfmessage():
-    enc = PlanarTfEncoder('odom', 'base_link')
-    msg = deserialize_message(enc.encode(12_345_000_001, 1.5, -2.0, 0.3), TFMessage)
+def _planar(x, y, yaw):
+    return (x, y, 0.0, 0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw))
+
+
+def test_fixed_layout_bytes_decode_as_tfmessage():
+    enc = TfEncoder([('odom', 'base_link')])
+    msg = deserialize_message(enc.encode(12_345_000_001, [_planar(1.5, -2.0, 0.3)]), TFMessage)
     (tf,) = msg.transforms
     assert _plain(tf)[:4] == (12, 345_000_001, 'odom', 'base_link')
     t, r = tf.transform.translation, tf.transform.rotation
     assert (t.x, t.y, t.z) == (1.5, -2.0, 0.0)
     assert math.atan2(2 * r.w * r.z, 1 - 2 * r.z * r.z) == pytest.approx(0.3, abs=1e-12)
     assert r.x == r.y == 0.0 and r.z * r.z + r.w * r.w == pytest.approx(1.0)
-    # names of every length mod 4 (the padding before the 8-aligned translation)
-    for n in range(1, 9):
-        enc = PlanarTfEncoder('o' * n, 'car1/base_link')
-        (tf,) = deserialize_message(enc.encode(5, 1.0, 2.0, -1.0), TFMessage).transforms
-        assert tf.header.frame_id == 'o' * n and tf.transform.translation.y == 2.0
+    # several transforms with names of every length mod 4 (padding to the 8-aligned doubles)
+    pairs = [('o' * n, f'c{n}' * n) for n in range(1, 9)]
+    poses = [(n, -n, 0.5, 0.0, 0.0, 0.0, 1.0) for n in range(1, 9)]
+    msg = deserialize_message(TfEncoder(pairs).encode(7_000_000_005, poses), TFMessage)
+    assert [_plain(t) for t in msg.transforms] == [
+        (7, 5, p, c, (float(n), float(-n), 0.5), (0.0, 0.0, 0.0, 1.0))
+        for (p, c), n in zip(pairs, range(1, 9))]
+    with pytest.raises(ValueError):
+        TfEncoder(pairs).encode(0, poses[:-1])          # one pose per transform
 
 
 def test_encode_many_transforms_and_refusals():
@@ -74,7 +82,7 @@ def test_encode_many_transforms_and_refusals():
     with pytest.raises(ValueError, match='non-finite'):
         encode_tf_message([Transform(0, 'a', 'b', (math.nan, 0, 0), (0, 0, 0, 1))])
     with pytest.raises(ValueError, match='non-finite'):
-        PlanarTfEncoder('odom', 'base_link').encode(0, 0.0, math.inf, 0.0)
+        TfEncoder([('odom', 'base_link')]).encode(0, [_planar(0.0, math.inf, 0.0)])
 
 
 def test_wheel_frames_from_the_vehicle_geometry():
@@ -123,6 +131,13 @@ def test_urdf_joints_match_the_joint_states_and_dimensions_the_params():
         assert xyz == pytest.approx([x, y, p.r_eff_m])
     radii = {float(c.get('radius')) for c in root.iter('cylinder')}
     assert radii == {p.r_eff_m}
+    # the moving joints broadcast on /tf are the description's, with its parents and children
+    for name, parent, child, axis in moving_joints():
+        assert joints[name].find('parent').get('link') == parent
+        assert joints[name].find('child').get('link') == child
+        assert joints[name].find('axis').get('xyz') == ('0 1 0' if axis == 'y' else '0 0 1')
+    assert {m[0] for m in moving_joints()} == {
+        n for n, j in joints.items() if j.get('type') != 'fixed'}
     # the static frames published are the description's fixed joints
     assert {t.child for t in wheel_transforms(p, 'base_link')} == {
         j.find('child').get('link') for j in joints.values() if j.get('type') == 'fixed'}
@@ -168,6 +183,21 @@ def test_broadcaster_frames_follow_the_namespace_and_parameters():
         named.frames.every = 1
         named.frames.publish_odom(9, math.nan, 0.0, 0.0)
         assert len(sent) == 2 and named.frames.refused == 1
+        # the moving joints ride along at the sample's angles, as robot_state_publisher does
+        car.publish = lambda pub, data: sent.append(data)
+        car.frames.publish_odom(10, 3.0, 4.0, 0.5, (0.1, 0.2, 0.3, 0.4), 0.25)
+        tfs = deserialize_message(sent[-1], TFMessage).transforms
+        assert [(t.header.frame_id, t.child_frame_id) for t in tfs] == [
+            ('car1/odom', 'car1/base_link')] + [
+            ('car1/' + parent, 'car1/' + child) for _, parent, child, _ in moving_joints()]
+        assert {t.header.stamp.nanosec for t in tfs} == {10}
+        yaw = [2 * math.atan2(t.transform.rotation.z, t.transform.rotation.w) for t in tfs]
+        spin = [2 * math.atan2(t.transform.rotation.y, t.transform.rotation.w) for t in tfs]
+        assert yaw[:3] == pytest.approx([0.5, 0.25, 0.25]) and yaw[3:] == [0.0] * 4
+        assert spin[3:] == pytest.approx([0.1, 0.2, 0.3, 0.4]) and spin[:3] == [0.0] * 3
+        car.frames.publish_odom(11, 3.0, 4.0, 0.5, (0.1, 0.2, 0.3, 0.4), math.nan)
+        (only,) = deserialize_message(sent[-1], TFMessage).transforms
+        assert only.child_frame_id == 'car1/base_link' and car.frames.joints_refused == 1
         for node in (root, car, named):
             node.destroy_node()
     finally:
