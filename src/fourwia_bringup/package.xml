@@ -23,6 +23,11 @@
   <!-- the node executables bringup and rediagnose start -->
   <exec_depend>fourwia_diagnosis</exec_depend>
   <exec_depend>fourwia_ftc</exec_depend>
+  <exec_depend>fourwia_can</exec_depend>
+  <!-- ros2 launch fourwia_bringup fourwia.launch.yaml on a full ROS install (not installable
+       here: fourwia_bringup.launchfile reads the file instead) -->
+  <exec_depend>launch_ros</exec_depend>
+  <exec_depend>launch_yaml</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <!-- pip: mcap (requirements/python.txt; brings zstandard and lz4 for chunk compression) -->

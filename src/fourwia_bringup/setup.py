@@ -7,9 +7,10 @@ package_name = 'fourwia_bringup'
 
 
 def config_files():
-    """Install config/** under share/<pkg>/config, keeping sub-folders."""
+    """Install config/** and launch/* under share/<pkg>/, keeping sub-folders (ros2 launch
+    finds launch files in share/<pkg>/launch)."""
     out = []
-    for path in sorted(glob('config/**/*.yaml', recursive=True)):
+    for path in sorted(glob('config/**/*.yaml', recursive=True) + glob('launch/*.launch.*')):
         out.append((os.path.join('share', package_name, os.path.dirname(path)), [path]))
     return out
 

@@ -19,6 +19,7 @@ import argparse
 import json
 import math
 from pathlib import Path
+import re
 import signal
 import subprocess
 import sys
@@ -34,6 +35,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 
 from fourwia_bringup.graph import GraphError, ProcessGraph, pick_domain_id
+from fourwia_bringup.launchfile import qualify
 from fourwia_bringup.options import (
     CAN_PORT_BASE,
     RUN_INFO_KEY,
@@ -60,25 +62,38 @@ MONITORED = ('/truth/plant', '/fault_diagnosis', '/wheel_torque_cmd', '/controll
              '/plant/done', '/driver/reference')
 
 
+def graph_endpoints(namespace: str | None) -> dict[str, tuple[int, int]]:
+    """:data:`GRAPH_ENDPOINTS` with the topics under ``namespace`` (None: the root)."""
+    return {qualify(t.lstrip('/'), namespace or '/'): v for t, v in GRAPH_ENDPOINTS.items()}
+
+
 class Monitor:
     """Collects what scoring needs, keyed by header stamp (rows in sim-time order).
 
     The messages of :data:`fourwia_bringup.runlog.LOG_TOPICS` go into ``records`` (a
-    RunRecords, as the bag report collects them); ``/plant/done`` sets ``done``.
+    RunRecords, as the bag report collects them); ``/plant/done`` sets ``done``. It subscribes
+    the relative names, so a monitor node in a namespace watches the graph of that namespace;
+    ``received`` and ``subscriptions`` are keyed by the fully qualified topic names.
     """
 
     def __init__(self, node: Any) -> None:
         self.node = node
+        ns = node.get_namespace()
         self.records = RunRecords()
         self.done = False
         self.received: dict[str, int] = {}
         self.last_sim_time = 0.0
         self.subscriptions: dict[str, Any] = {}
 
+        def full(topic: str) -> str:
+            return qualify(topic.lstrip('/'), ns)
+
         def keep(topic: str):
+            name = full(topic)
+
             def cb(msg):
                 self.records.add(topic, msg)
-                self.received[topic] = self.received.get(topic, 0) + 1
+                self.received[name] = self.received.get(name, 0) + 1
             return cb
 
         keep_truth = keep('/truth/plant')
@@ -87,23 +102,21 @@ class Monitor:
             keep_truth(msg)
             self.last_sim_time = msg.sim_time
 
-        self.subscriptions['/truth/plant'] = node.create_subscription(
-            PlantTruth, '/truth/plant', on_truth, RECORD_QOS)
+        self.subscriptions[full('truth/plant')] = node.create_subscription(
+            PlantTruth, 'truth/plant', on_truth, RECORD_QOS)
         dq = type(DIAGNOSIS_QOS)(history=DIAGNOSIS_QOS.history, depth=1000,
                                  reliability=DIAGNOSIS_QOS.reliability,
                                  durability=DIAGNOSIS_QOS.durability)
-        self.subscriptions['/fault_diagnosis'] = node.create_subscription(
-            FaultDiagnosis, '/fault_diagnosis', keep('/fault_diagnosis'), dq)
-        self.subscriptions['/wheel_torque_cmd'] = node.create_subscription(
-            JointState, '/wheel_torque_cmd', keep('/wheel_torque_cmd'), RECORD_QOS)
-        self.subscriptions['/controller/status'] = node.create_subscription(
-            ControllerStatus, '/controller/status', keep('/controller/status'), RECORD_QOS)
-        self.subscriptions['/driver/reference'] = node.create_subscription(
-            DriverReference, '/driver/reference', keep('/driver/reference'), RECORD_QOS)
+        for topic, msg_type, qos in (('/fault_diagnosis', FaultDiagnosis, dq),
+                                     ('/wheel_torque_cmd', JointState, RECORD_QOS),
+                                     ('/controller/status', ControllerStatus, RECORD_QOS),
+                                     ('/driver/reference', DriverReference, RECORD_QOS)):
+            self.subscriptions[full(topic)] = node.create_subscription(
+                msg_type, topic.lstrip('/'), keep(topic), qos)
 
         def on_done(msg):
             self.done = self.done or bool(msg.data)
-        node.create_subscription(Bool, '/plant/done', on_done, LATCHED_QOS)
+        node.create_subscription(Bool, 'plant/done', on_done, LATCHED_QOS)
 
     align_lag_ns: int = 0
     """--vehicle can: > 0 re-keys the truth to the bridge's sample stamps (runlog.align_truth)."""
@@ -132,8 +145,11 @@ def recorded_extra_endpoints(opts: argparse.Namespace,
                              expected: dict[str, tuple[int, int]]) -> dict[str, tuple[int, int]]:
     """Endpoints to wait for so that the recorder has subscribed every node-published topic."""
     lockstep = opts.clock == 'lockstep'
-    extra = {'/controller/status': (1, 1), '/plant/done': (1, 1), '/diagnostics': (3, 0),
-             '/clock': (1, 2 if lockstep else 0)}   # diagnosis and controller use sim time
+    ns = getattr(opts, 'namespace', None) or '/'
+    clock = qualify('clock', ns) if ns != '/' and lockstep else '/clock'
+    extra = {qualify('controller/status', ns): (1, 1), qualify('plant/done', ns): (1, 1),
+             '/diagnostics': (3, 0),
+             clock: (1, 2 if lockstep else 0)}   # diagnosis and controller use sim time
     return {t: v for t, v in extra.items() if t not in expected}
 
 
@@ -147,8 +163,12 @@ def start_recorder(graph: ProcessGraph, node: Any, opts: argparse.Namespace) -> 
     the bag's custom_data (fourwia_bringup.options.RUN_INFO_KEY) for report and re-diagnosis.
     """
     info = json.dumps(run_info_from_opts(opts), sort_keys=True)
+    only = []
+    ns = getattr(opts, 'namespace', None)
+    if ns:   # another graph may share the domain: only this one's topics and /diagnostics
+        only = ['--regex', f'^({re.escape(ns)}/.*|/diagnostics)$']
     graph.start_node('recorder', 'fourwia_bringup', 'recorder',
-                     ['--all', '--output', str(opts.record),
+                     ['--all', *only, '--output', str(opts.record),
                       '--custom-data', f'{RUN_INFO_KEY}={info}'])
 
 
@@ -204,9 +224,10 @@ def run(opts: argparse.Namespace, progress: Any = None,
     log_dir = Path(opts.log_dir) if opts.log_dir else Path(tempfile.mkdtemp(prefix='fourwia-'))
     say = progress or (lambda text: None)
 
+    ns = getattr(opts, 'namespace', None) or '/'
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain)
-    node = Node('bringup_monitor', context=ctx)
+    node = Node('bringup_monitor', namespace=ns, context=ctx)
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
     graph = ProcessGraph(log_dir, domain_id=domain)
@@ -223,15 +244,16 @@ def run(opts: argparse.Namespace, progress: Any = None,
             opts.can_port = CAN_PORT_BASE + domain     # one bus per domain: no crosstalk
         for name, pkg, exe, args in node_commands(opts, scenario):
             graph.start_node(name, pkg, exe, args)
-        expected = dict(GRAPH_ENDPOINTS)
-        for topic in ('/truth/plant', '/wheel_torque_cmd', '/fault_diagnosis',
-                      '/driver/reference'):
+        expected = graph_endpoints(ns)
+        for topic in ('truth/plant', 'wheel_torque_cmd', 'fault_diagnosis',
+                      'driver/reference'):
+            topic = qualify(topic, ns)
             pubs, subs = expected.get(topic, (1, 0))
             expected[topic] = (pubs, subs + 1)     # the monitor
         if opts.record:
             expected.update(recorded_extra_endpoints(opts, expected))
             if can:   # the bridge's CAN-side topics, and one more /diagnostics publisher
-                expected.update({'/motor/states': (1, 0), '/diagnostics': (4, 0)})
+                expected.update({qualify('motor/states', ns): (1, 0), '/diagnostics': (4, 0)})
             expected = {t: (p, s + 1) for t, (p, s) in expected.items()}
         say(f'graph: domain {domain}, logs in {log_dir}; waiting for endpoints to match')
         wait_for_endpoints(node, expected, timeout_s=60.0, check=graph.check_alive)
@@ -239,7 +261,7 @@ def run(opts: argparse.Namespace, progress: Any = None,
         t_ready = time.monotonic() - t_start
         start_plant(node, lambda t: spin_once(node, t), graph.check_alive,
                     started=lambda: bool(monitor.records.truth), say=say,
-                    service='/can_vehicle/start' if can else '/plant_node/start')
+                    service=qualify('can_vehicle/start' if can else 'plant_node/start', ns))
         say(f'graph ready in {t_ready:.1f} s; running {scenario.name} for {duration:g} s '
             f'({opts.clock}, {opts.rate:g} Hz, {opts.controller})')
         t_run0 = time.monotonic()
@@ -288,7 +310,8 @@ def run(opts: argparse.Namespace, progress: Any = None,
             log_out.update(run_log)
         summary = score(run_log, opts, scenario, duration, wall_run)
         summary['messages'] = read_counts(graph)
-        summary['graph'] = {'domain_id': domain, 'clock': opts.clock, 'rate_hz': opts.rate,
+        summary['graph'] = {'domain_id': domain, 'namespace': ns, 'clock': opts.clock,
+                            'rate_hz': opts.rate,
                             'ready_s': t_ready, 'wall_time_s': wall_run,
                             'received_by_monitor': dict(sorted(monitor.received.items())),
                             'log_dir': str(log_dir)}

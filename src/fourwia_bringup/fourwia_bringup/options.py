@@ -3,10 +3,12 @@
 One place for what ``scripts/bringup.py`` accepts and what it means for each node:
 
 - :func:`build_parser` and :func:`validate`: the command line and the checks argparse cannot do;
-- :func:`node_commands`: the ``--ros-args`` of ``plant_node``, ``diagnosis_node`` and
-  ``controller_node`` for these options (also how executor, wire format and profiling reach
-  the nodes: as the node-base parameters ``executor``, ``wire``, ``profile_dir``,
-  ``profile_clock``);
+- :func:`launch_arguments`: these options as the arguments of ``launch/fourwia.launch.yaml``,
+  the one description of the graph (nodes, names, namespace, parameter files, parameters,
+  remaps; also how executor, wire format and profiling reach the nodes: as the node-base
+  parameters ``executor``, ``wire``, ``profile_dir``, ``profile_clock``);
+- :func:`node_commands`: the processes that file starts for them (fourwia_bringup.launchfile),
+  as ``(name, package, executable, --ros-args ...)``;
 - the run description stored in a bag (``bringup --record`` puts it in metadata.yaml
   ``custom_data`` under :data:`RUN_INFO_KEY`) and read back by the report and re-diagnosis:
   :func:`run_info_from_opts`, :func:`opts_from_run_info`, :func:`run_options_of_bag`.
@@ -21,8 +23,9 @@ import os
 from pathlib import Path
 from typing import Any
 
+from fourwia_bringup import launchfile
 from fourwia_bringup.bag import read_metadata_yaml
-from fourwia_bringup.graph import ros_args
+from fourwia_bringup.launchfile import normalize_namespace, package_launch_file, qualify
 from fourwia_model.tire import load_tire_model
 from fourwia_plant.mismatch import parse_sensor_faults, plant_tires
 from fourwia_plant.motors import parse_faults
@@ -30,7 +33,7 @@ from fourwia_plant.scenarios import Scenario, load_scenario
 from fourwia_ros.base_node import DEFAULT_EXECUTOR, EXECUTORS, PROFILE_CLOCKS, WIRES
 
 # The node base's defaults of its ``wire`` and ``profile_clock`` parameters (test_options checks
-# them against a FourwiaNode): options at these values are not passed to the nodes.
+# them against a FourwiaNode, and the launch file's defaults against the nodes').
 DEFAULT_WIRE = 'cdr'
 DEFAULT_PROFILE_CLOCK = 'cpu'
 
@@ -39,7 +42,11 @@ DEFAULT_PROFILE_CLOCK = 'cpu'
 RUN_INFO_KEY = 'fourwia_run'
 RUN_INFO_FIELDS = ('scenario', 'mu', 'fault', 'controller', 'driver_lag', 'duration', 'clock',
                    'rate', 'seed', 'executor', 'wire', 'plant_tire', 'sensor_fault',
-                   'vehicle')
+                   'vehicle', 'namespace')
+
+# The launch file bringup builds its graph from (installed in share/fourwia_bringup/launch).
+LAUNCH_PACKAGE = 'fourwia_bringup'
+LAUNCH_FILE = 'fourwia.launch.yaml'
 
 
 CAN_CHANNEL = '239.74.163.2'
@@ -108,6 +115,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument('--can-param', action='append', default=None, metavar='NAME:=VALUE',
                     help='extra can_vehicle parameter (bus fault injection, e.g. '
                     'drop_fraction:=0.05, gap_at_s:=3); repeatable')
+    ap.add_argument('--namespace', default=None, metavar='NS',
+                    help='run the whole graph under this ROS namespace (car1, /fleet/car1): '
+                    'every topic and service but /diagnostics is under it; in lockstep the sim '
+                    'clock too (NS/clock), so that several graphs can share a domain')
     ap.add_argument('--quiet', action='store_true', help='no progress lines')
     return ap
 
@@ -134,6 +145,12 @@ def validate(opts: argparse.Namespace) -> None:
     if opts.record is not None and Path(opts.record).exists():
         raise ValueError(f'--record {opts.record}: exists (the bag directory is created by the '
                          'recorder; bags are never overwritten)')
+    if getattr(opts, 'namespace', None) is not None:
+        try:
+            ns = normalize_namespace(opts.namespace)
+        except ValueError as err:
+            raise ValueError(f'--namespace: {err}') from None
+        opts.namespace = None if ns == '/' else ns
     if getattr(opts, 'vehicle', 'sim') == 'can':
         opts.clock = 'realtime'        # the CAN vehicle steps on the wall clock only
         for item in opts.can_param or ():
@@ -144,88 +161,81 @@ def validate(opts: argparse.Namespace) -> None:
         raise ValueError(f'--profile {opts.profile}: exists and is not a directory')
 
 
-def node_base_params(opts: argparse.Namespace) -> dict[str, Any]:
-    """The node-base parameters (fourwia_ros) every node gets for these options.
+def launch_arguments(opts: argparse.Namespace, scenario: Scenario) -> dict[str, str]:
+    """The launch arguments of ``launch/fourwia.launch.yaml`` for these options.
 
-    Only values that differ from the node base's defaults are given, so a default run starts
-    the nodes with exactly the parameters it always had.
-
-    :return: parameter name -> value (``executor``, ``wire``, ``profile_dir``,
-        ``profile_clock``).
-    """
-    params: dict[str, Any] = {}
-    if opts.executor != DEFAULT_EXECUTOR:
-        params['executor'] = opts.executor
-    if opts.wire != DEFAULT_WIRE:
-        params['wire'] = opts.wire
-    if opts.profile:
-        params['profile_dir'] = os.path.abspath(opts.profile)
-        if opts.profile_clock != DEFAULT_PROFILE_CLOCK:
-            params['profile_clock'] = opts.profile_clock
-    return params
-
-
-def node_commands(opts: argparse.Namespace,
-                  scenario: Scenario) -> list[tuple[str, str, str, list[str]]]:
-    """(name, package, executable, args) of each node for these options.
+    An option left unset leaves its argument at the file's default (the node's own default);
+    the scenario's nominal-model settings (k0, known friction, constant torque of the diag-*
+    scenarios) become the arguments a ``ros2 launch`` user would give by hand.
 
     :param opts: options as :func:`build_parser` gives them (validated).
     :param scenario: the scenario ``opts.scenario`` names (load_scenario).
     """
-    lockstep = opts.clock == 'lockstep'
-    faults = 'scenario' if not opts.fault else ','.join(opts.fault)
-    base = node_base_params(opts)
-    plant = {'scenario': opts.scenario, 'clock_mode': opts.clock, 'rate_hz': opts.rate,
-             'faults': faults, 'autostart': False, 'seed': opts.seed}
-    if opts.mu is not None:
-        plant['mu'] = opts.mu
-    if opts.driver_lag is not None:
-        plant['driver_lag_s'] = opts.driver_lag
-    if opts.duration is not None:
-        plant['duration_s'] = opts.duration
+    can = getattr(opts, 'vehicle', 'sim') == 'can'
+    args = {'vehicle': 'can' if can else 'sim', 'scenario': opts.scenario, 'clock': opts.clock,
+            'rate_hz': str(float(opts.rate)),
+            'faults': 'scenario' if not opts.fault else ','.join(opts.fault),
+            'autostart': 'false', 'seed': str(int(opts.seed)), 'controller': opts.controller,
+            'executor': opts.executor, 'wire': opts.wire}
+    namespace = getattr(opts, 'namespace', None)
+    if namespace:
+        args['namespace'] = namespace
+        if opts.clock == 'lockstep':    # each lockstep graph keeps its sim clock to itself
+            args['clock_topic'] = qualify('clock', namespace)
+    optional = {'mu': opts.mu, 'driver_lag_s': opts.driver_lag, 'duration_s': opts.duration}
+    args.update({k: str(float(v)) for k, v in optional.items() if v is not None})
     if opts.plant_tire:
-        plant['plant_tire'] = opts.plant_tire
+        args['plant_tire'] = opts.plant_tire
     if opts.sensor_fault:
-        plant['sensor_faults'] = ','.join(opts.sensor_fault)
-    diag = {'rate_hz': opts.rate, 'use_sim_time': lockstep}
-    ctrl = {'rate_hz': opts.rate, 'use_sim_time': lockstep, 'mode': opts.controller}
+        args['sensor_faults'] = ','.join(opts.sensor_fault)
+    if opts.profile:
+        args['profile_dir'] = os.path.abspath(opts.profile)
+        args['profile_clock'] = opts.profile_clock
     if scenario.k0_override is not None:
-        diag['vehicle.k0'] = ctrl['vehicle.k0'] = float(scenario.k0_override)
+        args['k0'] = str(float(scenario.k0_override))
     if scenario.known_mu:
-        diag['friction.known_mu'] = True
-        diag['friction.mu_known'] = float(opts.mu if opts.mu is not None else scenario.mu)
+        args['known_mu'] = 'true'
+        args['mu_known'] = str(float(opts.mu if opts.mu is not None else scenario.mu))
     if scenario.constant_torque_nm is not None:
-        ctrl['constant_torque_nm'] = float(scenario.constant_torque_nm)
-    vehicle = [('plant_node', 'fourwia_plant', 'plant_node', ros_args(params={**plant, **base}))]
-    if getattr(opts, 'vehicle', 'sim') == 'can':
-        vehicle = can_commands(opts, plant, base, scenario)
+        args['constant_torque_nm'] = str(float(scenario.constant_torque_nm))
+    if can:
         # no frame of this CAN carries a position: the bridge's pose is dead-reckoned, so the
         # controller's path feedback (which needs a GPS/INS pose) is off
-        ctrl['path.feedback'] = False
-    return vehicle + [
-            ('diagnosis_node', 'fourwia_diagnosis', 'diagnosis_node',
-             ros_args(params={**diag, **base})),
-            ('controller_node', 'fourwia_ftc', 'controller_node',
-             ros_args(params={**ctrl, **base}))]
+        args['path_feedback'] = 'false'
+        args.update({'can_interface': opts.can_interface, 'can_channel': opts.can_channel,
+                     'can_port': str(int(opts.can_port or 0))})
+    return args
 
 
-def can_commands(opts: argparse.Namespace, plant: dict, base: dict,
-                 scenario: Scenario) -> list[tuple[str, str, str, list[str]]]:
-    """--vehicle can: the simulated vehicle ECU (the plant's parameters) and the bridge, on the
-    bus of --can-interface / --can-channel / --can-port (set by bringup from the domain id)."""
-    bus = {'interface': opts.can_interface, 'channel': opts.can_channel,
-           'port': int(opts.can_port or 0)}
-    extra: dict[str, Any] = {}
-    for item in opts.can_param or ():
-        key, _, value = item.partition(':=')
-        extra[key.strip()] = value.strip()
-    bridge = {**bus, 'rate_hz': opts.rate}
-    if scenario.k0_override is not None:
-        bridge['vehicle.k0'] = float(scenario.k0_override)
-    return [('can_vehicle', 'fourwia_plant', 'can_vehicle',
-             ros_args(params={**plant, **bus, **extra, **base})),
-            ('can_bridge_node', 'fourwia_can', 'can_bridge_node',
-             ros_args(params={**bridge, **base}))]
+def launch_file_path() -> str:
+    """The installed ``fourwia.launch.yaml`` (the source tree's when not installed)."""
+    return package_launch_file(LAUNCH_PACKAGE, LAUNCH_FILE)
+
+
+def node_commands(opts: argparse.Namespace, scenario: Scenario,
+                  launch_file: str | None = None) -> list[tuple[str, str, str, list[str]]]:
+    """(name, package, executable, args) of each node for these options, from the launch file.
+
+    The nodes, their names, namespace, parameter files, parameters and remaps are the launch
+    file's for :func:`launch_arguments`; only the ``--can-param`` extras (bench fault injection
+    of ``can_vehicle``, any parameter) are added here, after the file's, as given.
+
+    :param opts: options as :func:`build_parser` gives them (validated).
+    :param scenario: the scenario ``opts.scenario`` names (load_scenario).
+    :param launch_file: another launch file of the same arguments (default: the package's).
+    :raises LaunchFileError: the file is outside the subset or its arguments do not fit.
+    """
+    nodes = launchfile.load(launch_file or launch_file_path(),
+                            launch_arguments(opts, scenario))
+    out = []
+    for node in nodes:
+        args = node.ros_args()
+        if node.executable == 'can_vehicle':
+            for item in opts.can_param or ():
+                key, _, value = item.partition(':=')
+                args += ['-p', f'{key.strip()}:={value.strip()}']
+        out.append((node.name or node.executable, node.package, node.executable, args))
+    return out
 
 
 # ------------------------------------------------------------------ run description in a bag

@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 from collections.abc import Sequence
 import json
+import re
 import signal
 import sys
 import time
@@ -43,6 +44,8 @@ class Recorder(Node):
     :param output: bag directory to create (None: rosbag2_YYYY_MM_DD-HH_MM_SS in cwd).
     :param topics: topics to record (ignored entries none; duplicates ignored).
     :param record_all: record every discovered topic (hidden ones only if include_hidden).
+    :param regex: record the discovered topics this regular expression finds (re.search), as
+        ``ros2 bag record --regex``; hidden ones only if include_hidden.
     :param topic_types: topic -> type to subscribe before any publisher is discovered
         (request QoS reliable + volatile, as rosbag2 uses when no publisher is known).
     :param include_hidden: with record_all, also record topics with a '_' path component.
@@ -59,14 +62,20 @@ class Recorder(Node):
     """
 
     def __init__(self, output: str | None = None, topics: Sequence[str] = (),
-                 record_all: bool = False, *, topic_types: dict[str, str] | None = None,
+                 record_all: bool = False, *, regex: str | None = None,
+                 topic_types: dict[str, str] | None = None,
                  include_hidden: bool = False, exclude: Sequence[str] = (),
                  qos_depth: int = DEFAULT_QOS_DEPTH, discovery_period_s: float = 0.1,
                  compression: str = 'zstd', flush_interval_s: float = 1.0,
                  custom_data: dict[str, str] | None = None,
                  node_name: str = 'recorder', context: Context | None = None) -> None:
-        if not topics and not record_all and not topic_types:
-            raise ValueError('nothing to record: give topics, topic_types or record_all')
+        if not topics and not record_all and not topic_types and not regex:
+            raise ValueError('nothing to record: give topics, topic_types, a regex or '
+                             'record_all')
+        try:
+            self._regex = re.compile(regex) if regex else None
+        except re.error as err:
+            raise ValueError(f'regex {regex!r}: {err}') from None
         if qos_depth < 1:
             raise ValueError(f'qos_depth must be >= 1, got {qos_depth}')
         super().__init__(node_name, context=context)
@@ -115,7 +124,11 @@ class Recorder(Node):
             return False
         if topic in self._wanted:
             return True
-        return self._record_all and (self._include_hidden or not _is_hidden(topic))
+        if not self._include_hidden and _is_hidden(topic):
+            return False
+        if self._regex is not None:
+            return self._regex.search(topic) is not None
+        return self._record_all
 
     def _discover(self) -> None:
         if self._closed:
@@ -238,6 +251,9 @@ def build_arg_parser() -> argparse.ArgumentParser:
     parser.add_argument('--topics', dest='topic_list', nargs='+', default=[],
                         metavar='TOPIC', help='topics to record')
     parser.add_argument('-a', '--all', action='store_true', help='record all topics')
+    parser.add_argument('-e', '--regex', default=None, metavar='REGEX',
+                        help='record the topics this regular expression finds (with --all '
+                        'too: only those)')
     parser.add_argument('--include-hidden-topics', action='store_true',
                         help='with --all, also record hidden topics')
     parser.add_argument('--exclude', nargs='+', default=[], metavar='TOPIC',
@@ -298,7 +314,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, on_signal)
     try:
         recorder = Recorder(args.output, list(args.topics) + list(args.topic_list), args.all,
-                            topic_types=topic_types,
+                            regex=args.regex, topic_types=topic_types,
                             include_hidden=args.include_hidden_topics, exclude=args.exclude,
                             qos_depth=args.qos_depth, discovery_period_s=args.polling_interval,
                             compression=args.compression, flush_interval_s=args.flush_interval,

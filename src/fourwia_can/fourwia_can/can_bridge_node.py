@@ -79,9 +79,11 @@ class CanBridgeNode(FourwiaNode):
                  hi=1e6, read_only=True)
         hold = p('safe_hold_s', SAFE_HOLD_S, 'authority alarm: last good command held this '
                  'long before the ramp, s', lo=0.0, hi=10.0, read_only=True)
-        self.command_source = p('command_source', '/controller_node', 'the one node allowed '
-                                'to publish wheel_torque_cmd (fully qualified name)',
-                                read_only=True)
+        source = p('command_source', 'controller_node', 'the one node allowed to publish '
+                   "wheel_torque_cmd (a relative name is taken in this node's namespace)",
+                   read_only=True)
+        self.command_source = source if source.startswith('/') else \
+            self.get_namespace().rstrip('/') + '/' + source
         telemetry = p('telemetry_rate_hz', 50.0, 'motor/states rate, Hz', lo=0.1, hi=2000.0,
                       read_only=True)
         vehicle = self.vehicle_params()
@@ -362,7 +364,7 @@ class CanBridgeNode(FourwiaNode):
                  'torque_nm': m.torque_nm, 'wheel_speed_radps': m.wheel_speed_radps,
                  'faults': ','.join(m.faults), 'derating': m.derating}))
         self.publish(self.pub_diag, diagnostic_array(self.get_clock().now().to_msg(),
-                                                     statuses))
+                                                     statuses, self.get_namespace()))
 
     def destroy_node(self) -> None:
         self.get_logger().info(

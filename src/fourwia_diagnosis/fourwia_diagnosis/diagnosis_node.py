@@ -279,7 +279,7 @@ class DiagnosisNode(FourwiaNode):
                 {'mu_hat': float(out.mu_hat[i]), 'k_hat': float(out.k_hat[i]),
                  'phi_nm': float(out.phi_nm[i]), 'e_k': float(out.e_k[i]),
                  'threshold': float(out.threshold[i]), 'excited': bool(out.excited[i])}))
-        self.publish(self.pub_diag, diagnostic_array(stamp, statuses))
+        self.publish(self.pub_diag, diagnostic_array(stamp, statuses, self.get_namespace()))
 
     # ------------------------------------------------------------ staleness, input status
     def watchdog(self) -> None:
@@ -330,7 +330,8 @@ class DiagnosisNode(FourwiaNode):
              'cannot_tell_samples': self.cannot_tell,
              'sync_dropped': self.sync.dropped, 'sync_duplicates': self.sync.duplicates,
              **refused_values(self.input_errors)})
-        self.publish(self.pub_diag, diagnostic_array(self.get_clock().now().to_msg(), [status]))
+        self.publish(self.pub_diag, diagnostic_array(self.get_clock().now().to_msg(), [status],
+                                                     self.get_namespace()))
 
 
 def main(args=None) -> int:

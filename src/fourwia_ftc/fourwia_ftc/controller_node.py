@@ -407,7 +407,8 @@ class ControllerNode(FourwiaNode):
              'fallbacks': self.fallbacks, 'resends_answered': self.resends_answered,
              'sync_dropped': self.sync.dropped, 'sync_duplicates': self.sync.duplicates,
              **refused_values(self.input_errors)})
-        self.publish(self.pub_diag, diagnostic_array(self.get_clock().now().to_msg(), [status]))
+        self.publish(self.pub_diag, diagnostic_array(self.get_clock().now().to_msg(), [status],
+                                                     self.get_namespace()))
 
 
 def main(args=None) -> int:

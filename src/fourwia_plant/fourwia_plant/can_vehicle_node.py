@@ -237,7 +237,8 @@ class CanVehicleNode(PlantNode):
              'inverters_safe': ','.join(w for w, s in zip(WHEELS, self.wheel_safe) if s),
              **{f'bus_{k}': v for k, v in sorted(link.counts.items())},
              **{f'temperature_{w}_c': float(t) for w, t in zip(WHEEL_CODES, self.temperature)}})
-        self.publish(self.pub_diag, diagnostic_array(self.get_clock().now().to_msg(), [status]))
+        self.publish(self.pub_diag, diagnostic_array(self.get_clock().now().to_msg(), [status],
+                                                     self.get_namespace()))
 
     def destroy_node(self) -> None:
         self.link.stop()

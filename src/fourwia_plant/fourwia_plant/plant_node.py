@@ -430,7 +430,8 @@ class PlantNode(FourwiaNode):
              'command_latency_max_s': self.cmd_latency_max_s,
              'faults': self.sim.faults.to_string(), **refused_values(self.input_errors)})
         self.cmd_latency_max_s = 0.0
-        self.publish(self.pub_diag, diagnostic_array(self.get_clock().now().to_msg(), [status]))
+        self.publish(self.pub_diag, diagnostic_array(self.get_clock().now().to_msg(), [status],
+                                                     self.get_namespace()))
 
 
 def main(args=None) -> int:

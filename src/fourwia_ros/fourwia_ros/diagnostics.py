@@ -24,10 +24,21 @@ def diagnostic_status(name: str, level: int, message: str, hardware_id: str = ''
     return status
 
 
-def diagnostic_array(stamp: Any, statuses: list[DiagnosticStatus]) -> DiagnosticArray:
-    """A DiagnosticArray stamped ``stamp`` (builtin_interfaces/Time) holding ``statuses``."""
+def diagnostic_array(stamp: Any, statuses: list[DiagnosticStatus],
+                     namespace: str = '/') -> DiagnosticArray:
+    """A DiagnosticArray stamped ``stamp`` (builtin_interfaces/Time) holding ``statuses``.
+
+    :param namespace: the publishing node's namespace. ``/diagnostics`` is one absolute topic
+        for every graph in the domain, so under a namespace each status name gets it in front
+        (``car1/fourwia/plant``) and two vehicles' statuses stay apart; at the root the names
+        are as given.
+    """
     msg = DiagnosticArray()
     msg.header.stamp = stamp
+    prefix = namespace.strip('/')
+    if prefix:
+        for status in statuses:
+            status.name = f'{prefix}/{status.name}'
     msg.status = statuses
     return msg
 
