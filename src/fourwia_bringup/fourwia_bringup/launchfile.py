@@ -7,8 +7,8 @@ subset of the front end is understood; anything else is refused with the key, th
 the line, never skipped:
 
 * the document: ``launch:`` holding a list of entities, each a mapping with one key;
-* ``arg``: ``name``, ``default``, ``description`` (a launch argument; without a default it must
-  be given);
+* ``arg``: ``name``, ``default``, ``description``, ``choice`` (a list of ``value:``; any other
+  value is refused) (a launch argument; without a default it must be given);
 * ``node``: ``pkg``, ``exec``, ``name``, ``namespace``, ``if`` / ``unless``, ``param`` (a list
   of ``from: FILE`` or ``name`` + ``value`` with an optional ``type`` of str, int, float or
   bool), ``remap`` (a list of ``from`` + ``to``);
@@ -43,7 +43,7 @@ from typing import Any, Callable, Mapping, Sequence
 import yaml
 
 #: Keys each entity may have; nothing else is read.
-ARG_KEYS = ('name', 'default', 'description')
+ARG_KEYS = ('name', 'default', 'description', 'choice')
 NODE_KEYS = ('pkg', 'exec', 'name', 'namespace', 'if', 'unless', 'param', 'remap')
 PARAM_KEYS = ('from', 'name', 'value', 'type')
 REMAP_KEYS = ('from', 'to')
@@ -65,6 +65,7 @@ class LaunchArgument:
     default: str | None
     description: str
     line: int
+    choices: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -428,7 +429,8 @@ def read(path: str) -> LaunchDescription:
                 name, _string(body.value.get('default'), 'default', f'arg {name!r}', path,
                               required=False),
                 _string(body.value.get('description'), 'description', f'arg {name!r}', path,
-                        required=False) or '', body.line))
+                        required=False) or '', body.line,
+                _choices(body.value.get('choice'), name, path)))
         else:
             label = _node_label(body.value)
             _check_keys(body.value, NODE_KEYS, f'node {label}', path)
@@ -451,6 +453,23 @@ def read(path: str) -> LaunchDescription:
     if dup:
         raise LaunchFileError(f'{path}: launch argument(s) declared twice: {dup}')
     return desc
+
+
+def _choices(item: _Item | None, name: str, path: str) -> tuple[str, ...]:
+    if item is None:
+        return ()
+    if not isinstance(item.value, list) or not item.value:
+        raise LaunchFileError(f'{path}:{item.line}: choice of arg {name!r} must be a list of '
+                              'value: entries')
+    out = []
+    for entry in item.value:
+        if not isinstance(entry.value, dict):
+            raise LaunchFileError(f'{path}:{entry.line}: each choice of arg {name!r} is a '
+                                  'mapping with value:')
+        _check_keys(entry.value, ('value',), f'a choice of arg {name!r}', path)
+        out.append(_string(entry.value.get('value'), 'value', f'a choice of arg {name!r}',
+                           path))
+    return tuple(out)
 
 
 def _node_label(body: dict) -> str:
@@ -485,6 +504,9 @@ def argument_values(desc: LaunchDescription, given: Mapping[str, str],
         else:
             raise LaunchFileError(f'{desc.path}:{arg.line}: launch argument {arg.name!r} has '
                                   'no default and was not given')
+        if arg.choices and values[arg.name] not in arg.choices:
+            raise LaunchFileError(f'{desc.path}:{arg.line}: launch argument {arg.name!r}: '
+                                  f'{values[arg.name]!r} is not one of {list(arg.choices)}')
     return values
 
 

@@ -6,17 +6,18 @@
 #
 # Written in the subset of the launch_ros YAML front end that fourwia_bringup.launchfile reads
 # as well (arg; node with pkg, exec, name, namespace, if/unless, param from a file or
-# name/value/type, remap; $(var), $(find-pkg-share), $(equals), $(not-equals)): anything else
-# is refused there, so keep to it. Every default below is the node's own default (a test
-# checks), so a node started here with no argument runs as `ros2 run` starts it.
+# name/value/type, remap; $(var), $(find-pkg-share), $(equals), $(not-equals); arg choice):
+# anything else is refused there, so keep to it. Every parameter default below is the node's
+# own default (a test checks), except use_sim_time, true with the lockstep clock, the graph's
+# default; the CAN vehicle needs clock:=realtime (it refuses lockstep at start).
 # Parameter files are keyed /**: and go only to their own node; relative topic names put a
 # whole graph under namespace:=NS; /clock and /diagnostics stay absolute, as ROS defines them
 # (clock_topic:=NS/clock keeps two lockstep graphs in one domain apart).
 launch:
 - arg: {name: namespace, default: '', description: 'namespace of every node and topic of the graph (empty: the root)'}
-- arg: {name: vehicle, default: sim, description: 'sim: plant_node on ROS; can: can_vehicle on a CAN bus behind can_bridge_node (give clock:=realtime)'}
+- arg: {name: vehicle, default: sim, description: 'sim: plant_node on ROS; can: can_vehicle on a CAN bus behind can_bridge_node (give clock:=realtime)', choice: [value: sim, value: can]}
 - arg: {name: scenario, default: j-turn, description: 'scenario name (fourwia_plant config/scenarios)'}
-- arg: {name: clock, default: lockstep, description: 'lockstep (the plant publishes the sim clock and steps on each command) or realtime'}
+- arg: {name: clock, default: lockstep, description: 'lockstep (the plant publishes the sim clock and steps on each command) or realtime', choice: [value: lockstep, value: realtime]}
 - arg: {name: clock_topic, default: /clock, description: 'topic of the sim clock (lockstep): /clock, or NS/clock for a second graph in the domain'}
 - arg: {name: rate_hz, default: '200.0', description: 'sensor and control rate, Hz'}
 - arg: {name: faults, default: scenario, description: "motor faults WHEEL:FACTOR@SECONDS[,...], 'none', or 'scenario' (its own)"}

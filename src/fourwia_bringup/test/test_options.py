@@ -18,13 +18,15 @@ NODES = ('plant_node', 'diagnosis_node', 'controller_node')
 
 
 def _params(args: list[str]) -> dict[str, str]:
-    """NAME -> VALUE of the ``-p NAME:=VALUE`` pairs of a --ros-args list."""
+    """NAME -> VALUE of the ``-p NAME:=VALUE`` pairs of a --ros-args list (the parameter
+    files and remaps beside them are checked in test_launchfile)."""
     assert args[0] == '--ros-args'
     out = {}
     for flag, item in zip(args[1::2], args[2::2]):
-        assert flag == '-p', args
-        name, value = item.split(':=', 1)
-        out[name] = value
+        assert flag in ('-p', '-r', '--params-file'), args
+        if flag == '-p':
+            name, value = item.split(':=', 1)
+            out[name] = value
     return out
 
 
@@ -36,20 +38,25 @@ def _commands(argv: list[str]) -> dict[str, dict[str, str]]:
     return {name: _params(args) for name, _, _, args in cmds}
 
 
-def test_defaults_give_the_nodes_no_node_base_parameters():
+def test_defaults_give_the_nodes_the_node_base_defaults():
     opts = options.build_parser().parse_args([])
     assert (opts.executor, opts.wire, opts.profile, opts.profile_clock) == \
         (DEFAULT_EXECUTOR, 'cdr', None, 'cpu')
     params = _commands(['--scenario', 'j-turn'])
-    for name in NODES:
-        assert not {'executor', 'wire', 'profile_dir', 'profile_clock'} & set(params[name])
-    # The rest is what each node always got.
-    assert params['plant_node'] == {'scenario': 'j-turn', 'clock_mode': 'lockstep',
-                                    'rate_hz': '200.0', 'faults': 'scenario',
-                                    'autostart': 'false', 'seed': '0'}
-    assert params['diagnosis_node'] == {'rate_hz': '200.0', 'use_sim_time': 'true'}
-    assert params['controller_node'] == {'rate_hz': '200.0', 'use_sim_time': 'true',
-                                         'mode': 'ftc'}
+    for name in NODES:   # the launch file passes them, at the node base's defaults
+        assert {k: params[name][k] for k in ('executor', 'wire', 'profile_dir',
+                                             'profile_clock')} == \
+            {'executor': DEFAULT_EXECUTOR, 'wire': 'cdr', 'profile_dir': "''",
+             'profile_clock': 'cpu'}
+    # What each node always got is still given, with the same text (the rest, at the nodes'
+    # defaults: test_launchfile.py::test_default_runs_pass_the_parameter_values_they_always_did).
+    assert params['plant_node'].items() >= {'scenario': 'j-turn', 'clock_mode': 'lockstep',
+                                            'rate_hz': '200.0', 'faults': 'scenario',
+                                            'autostart': 'false', 'seed': '0'}.items()
+    assert params['diagnosis_node'].items() >= {'rate_hz': '200.0',
+                                                'use_sim_time': 'true'}.items()
+    assert params['controller_node'].items() >= {'rate_hz': '200.0', 'use_sim_time': 'true',
+                                                 'mode': 'ftc'}.items()
 
 
 def test_option_defaults_are_the_node_base_defaults():
@@ -87,7 +94,7 @@ def test_executor_wire_and_profile_reach_every_node(tmp_path):
     finally:
         os.chdir(cwd)
     assert {params[n]['profile_dir'] for n in NODES} == {str(tmp_path / 'rel')}
-    assert not any('profile_clock' in params[n] for n in NODES)   # cpu is the default
+    assert {params[n]['profile_clock'] for n in NODES} == {'cpu'}   # the default
 
 
 @pytest.mark.parametrize('argv', [['--executor', 'multi'], ['--wire', 'json'],
