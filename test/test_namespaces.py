@@ -1,0 +1,113 @@
+"""Two complete graphs under /car1 and /car2 in one ROS domain (scripts/bringup.py --namespace).
+
+Both run lockstep at once, each with its own plant, diagnosis, controller and monitor, each
+sim clock on NS/clock; car1 loses the rear-right motor at 2 s, car2 the front-left. A probe in
+the same domain lists the topics while they run and reads /diagnostics. Neither sees the
+other's data: every graph topic is under one of the namespaces and the two sets are the same
+names; nothing is on /clock; each diagnosis flags only its own fault; each summary is scored
+on its own truth (its own topics, its own detection) and counted only its own messages;
+/diagnostics carries both vehicles' statuses, apart by their namespaced names.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+import subprocess
+import sys
+import time
+
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+
+from fourwia_bringup.graph import pick_domain_id
+from fourwia_ros.qos import DIAGNOSTICS_QOS
+
+pytestmark = pytest.mark.graph
+
+ROOT = Path(__file__).resolve().parents[1]
+_BASE = int(os.environ.get('FOURWIA_TEST_DOMAIN_BASE', os.getpid())) + 151
+GRAPH_TOPICS = ('clock', 'wheel_states', 'odom', 'imu', 'driver/reference', 'wheel_torque_cmd',
+                'fault_diagnosis', 'controller/status', 'truth/plant', 'plant/done')
+CARS = {'car1': 'rr', 'car2': 'fl'}
+
+
+def test_two_vehicles_in_one_domain_never_see_each_other(tmp_path):
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    domain = pick_domain_id(_BASE)
+    procs = {}
+    for car, wheel in CARS.items():
+        cmd = [sys.executable, str(ROOT / 'scripts' / 'bringup.py'), '--scenario',
+               'straight-line', '--duration', '3', '--fault', f'{wheel}:0@2', '--namespace',
+               car, '--domain-id', str(domain), '--summary', str(tmp_path / f'{car}.json'),
+               '--log-dir', str(tmp_path / f'logs-{car}'), '--quiet']
+        procs[car] = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                      text=True, env={**os.environ, 'PYTHONUNBUFFERED': '1'})
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    node = Node('namespace_probe', context=ctx)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    statuses: set[str] = set()
+    node.create_subscription(DiagnosticArray, '/diagnostics',
+                             lambda m: statuses.update(s.name for s in m.status),
+                             DIAGNOSTICS_QOS)
+    topics: set[str] = set()
+    try:
+        deadline = time.monotonic() + 240.0
+        while any(p.poll() is None for p in procs.values()) and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+            topics |= {name for name, _ in node.get_topic_names_and_types()}
+        outputs = {}
+        for car, proc in procs.items():
+            if proc.poll() is None:
+                proc.kill()
+            out, err = proc.communicate(timeout=30)
+            outputs[car] = err
+            assert proc.returncode == 0, f'{car}: {err[-3000:]}'
+    finally:
+        for proc in procs.values():
+            if proc.poll() is None:
+                proc.kill()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+    # Topics: each graph's under its namespace, the same names, nothing left at the root but
+    # /diagnostics and the standard ones (and no shared /clock).
+    per_car = {car: {t[len(car) + 2:] for t in topics if t.startswith(f'/{car}/')}
+               for car in CARS}
+    for car in CARS:
+        assert set(GRAPH_TOPICS) <= per_car[car], (car, sorted(per_car[car]))
+    assert per_car['car1'] == per_car['car2']
+    root = {t for t in topics if not t.startswith(('/car1/', '/car2/'))}
+    assert root <= {'/diagnostics', '/rosout', '/parameter_events'}, root
+    assert '/clock' not in topics
+    # /diagnostics: one topic, both vehicles, apart by name.
+    for car in CARS:
+        for name in ('fourwia/plant', 'fourwia/controller', 'fourwia/diagnosis/inputs'):
+            assert f'{car}/{name}' in statuses, (car, name, sorted(statuses))
+    assert not {s for s in statuses if s.startswith('fourwia/')}, statuses
+
+    for car, wheel in CARS.items():
+        summary = json.loads((tmp_path / f'{car}.json').read_text())
+        assert summary['graph']['namespace'] == f'/{car}'
+        det = summary['diagnosis']['detected']
+        assert [d['wheel'] for d in det] == [wheel], (car, det)   # its own fault only
+        assert 2.0 < det[0]['time_s'] < 2.6, (car, det)
+        assert summary['diagnosis']['false_alarms'] == []
+        assert summary['tracking']['lateral_error_max_m'] < 0.1, (car, summary['tracking'])
+        # its own messages only, every one the monitor scored came from its own graph
+        assert all(t.startswith(f'/{car}/') or t == '/diagnostics'
+                   for t in summary['messages']), summary['messages']
+        n = int(round(3.0 / summary['performance']['control_dt_s'])) + 1
+        assert summary['messages'][f'/{car}/fault_diagnosis'] == n
+        # never more than its own graph published (the other car's would add to it)
+        for topic, got in summary['graph']['received_by_monitor'].items():
+            assert topic.startswith(f'/{car}/') and 0.9 * summary['messages'][topic] <= got \
+                <= summary['messages'][topic], (car, topic, got)
