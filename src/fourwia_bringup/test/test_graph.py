@@ -414,3 +414,43 @@ def test_player_duration_given_order_and_remap_syntax(tmp_path):
     assert _parse_remap(['/a=/b', '/c:=/d']) == {'/a': '/b', '/c': '/d'}
     with pytest.raises(ValueError, match='FROM=TO'):
         _parse_remap(['/a'])
+
+
+def test_recorder_regex_records_one_namespace_of_two(tmp_path):
+    """--regex (as ros2 bag record --regex): a namespaced run's recorder takes only its own
+    topics and /diagnostics, though another graph publishes the same names beside them."""
+    context = rclpy.context.Context()
+    rclpy.init(context=context, domain_id=_domain(10))
+    try:
+        recorder = Recorder(str(tmp_path / 'ns'), record_all=True,
+                            regex=r'^(/car1/.*|/diagnostics)$', context=context,
+                            discovery_period_s=0.05)
+        talker = Node('talker', context=context)
+        pubs = {t: talker.create_publisher(JointState, t, 10)
+                for t in ('/car1/wheel_states', '/car2/wheel_states', '/wheel_states',
+                          '/diagnostics', '/car10/wheel_states')}
+        executor = rclpy.executors.SingleThreadedExecutor(context=context)
+        executor.add_node(recorder)
+        executor.add_node(talker)
+        deadline = time.monotonic() + 10.0
+        while time.monotonic() < deadline and (
+                pubs['/car1/wheel_states'].get_subscription_count() < 1
+                or pubs['/diagnostics'].get_subscription_count() < 1):
+            executor.spin_once(timeout_sec=0.02)
+        for _ in range(20):   # time for a wrong subscription to appear too
+            executor.spin_once(timeout_sec=0.02)
+        for pub in pubs.values():
+            pub.publish(JointState(velocity=[1.0]))
+        deadline = time.monotonic() + 10.0
+        while recorder.received_count < 2 and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.02)
+        assert recorder.subscribed_topics == ['/car1/wheel_states', '/diagnostics']
+        recorder.close()
+        assert recorder.message_counts == {'/car1/wheel_states': 1, '/diagnostics': 1}
+        executor.shutdown()
+        talker.destroy_node()
+        recorder.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+    with pytest.raises(ValueError, match='regex'):
+        Recorder(str(tmp_path / 'bad'), regex='(', context=rclpy.context.Context())

@@ -175,3 +175,17 @@ def test_reference_decode_and_checks():
         with pytest.raises(g.InvalidInputError) as err:
             m.decode_reference(DriverReference(desired_speed=speed, road_wheel_angle=angle))
         assert err.value.kind == kind
+
+
+def test_diagnostics_status_names_carry_the_namespace():
+    from builtin_interfaces.msg import Time
+
+    from fourwia_ros.diagnostics import diagnostic_array, diagnostic_status
+
+    def names(namespace):
+        statuses = [diagnostic_status('fourwia/plant', 0, 'ok', 'plant_node')]
+        return [s.name for s in diagnostic_array(Time(sec=1), statuses, namespace).status]
+
+    assert names('/') == ['fourwia/plant']
+    assert names('/car1') == ['car1/fourwia/plant']
+    assert names('/fleet/car2') == ['fleet/car2/fourwia/plant']
