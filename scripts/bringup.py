@@ -5,7 +5,8 @@
     scripts/bringup.py --scenario j-turn --summary s.json [--record bags/] [--clock realtime]
 
 Options as scripts/simulate.py plus --clock, --rate, --executor, --wire, --profile, --domain-id,
---record (see --help).
+--record, --vehicle, --namespace (see --help). The nodes, their parameters and remaps come from
+src/fourwia_bringup/launch/fourwia.launch.yaml (the file `ros2 launch` runs on a ROS install).
 """
 
 import sys

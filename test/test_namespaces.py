@@ -46,6 +46,8 @@ def test_two_vehicles_in_one_domain_never_see_each_other(tmp_path):
                'straight-line', '--duration', '3', '--fault', f'{wheel}:0@2', '--namespace',
                car, '--domain-id', str(domain), '--summary', str(tmp_path / f'{car}.json'),
                '--log-dir', str(tmp_path / f'logs-{car}'), '--quiet']
+        if car == 'car1':   # recorded: only its own topics, and the report reads them
+            cmd += ['--record', str(tmp_path / 'bag1')]
         procs[car] = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                       text=True, env={**os.environ, 'PYTHONUNBUFFERED': '1'})
     ctx = Context()
@@ -111,3 +113,11 @@ def test_two_vehicles_in_one_domain_never_see_each_other(tmp_path):
         for topic, got in summary['graph']['received_by_monitor'].items():
             assert topic.startswith(f'/{car}/') and 0.9 * summary['messages'][topic] <= got \
                 <= summary['messages'][topic], (car, topic, got)
+
+    # car1's bag: its own topics and /diagnostics only; scored from the bag as live.
+    recorded = json.loads((tmp_path / 'car1.json').read_text())['graph']['recorded']
+    assert recorded and all(t.startswith('/car1/') or t == '/diagnostics' for t in recorded)
+    assert {'/car1/truth/plant', '/car1/clock', '/car1/wheel_states'} <= set(recorded)
+    from fourwia_bringup.report import report
+    from_bag = report(str(tmp_path / 'bag1'), str(tmp_path / 'report1'), plots=False)
+    assert [d['wheel'] for d in from_bag['diagnosis']['detected']] == ['rr']

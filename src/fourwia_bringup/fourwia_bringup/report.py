@@ -34,6 +34,7 @@ from typing import Any
 from rclpy.serialization import deserialize_message
 
 from fourwia_bringup.bag import BagReader
+from fourwia_bringup.launchfile import qualify
 from fourwia_bringup.options import opts_from_run_info, run_info_from_opts, run_options_of_bag
 from fourwia_bringup.rosutil import message_class
 from fourwia_bringup.runlog import LOG_TOPICS, RunRecords, score
@@ -44,24 +45,28 @@ OVERRIDABLE = ('scenario', 'mu', 'fault', 'controller', 'driver_lag', 'duration'
                'seed')
 
 
-def read_bag_log(bag: str, align_lag_ns: int = 0) -> tuple[dict[str, Any], dict[str, Any]]:
+def read_bag_log(bag: str, align_lag_ns: int = 0,
+                 namespace: str = '/') -> tuple[dict[str, Any], dict[str, Any]]:
     """Decode a bag's run topics into the run log.
 
     :param bag: bag directory or .mcap file.
     :param align_lag_ns: > 0 for a run through CAN (see runlog.align_truth).
+    :param namespace: the run's namespace (bringup --namespace): its topics are read.
     :return: (log as runlog.build_log gives it, facts: counts per topic, truth receive span).
-    :raises ValueError: if the bag has no /truth/plant messages.
+    :raises ValueError: if the bag has no truth/plant messages.
     """
     reader = BagReader(bag)
-    topics = [t for t in LOG_TOPICS if t in reader.topics]
-    if '/truth/plant' not in topics or reader.topics['/truth/plant'].message_count == 0:
-        raise ValueError(f'{bag}: no /truth/plant messages: nothing to report')
+    logical = {qualify(t.lstrip('/'), namespace): t for t in LOG_TOPICS}   # bag -> log name
+    topics = [t for t in logical if t in reader.topics]
+    truth = qualify('truth/plant', namespace)
+    if truth not in topics or reader.topics[truth].message_count == 0:
+        raise ValueError(f'{bag}: no {truth} messages: nothing to report')
     classes = {t: message_class(reader.topics[t].type) for t in topics}
     records = RunRecords()
     truth_times = []
     for msg in reader.messages(topics=topics):
-        records.add(msg.topic, deserialize_message(msg.data, classes[msg.topic]))
-        if msg.topic == '/truth/plant':
+        records.add(logical[msg.topic], deserialize_message(msg.data, classes[msg.topic]))
+        if msg.topic == truth:
             truth_times.append(msg.log_time_ns)
     facts = {
         'bag': str(bag),
@@ -102,7 +107,8 @@ def report(bag: str, out_dir: str, overrides: dict[str, Any] | None = None,
     scenario = load_scenario(opts.scenario)
     duration = opts.duration if opts.duration is not None else scenario.duration_s
     can = getattr(opts, 'vehicle', 'sim') == 'can'
-    log, facts = read_bag_log(bag, int(4e9 / opts.rate) if can else 0)
+    log, facts = read_bag_log(bag, int(4e9 / opts.rate) if can else 0,
+                              getattr(opts, 'namespace', None) or '/')
     summary = score(log, opts, scenario, duration, facts['truth_receive_span_s'])
     summary['run_options'] = run_info_from_opts(opts)
     summary.update(facts)
