@@ -36,9 +36,12 @@ GRAPH_TOPICS = ('clock', 'wheel_states', 'odom', 'imu', 'driver/reference', 'whe
 CARS = {'car1': 'rr', 'car2': 'fl'}
 
 
-def test_two_vehicles_in_one_domain_never_see_each_other(tmp_path):
+@pytest.fixture(scope='module')
+def two_cars(tmp_path_factory) -> tuple[Path, set[str], set[str]]:
+    """Run both graphs at once; (their folder, topics seen, /diagnostics status names)."""
     from diagnostic_msgs.msg import DiagnosticArray
 
+    tmp_path = tmp_path_factory.mktemp('two-cars')
     domain = pick_domain_id(_BASE)
     procs = {}
     for car, wheel in CARS.items():
@@ -65,12 +68,10 @@ def test_two_vehicles_in_one_domain_never_see_each_other(tmp_path):
         while any(p.poll() is None for p in procs.values()) and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.1)
             topics |= {name for name, _ in node.get_topic_names_and_types()}
-        outputs = {}
         for car, proc in procs.items():
             if proc.poll() is None:
                 proc.kill()
-            out, err = proc.communicate(timeout=30)
-            outputs[car] = err
+            _, err = proc.communicate(timeout=30)
             assert proc.returncode == 0, f'{car}: {err[-3000:]}'
     finally:
         for proc in procs.values():
@@ -79,7 +80,11 @@ def test_two_vehicles_in_one_domain_never_see_each_other(tmp_path):
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
+    return tmp_path, topics, statuses
 
+
+def test_two_vehicles_in_one_domain_never_see_each_other(two_cars):
+    tmp_path, topics, statuses = two_cars
     # Topics: each graph's under its namespace, the same names, nothing left at the root but
     # /diagnostics and the standard ones (and no shared /clock).
     per_car = {car: {t[len(car) + 2:] for t in topics if t.startswith(f'/{car}/')}
@@ -121,3 +126,17 @@ def test_two_vehicles_in_one_domain_never_see_each_other(tmp_path):
     from fourwia_bringup.report import report
     from_bag = report(str(tmp_path / 'bag1'), str(tmp_path / 'report1'), plots=False)
     assert [d['wheel'] for d in from_bag['diagnosis']['detected']] == ['rr']
+
+
+def test_a_namespaced_bag_is_rediagnosed_bit_identically(two_cars, tmp_path):
+    """car1's bag replayed in lockstep (its /car1/clock) into a fresh diagnosis_node under
+    /car1 with the run's parameters: the same answers, field by field (tolerance 0)."""
+    from fourwia_bringup.rediagnose import rediagnose
+
+    bag = two_cars[0] / 'bag1'
+    result = rediagnose(str(bag), domain_id=pick_domain_id(_BASE + 7),
+                        log_dir=str(tmp_path / 'logs'))
+    assert result.agree, result.first_mismatch
+    assert result.compared == result.recorded >= 590
+    assert result.identical_bytes == result.compared       # same code, same input
+    assert any('__ns:=/car1' in a for a in result.diagnosis_params)

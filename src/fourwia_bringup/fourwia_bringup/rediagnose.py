@@ -38,6 +38,7 @@ import yaml
 
 from fourwia_bringup.bag import BagReader, header_stamp_ns
 from fourwia_bringup.graph import GraphError, ProcessGraph, pick_domain_id, ros_args
+from fourwia_bringup.launchfile import qualify
 from fourwia_bringup.options import node_commands, run_options_of_bag
 from fourwia_bringup.playback import Lockstep, PlayOptions
 from fourwia_bringup.replay import Player
@@ -49,6 +50,28 @@ SENSOR_TOPICS = ('/wheel_states', '/odom', '/imu')
 COMMAND_TOPIC = '/wheel_torque_cmd'
 DIAGNOSIS_TOPIC = '/fault_diagnosis'
 CLOCK_TOPIC = '/clock'
+
+
+@dataclasses.dataclass(frozen=True)
+class RunTopics:
+    """The topic names of a recorded run (bringup --namespace puts them under NS, and in
+    lockstep the sim clock on NS/clock)."""
+
+    sensors: tuple[str, ...] = SENSOR_TOPICS
+    command: str = COMMAND_TOPIC
+    diagnosis: str = DIAGNOSIS_TOPIC
+    clock: str = CLOCK_TOPIC
+
+    @classmethod
+    def of(cls, namespace: str | None, lockstep: bool = True) -> RunTopics:
+        ns = namespace or '/'
+
+        def name(topic: str) -> str:
+            return qualify(topic.lstrip('/'), ns)
+        return cls(tuple(name(t) for t in SENSOR_TOPICS), name(COMMAND_TOPIC),
+                   name(DIAGNOSIS_TOPIC), name(CLOCK_TOPIC) if lockstep else CLOCK_TOPIC)
+
+
 # FaultDiagnosis fields compared (header.stamp is the pairing key).
 COMPARED_FIELDS = ('mu_hat', 'mu_bar', 'k_hat', 'k_nominal', 'phi', 'e_k', 'threshold',
                    'detectable', 'omega_hat', 'faulty', 'excited', 'inputs_valid',
@@ -118,8 +141,8 @@ def diagnosis_command(opts: argparse.Namespace,
     return args
 
 
-def causal_order(reader: Any, topics: Sequence[str], end_ns: int | None = None
-                 ) -> tuple[list[Any], dict[int, int], set[int]]:
+def causal_order(reader: Any, topics: Sequence[str], end_ns: int | None = None,
+                 names: RunTopics = RunTopics()) -> tuple[list[Any], dict[int, int], set[int]]:
     """The bag's input messages in the order the node needs them, one sample at a time.
 
     The recorder's receive order is not the node's: a command can reach the recorder after
@@ -132,21 +155,23 @@ def causal_order(reader: Any, topics: Sequence[str], end_ns: int | None = None
     :param reader: the BagReader.
     :param topics: the played topics.
     :param end_ns: only messages logged before this (None: all).
+    :param names: the run's topic names (its namespace).
     :return: (messages in play order, id(trigger message) -> sample stamp, stamps answered).
     """
+    sensors, command = names.sensors, names.command
     groups: dict[tuple[str, int], list[Any]] = {}
     clocks: dict[int, list[Any]] = {}
     other: list[Any] = []
     for msg in reader.messages(topics=topics, end_ns=end_ns):
-        if msg.topic in SENSOR_TOPICS or msg.topic == COMMAND_TOPIC:
+        if msg.topic in sensors or msg.topic == command:
             groups.setdefault((msg.topic, header_stamp_ns(msg.data)), []).append(msg)
-        elif msg.topic == CLOCK_TOPIC:
+        elif msg.topic == names.clock:
             # rosgraph_msgs/Clock is one builtin_interfaces/Time: read like a header stamp.
             clocks.setdefault(header_stamp_ns(msg.data), []).append(msg)
         else:
             other.append(msg)
-    samples = sorted({s for (t, s) in groups if t == SENSOR_TOPICS[0]
-                      and all((u, s) in groups for u in SENSOR_TOPICS)})
+    samples = sorted({s for (t, s) in groups if t == sensors[0]
+                      and all((u, s) in groups for u in sensors)})
     order: list[Any] = []
     triggers: dict[int, int] = {}
     expected: set[int] = set()
@@ -154,13 +179,13 @@ def causal_order(reader: Any, topics: Sequence[str], end_ns: int | None = None
     prev = None
     for stamp in samples:
         order += clocks.pop(stamp, [])
-        have_command = prev is None or (COMMAND_TOPIC, prev) in groups
+        have_command = prev is None or (command, prev) in groups
         if prev is not None and have_command:
-            order += groups[(COMMAND_TOPIC, prev)]
-            used.add((COMMAND_TOPIC, prev))
-        parts = sorted((m for t in SENSOR_TOPICS for m in groups[(t, stamp)]),
+            order += groups[(command, prev)]
+            used.add((command, prev))
+        parts = sorted((m for t in sensors for m in groups[(t, stamp)]),
                        key=lambda m: m.log_time_ns)
-        used.update((t, stamp) for t in SENSOR_TOPICS)
+        used.update((t, stamp) for t in sensors)
         order += parts
         if have_command:   # else the node skips the sample, as it did when recording
             triggers[id(parts[-1])] = stamp
@@ -239,14 +264,15 @@ def rediagnose(bag: str, *, opts: argparse.Namespace | None = None,
     say = progress or (lambda text: None)
     opts = opts if opts is not None else run_options_of_bag(bag)
     reader = BagReader(bag)
-    needed = [*SENSOR_TOPICS, COMMAND_TOPIC, DIAGNOSIS_TOPIC]
+    sim_time = opts.clock == 'lockstep'
+    names = RunTopics.of(getattr(opts, 'namespace', None), sim_time)
+    needed = [*names.sensors, names.command, names.diagnosis]
     absent = [t for t in needed if t not in reader.topics]
     if absent:
         raise ValueError(f'{bag}: topics {absent} not recorded')
-    sim_time = opts.clock == 'lockstep'
-    played = [*SENSOR_TOPICS, COMMAND_TOPIC]
-    if sim_time and CLOCK_TOPIC in reader.topics:
-        played.append(CLOCK_TOPIC)
+    played = [*names.sensors, names.command]
+    if sim_time and names.clock in reader.topics:
+        played.append(names.clock)
     bag_first_ns, _ = reader.time_range_ns()
     # Durations count from the first played message (the recorder starts before the run).
     first_ns = next(iter(reader.messages(topics=played))).log_time_ns
@@ -254,12 +280,12 @@ def rediagnose(bag: str, *, opts: argparse.Namespace | None = None,
 
     recorded: dict[int, Any] = {}
     recorded_raw: dict[int, bytes] = {}
-    for msg in reader.messages(topics=[DIAGNOSIS_TOPIC]):
+    for msg in reader.messages(topics=[names.diagnosis]):
         decoded = deserialize_message(msg.data, FaultDiagnosis)
         stamp = stamp_ns(decoded)
         recorded[stamp] = decoded
         recorded_raw[stamp] = bytes(msg.data)
-    order, triggers, expected = causal_order(reader, played, end_ns)
+    order, triggers, expected = causal_order(reader, played, end_ns, names)
 
     args = diagnosis_command(opts, params)
     domain = domain_id if domain_id is not None else pick_domain_id()
@@ -284,7 +310,7 @@ def rediagnose(bag: str, *, opts: argparse.Namespace | None = None,
         # Latched like the node's publisher, deep: no answer is lost even if it comes before
         # this reader has matched.
         listener.create_subscription(
-            FaultDiagnosis, DIAGNOSIS_TOPIC, on_answer,
+            FaultDiagnosis, names.diagnosis, on_answer,
             QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100_000,
                        reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL), raw=True)
@@ -302,7 +328,7 @@ def rediagnose(bag: str, *, opts: argparse.Namespace | None = None,
         player = Player(bag, options, lockstep, node_name='rediagnose_player', context=ctx)
         player.executor.add_node(listener)
         deadline = time.monotonic() + 60.0
-        while listener.count_publishers(DIAGNOSIS_TOPIC) < 1:
+        while listener.count_publishers(names.diagnosis) < 1:
             graph.check_alive()
             if time.monotonic() > deadline:
                 raise GraphError('diagnosis_node: no /fault_diagnosis publisher after 60 s')
