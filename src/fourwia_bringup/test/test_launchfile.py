@@ -290,8 +290,8 @@ def test_default_runs_pass_the_parameter_values_they_always_did():
             assert params.items() >= old_params.items(), (case['argv'], name)
             declared = defaults[exe]['params']
             for key in params.keys() - old_params.keys():
-                assert _same(yaml.safe_load(params[key]) if params[key] != "''" else '',
-                             declared[key]), (case['argv'], name, key, params[key])
+                assert _same(yaml.safe_load(params[key]), declared[key]), \
+                    (case['argv'], name, key, params[key])
             for path in files:   # each value in it is the node's default (test above)
                 assert all(_same(v, declared[k]) for k, v in read_param_file(path).items())
             assert remaps == [('__node', defaults[exe]['name'])] + \
