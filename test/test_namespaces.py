@@ -121,7 +121,8 @@ def test_two_vehicles_in_one_domain_never_see_each_other(two_cars):
 
     # car1's bag: its own topics and /diagnostics only; scored from the bag as live.
     recorded = json.loads((tmp_path / 'car1.json').read_text())['graph']['recorded']
-    assert recorded and all(t.startswith('/car1/') or t == '/diagnostics' for t in recorded)
+    assert recorded and all(t.startswith('/car1/') or t in ('/diagnostics', '/tf', '/tf_static')
+                            for t in recorded)
     assert {'/car1/truth/plant', '/car1/clock', '/car1/wheel_states'} <= set(recorded)
     from fourwia_bringup.report import report
     from_bag = report(str(tmp_path / 'bag1'), str(tmp_path / 'report1'), plots=False)

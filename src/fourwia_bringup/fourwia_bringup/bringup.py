@@ -165,8 +165,9 @@ def start_recorder(graph: ProcessGraph, node: Any, opts: argparse.Namespace) -> 
     info = json.dumps(run_info_from_opts(opts), sort_keys=True)
     only = []
     ns = getattr(opts, 'namespace', None)
-    if ns:   # another graph may share the domain: only this one's topics and /diagnostics
-        only = ['--regex', f'^({re.escape(ns)}/.*|/diagnostics)$']
+    if ns:   # another graph may share the domain: only this one's topics, and the absolute
+        # ones it publishes on (its /tf frames carry the namespace as their prefix)
+        only = ['--regex', f'^({re.escape(ns)}/.*|/diagnostics|/tf|/tf_static)$']
     graph.start_node('recorder', 'fourwia_bringup', 'recorder',
                      ['--all', *only, '--output', str(opts.record),
                       '--custom-data', f'{RUN_INFO_KEY}={info}'])
