@@ -86,14 +86,15 @@ def two_cars(tmp_path_factory) -> tuple[Path, set[str], set[str]]:
 def test_two_vehicles_in_one_domain_never_see_each_other(two_cars):
     tmp_path, topics, statuses = two_cars
     # Topics: each graph's under its namespace, the same names, nothing left at the root but
-    # /diagnostics and the standard ones (and no shared /clock).
+    # /diagnostics, /tf, /tf_static (global as ROS defines them; the frames carry the
+    # namespace, checked below) and the standard ones (and no shared /clock).
     per_car = {car: {t[len(car) + 2:] for t in topics if t.startswith(f'/{car}/')}
                for car in CARS}
     for car in CARS:
         assert set(GRAPH_TOPICS) <= per_car[car], (car, sorted(per_car[car]))
     assert per_car['car1'] == per_car['car2']
     root = {t for t in topics if not t.startswith(('/car1/', '/car2/'))}
-    assert root <= {'/diagnostics', '/rosout', '/parameter_events'}, root
+    assert root <= {'/diagnostics', '/tf', '/tf_static', '/rosout', '/parameter_events'}, root
     assert '/clock' not in topics
     # /diagnostics: one topic, both vehicles, apart by name.
     for car in CARS:
@@ -110,7 +111,7 @@ def test_two_vehicles_in_one_domain_never_see_each_other(two_cars):
         assert summary['diagnosis']['false_alarms'] == []
         assert summary['tracking']['lateral_error_max_m'] < 0.1, (car, summary['tracking'])
         # its own messages only, every one the monitor scored came from its own graph
-        assert all(t.startswith(f'/{car}/') or t == '/diagnostics'
+        assert all(t.startswith(f'/{car}/') or t in ('/diagnostics', '/tf', '/tf_static')
                    for t in summary['messages']), summary['messages']
         n = int(round(3.0 / summary['performance']['control_dt_s'])) + 1
         assert summary['messages'][f'/{car}/fault_diagnosis'] == n
@@ -124,6 +125,19 @@ def test_two_vehicles_in_one_domain_never_see_each_other(two_cars):
     assert recorded and all(t.startswith('/car1/') or t in ('/diagnostics', '/tf', '/tf_static')
                             for t in recorded)
     assert {'/car1/truth/plant', '/car1/clock', '/car1/wheel_states'} <= set(recorded)
+    # /tf is shared (car1's bag has both cars' frames), and the frames carry the namespace:
+    # car1/odom -> car1/base_link beside car2/odom -> car2/base_link, nothing unprefixed
+    from rclpy.serialization import deserialize_message
+    from tf2_msgs.msg import TFMessage
+
+    from fourwia_bringup.bag.reader import BagReader
+    frames = set()
+    for m in BagReader(str(tmp_path / 'bag1')).messages(['/tf', '/tf_static']):
+        for t in deserialize_message(m.data, TFMessage).transforms:
+            frames |= {t.header.frame_id, t.child_frame_id}
+    assert {'car1/odom', 'car1/base_link', 'car1/wheel_rr_hub'} <= frames, sorted(frames)
+    assert {'car2/odom', 'car2/base_link'} <= frames, sorted(frames)
+    assert all(f.startswith(('car1/', 'car2/')) for f in frames), sorted(frames)
     from fourwia_bringup.report import report
     from_bag = report(str(tmp_path / 'bag1'), str(tmp_path / 'report1'), plots=False)
     assert [d['wheel'] for d in from_bag['diagnosis']['detected']] == ['rr']
