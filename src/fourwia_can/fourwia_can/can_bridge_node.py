@@ -15,6 +15,11 @@ on ``motor/states`` (sensor_msgs/JointState: velocity = inverter wheel speed, ra
 inverter torque estimate, N m) and on ``/diagnostics`` (per inverter: current, temperature,
 fault bits, derating: ERROR on a fault bit, WARN while derating or silent), beside the bridge's
 own status with every bus fault counted.
+
+A managed node (fourwia_ros.base_node): configure opens the bus; only an active bridge
+publishes samples and forwards commands; deactivation ramps the torques it sent last to zero
+at ``safe_ramp_nm_per_s`` (command frames every period), then it sends no frame (the
+inverters' own timeout holds them at zero) and publishes no sample; cleanup closes the bus.
 """
 
 from __future__ import annotations
@@ -24,7 +29,7 @@ import math
 import threading
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticStatus
 from nav_msgs.msg import Odometry
 import numpy as np
 from rclpy.clock import Clock, ClockType
@@ -34,7 +39,7 @@ from fourwia_can.codec import COMMAND_FRAMES, INPUT_FRAMES, WHEEL_CODES, CanCode
 from fourwia_can.command import Authority, CommandEncoder, CommandPath
 from fourwia_can.link import BusLink, bus_factory
 from fourwia_can.receiver import CanSample, InputSupervisor
-from fourwia_model.actuators import SAFE_HOLD_S, SAFE_RAMP_NM_PER_S
+from fourwia_model.actuators import SAFE_HOLD_S, SAFE_RAMP_NM_PER_S, SafeRamp
 from fourwia_model.contracts import SensorSample
 from fourwia_msgs.msg import DriverReference
 from fourwia_ros import cdr
@@ -43,7 +48,7 @@ from fourwia_ros.diagnostics import diagnostic_array, diagnostic_status, refused
 from fourwia_ros.gate import InvalidInputError
 from fourwia_ros.messages import WHEEL_JOINTS, decode_command, encode_sensors, ns_to_stamp
 from fourwia_ros.params import ParameterError
-from fourwia_ros.qos import DIAGNOSTICS_QOS, OUTPUT_QOS, SENSOR_QOS
+from fourwia_ros.qos import OUTPUT_QOS, SENSOR_QOS
 from fourwia_ros.run import run_node
 
 DEFAULT_CHANNEL = '239.74.163.2'
@@ -54,6 +59,9 @@ class CanBridgeNode(FourwiaNode):
 
     def __init__(self) -> None:
         super().__init__('can_bridge_node')
+
+    def configure(self) -> None:
+        """Parameters, codec, command path, publishers, subscriptions, timers; opens the bus."""
         p = self.param
         interface = p('interface', 'udp_multicast', 'python-can interface (socketcan on a car, '
                       'udp_multicast between processes here, virtual in one process)',
@@ -103,7 +111,6 @@ class CanBridgeNode(FourwiaNode):
         self.pub_imu = self.create_publisher(Imu, 'imu', OUTPUT_QOS)
         self.pub_ref = self.create_publisher(DriverReference, 'driver/reference', OUTPUT_QOS)
         self.pub_motor = self.create_publisher(JointState, 'motor/states', OUTPUT_QOS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
         self._decode_js = cdr.codec_for(JointState).decode
         self.sub_cmd = self.create_subscription(JointState, 'wheel_torque_cmd', self.on_command,
                                                 SENSOR_QOS, raw=True)
@@ -128,6 +135,9 @@ class CanBridgeNode(FourwiaNode):
         self.frames_sent = 0
         self.safe_frames = 0
         self.motor_levels = [DiagnosticStatus.OK] * 4
+        self.safe_ramp = SafeRamp(ramp)
+        self.last_sent = np.zeros(4)                  # torques of the last command frames
+        self.stop_from: tuple[float, np.ndarray] | None = None   # deactivated: ramp start
         self.link.start()
         self.last_tick = -math.inf
         self.create_timer(2.0 * self.period_s, self.backup_tick, clock=self.wall)
@@ -159,6 +169,8 @@ class CanBridgeNode(FourwiaNode):
             self.tick(now)
 
     def publish_sample(self, s: CanSample) -> None:
+        if not self.lifecycle_active:
+            return
         if not self.all_seen:     # start-up: nothing until every input frame has come once
             self.all_seen = len(self.sup.latest) == len(INPUT_FRAMES)
             if not self.all_seen:
@@ -232,7 +244,8 @@ class CanBridgeNode(FourwiaNode):
     # ------------------------------------------------------------ commands out
     def on_command(self, data: bytes) -> None:
         with self.lock:
-            self._on_command(data)
+            if self.lifecycle_active:
+                self._on_command(data)
 
     def _on_command(self, data: bytes) -> None:
         now = time.monotonic()
@@ -269,14 +282,28 @@ class CanBridgeNode(FourwiaNode):
             self.log_event('safe_left', 'controller commands are back: forwarding them', 'info')
 
     def send(self, torque) -> None:
+        self.last_sent = np.asarray(torque, dtype=float)
         for frame_id, payload in self.encoder.frames(torque):
             if self.link.send(frame_id, payload):
                 self.frames_sent += 1
 
     def tick(self, now: float) -> None:
-        """Close a cycle left open; the safe command while no good command comes."""
+        """Close a cycle left open; the safe command while no good command comes; the
+        deactivation ramp."""
         for sample in self.sup.poll(now):
             self.publish_sample(sample)
+        if self.stop_from is not None:
+            t0, torque = self.stop_from
+            torque = self.safe_ramp.torque_after(torque, now - t0)
+            self.send(torque)
+            self.safe_frames += 1
+            if not np.any(torque != 0.0):
+                self.stop_from = None
+                self.log_event('stopped', 'deactivated: torques at zero, no frame sent from '
+                               'now on', 'info', period_s=0.0)
+            return
+        if not self.lifecycle_active:
+            return
         was_safe = self.path.safe
         torque = self.path.tick(now, self.authority.alarm)
         if torque is not None:
@@ -364,14 +391,31 @@ class CanBridgeNode(FourwiaNode):
         self.publish(self.pub_diag, diagnostic_array(self.get_clock().now().to_msg(),
                                                      statuses))
 
-    def destroy_node(self) -> None:
+    # ------------------------------------------------------------ lifecycle
+    def activate(self) -> None:
+        with self.lock:
+            self.stop_from = None
+            self.path.last_good_t = -math.inf    # no command yet in this activation
+
+    def deactivate(self) -> None:
+        with self.lock:
+            if np.any(self.last_sent != 0.0):
+                self.stop_from = (time.monotonic(), self.last_sent.copy())
+                self.get_logger().info(
+                    f'deactivated: torques ramp to zero at {self.safe_ramp.rate_nm_per_s:g} '
+                    'N m/s, then no frame is sent')
+
+    def release(self) -> None:
+        link = getattr(self, 'link', None)
+        if link is None:
+            return
         self.get_logger().info(
             f'can_bridge_node: {self.samples_published} samples published '
             f'({self.samples_incomplete} incomplete), {self.commands_forwarded} commands '
-            f'forwarded, frames: {self.sup.counts}, bus: {self.link.counts}, refused: '
+            f'forwarded, frames: {self.sup.counts}, bus: {link.counts}, refused: '
             f'{self.input_errors}, gap max {self.sup.max_gap_s:.3f} s')
-        self.link.stop()
-        super().destroy_node()
+        link.stop()
+        self.link = None
 
 
 def main(args=None) -> int:

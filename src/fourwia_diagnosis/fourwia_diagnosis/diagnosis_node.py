@@ -24,13 +24,18 @@ per episode, shown on ``/diagnostics``):
 * realtime: no sample for ``input_timeout_s`` (wall) = inputs stale: ``/diagnostics`` says
   "cannot tell (inputs stale)" for every wheel until samples return (the estimates are held:
   the estimator only moves on samples).
+
+A managed node (fourwia_ros.base_node): configure reads and checks the gains and builds the
+estimator; only an active node takes samples and commands and publishes ``fault_diagnosis``
+(inactive, inputs are dropped; its input status stays on ``/diagnostics``); cleanup drops the
+estimator (the next configure starts from the initial estimates).
 """
 
 from __future__ import annotations
 
 import math
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticStatus
 from nav_msgs.msg import Odometry
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
@@ -54,7 +59,7 @@ from fourwia_ros.messages import (
     sample_from_parts,
 )
 from fourwia_ros.params import ParameterError
-from fourwia_ros.qos import DIAGNOSIS_QOS, DIAGNOSTICS_QOS, OUTPUT_QOS, SENSOR_QOS
+from fourwia_ros.qos import DIAGNOSIS_QOS, OUTPUT_QOS, SENSOR_QOS
 from fourwia_ros.run import run_node
 from fourwia_ros.sync import StampSync
 
@@ -64,6 +69,9 @@ class DiagnosisNode(FourwiaNode):
 
     def __init__(self) -> None:
         super().__init__('diagnosis_node')
+
+    def configure(self) -> None:
+        """Parameters, the estimator, publishers, subscriptions, timers."""
         p = self.param
         rate = p('rate_hz', 200.0, 'sample rate the observer is discretised for, Hz', lo=10.0,
                  hi=2000.0, read_only=True)
@@ -103,7 +111,6 @@ class DiagnosisNode(FourwiaNode):
         self.add_on_set_parameters_callback(self._check_config)
 
         self.pub = self.create_publisher(FaultDiagnosis, 'fault_diagnosis', DIAGNOSIS_QOS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
         self.sync = StampSync(('wheel_states', 'odom', 'imu'))
         self.gate = SampleGate(future_tol)
         self.lockstep = bool(self.get_parameter('use_sim_time').value)
@@ -147,6 +154,8 @@ class DiagnosisNode(FourwiaNode):
 
     # ------------------------------------------------------------ inputs
     def on_part(self, part: str, msg) -> None:
+        if not self.lifecycle_active:
+            return
         t_ns = self.input_stamp(part, msg)
         if t_ns is None:
             return
@@ -183,6 +192,8 @@ class DiagnosisNode(FourwiaNode):
         self.drain()
 
     def on_command(self, msg: JointState) -> None:
+        if not self.lifecycle_active:
+            return
         t_ns = self.input_stamp('wheel_torque_cmd', msg)
         if t_ns is None:
             return
@@ -284,6 +295,8 @@ class DiagnosisNode(FourwiaNode):
     # ------------------------------------------------------------ staleness, input status
     def watchdog(self) -> None:
         """Realtime: inputs stale when no sample came for input_timeout_s (wall)."""
+        if not self.lifecycle_active:
+            return
         if self.lockstep:
             if self.pairing.pending:
                 self.drain()      # the command wait of the oldest sample may have run out

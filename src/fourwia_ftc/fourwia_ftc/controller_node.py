@@ -37,13 +37,22 @@ restarted diagnosis node) and says so: the log (once),
 ``/diagnostics`` (WARN) and ``ControllerStatus.diagnosis_age``; a restarted diagnosis node's
 fresh estimates are used as soon as they come. Every command is finite and within
 [k0 u_min, k0 u_max] (clipped as a last guard).
+
+A managed node (fourwia_ros.base_node): configure reads and checks the gains and builds the
+controller (a refused gain leaves it unconfigured, with the reason); only an active controller
+answers samples. Deactivation stops control at once: the samples that follow are answered with
+the last command ramped to zero at ``safe_ramp_nm_per_s`` (no hold; by the sample stamps in
+lockstep, by the node's clock in realtime), ``ControllerStatus.fallback`` 'deactivated', and
+after the first all-zero command the controller sends nothing. It keeps taking the diagnosis
+while inactive (so a re-activated controller does not wait for one); re-activation restarts
+the core from the measurements.
 """
 
 from __future__ import annotations
 
 import math
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticStatus
 from nav_msgs.msg import Odometry
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
@@ -75,7 +84,7 @@ from fourwia_ros.messages import (
     sample_from_parts,
 )
 from fourwia_ros.params import ParameterError
-from fourwia_ros.qos import DIAGNOSIS_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, OUTPUT_QOS, SENSOR_QOS
+from fourwia_ros.qos import DIAGNOSIS_QOS, LATCHED_QOS, OUTPUT_QOS, SENSOR_QOS
 from fourwia_ros.run import run_node
 from fourwia_ros.sync import StampSync
 
@@ -85,6 +94,9 @@ class ControllerNode(FourwiaNode):
 
     def __init__(self) -> None:
         super().__init__('controller_node')
+
+    def configure(self) -> None:
+        """Parameters, the controller core, publishers, subscriptions, timers."""
         p = self.param
         rate = p('rate_hz', 200.0, 'control rate, Hz', lo=10.0, hi=2000.0, read_only=True)
         self.state_timeout_s = p('state_timeout_s', 0.05, 'realtime: a sample older than '
@@ -140,10 +152,10 @@ class ControllerNode(FourwiaNode):
         self.memory = FaultMemory(memory_clear_s)
         self.pairing = DiagnosisPairing(self.lockstep)
         self.safe = SafeCommand(SafeRamp(safe_ramp, safe_hold_s), self.k0)
+        self.stop_ramp: SafeCommand | None = None     # deactivated: ramping to zero
 
         self.pub_cmd = self.create_publisher(JointState, 'wheel_torque_cmd', OUTPUT_QOS)
         self.pub_status = self.create_publisher(ControllerStatus, 'controller/status', OUTPUT_QOS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
         self.sync = StampSync(('wheel_states', 'odom', 'imu', 'reference'))
         self.gate = SampleGate(future_tol)
         self.create_decoded_subscription(JointState, 'wheel_states',
@@ -176,6 +188,34 @@ class ControllerNode(FourwiaNode):
         self.get_logger().info(f'controller_node: mode {config.mode}, {rate:g} Hz, '
                                f'{"lockstep" if self.lockstep else "realtime"}')
 
+    # ------------------------------------------------------------ lifecycle
+    def activate(self) -> None:
+        """Control from the next sample on (after a pause: the core restarts from the
+        measurements, nothing from before the pause is held)."""
+        self.stop_ramp = None
+        if self.last_cmd is not None:
+            self.ctrl.reset()
+            self.safe.last_good = None
+            self.safe.active = False
+
+    def deactivate(self) -> None:
+        """Stop controlling: ramp the last command to zero on the next samples, then silence."""
+        if self.last_cmd is None:
+            return
+        t_ns, cmd = self.last_cmd
+        torque = np.asarray(cmd.effort, dtype=float)
+        if not np.any(torque != 0.0):
+            return
+        self.stop_ramp = SafeCommand(SafeRamp(self.safe.ramp.rate_nm_per_s, 0.0), self.k0,
+                                     last_good=(t_ns * 1e-9, torque))
+        self.get_logger().info(f'deactivated after t = {t_ns * 1e-9:.3f} s: torques ramp to zero '
+                               f'at {self.safe.ramp.rate_nm_per_s:g} N m/s, then no command')
+
+    @property
+    def commanding(self) -> bool:
+        """Active, or deactivated and still ramping to zero."""
+        return self.lifecycle_active or self.stop_ramp is not None
+
     def _check_config(self, params: list) -> SetParametersResult:
         return self.refuse_fixed_config(
             params, self.values, config_from_dict,
@@ -205,6 +245,8 @@ class ControllerNode(FourwiaNode):
             self.run_waiting(self.pairing.pop())
 
     def on_part(self, part: str, msg) -> None:
+        if not self.commanding:
+            return                          # inactive: no sample is answered
         t_ns = self.input_stamp(part, msg)
         if t_ns is None:
             return
@@ -263,7 +305,7 @@ class ControllerNode(FourwiaNode):
         if self.latest_done and self.latest_sub is not None:
             self.destroy_subscription(self.latest_sub)
             self.latest_sub = None
-        if self.pairing.overdue(self.wall_s(), self.wait_diag_s):
+        if self.commanding and self.pairing.overdue(self.wall_s(), self.wait_diag_s):
             pending = self.pairing.pop()
             self.input_error('diagnosis_missing', f'no diagnosis for '
                              f'{(pending.prev_ns or 0) * 1e-9:.3f} s after {self.wait_diag_s:g} '
@@ -288,6 +330,11 @@ class ControllerNode(FourwiaNode):
         t_ns, sample, reason = pending.t_ns, pending.sample, pending.reason
         v_des, delta = pending.reference
         diag = self.pairing.diagnosis_for(pending)
+        if self.stop_ramp is not None:
+            self.answer_deactivated(t_ns, diag)
+            return
+        if not self.lifecycle_active:
+            return
         if sample is None:
             diag_age = math.inf if diag is None else max(0.0, t_ns * 1e-9 - diag.t_s)
             self.answer(t_ns, self.safe_command(t_ns * 1e-9, reason), diag_age)
@@ -333,6 +380,18 @@ class ControllerNode(FourwiaNode):
             self.log_event('diag_fresh', 'fresh diagnosis again', 'info')
         self.diag_stale_said = stale
         self.answer(t_ns, out, diag_age)
+
+    def answer_deactivated(self, t_ns: int, diag) -> None:
+        """Deactivated: the last command ramped toward zero; the all-zero one is the last."""
+        t_s = t_ns * 1e-9
+        now_s = t_s if self.lockstep else max(t_s, self.now_ns() * 1e-9)
+        out, _ = self.stop_ramp.output(self.ctrl, t_s, now_s, 'deactivated')
+        diag_age = math.inf if diag is None else max(0.0, t_s - diag.t_s)
+        self.answer(t_ns, out, diag_age)
+        if not np.any(np.asarray(out.torque_cmd_nm) != 0.0):
+            self.stop_ramp = None
+            self.log_event('stopped', f'deactivated: torques at zero at t = {t_s:.3f} s, no '
+                           'command from now on', 'info', period_s=0.0)
 
     def answer(self, t_ns: int, out, diag_age: float) -> None:
         """Publish the command answering the sample t_ns (finite, within the motor range)."""
@@ -385,7 +444,11 @@ class ControllerNode(FourwiaNode):
         refusing = [k for k, v in self._episodes.items() if v]
         no_state = (not self.lockstep and self.gate.newest_ns is not None
                     and state_age > self.state_timeout_s)
-        if self.safe.active:
+        if not self.lifecycle_active:
+            level, message = DiagnosticStatus.OK, (
+                'inactive: ramping the torques to zero' if self.commanding
+                else 'inactive: no command sent')
+        elif self.safe.active:
             level, message = DiagnosticStatus.WARN, f'safe command ({self.safe.reason})'
         elif no_state:
             level, message = DiagnosticStatus.WARN, (

@@ -5,7 +5,9 @@ fourwia_can's DBC and its torque commands come in on CAN: inverter status x4 (wh
 torque estimate, phase current, temperature, fault bits), steering angle, IMU and vehicle speed
 every control period, driver input every second one (10 ms; sent first in its burst). What the
 plant publishes for evaluation stays on ROS as plant_node has it: ``truth/plant``,
-``plant/done``, ``/diagnostics``, ``~/start``, ``~/inject_fault``.
+``plant/done``, ``/diagnostics``, ``~/inject_fault``. Managed as plant_node is (configure opens
+the bus, activate starts the run, deactivate ramps every inverter's torque to zero and then
+sends no frame, cleanup closes the bus).
 
 Each inverter checks its command frames itself (CRC, alive counter: fourwia_can.codec) and has
 its own timeout: no good frame for ``command_timeout_s`` and its torque ramps to zero at
@@ -70,6 +72,9 @@ class CanVehicleNode(PlantNode):
 
     def __init__(self) -> None:
         super().__init__('can_vehicle')
+
+    def configure(self) -> None:
+        super().configure()
         if self.clock_mode != 'realtime':
             raise ParameterError('can_vehicle runs on the wall clock only: clock_mode must be '
                                  'realtime')
@@ -239,9 +244,11 @@ class CanVehicleNode(PlantNode):
              **{f'temperature_{w}_c': float(t) for w, t in zip(WHEEL_CODES, self.temperature)}})
         self.publish(self.pub_diag, diagnostic_array(self.get_clock().now().to_msg(), [status]))
 
-    def destroy_node(self) -> None:
-        self.link.stop()
-        super().destroy_node()
+    def release(self) -> None:
+        link = getattr(self, 'link', None)
+        if link is not None:
+            link.stop()
+            self.link = None
 
 
 def main(args=None) -> int:

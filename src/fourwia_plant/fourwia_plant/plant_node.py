@@ -3,7 +3,14 @@
 Publishes the sensor sample of every control period (``wheel_states``, ``odom``, ``imu``), the
 driver's reference (``driver/reference``) and, for recording and scoring only, the truth
 (``truth/plant``); applies the commands it receives on ``wheel_torque_cmd``; offers
-``~/inject_fault`` (fourwia_msgs/InjectFault) and ``~/start`` (std_srvs/Trigger).
+``~/inject_fault`` (fourwia_msgs/InjectFault).
+
+A managed node (fourwia_ros.base_node): configure builds the simulation from the parameters;
+activate lets the run start (at once when the graph has matched: sensor subscribers and a
+command publisher; else as soon as it has); deactivate stops applying commands, ramps the
+torques to zero at ``safe_ramp_nm_per_s`` (in lockstep at once, in sim time; in realtime one
+period per tick) and then the plant falls silent (no stepping, no publishing) until activated
+again; cleanup drops the simulation.
 
 Clock modes (parameter ``clock_mode``):
 
@@ -32,14 +39,13 @@ from collections import deque
 import math
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticStatus
 from nav_msgs.msg import Odometry
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool
-from std_srvs.srv import Trigger
 
 from fourwia_model import WHEELS
 from fourwia_model.actuators import SAFE_RAMP_NM_PER_S, SafeRamp, applied_u
@@ -55,7 +61,7 @@ from fourwia_ros.diagnostics import diagnostic_array, diagnostic_status, refused
 from fourwia_ros.gate import InvalidInputError
 from fourwia_ros.messages import decode_command, encode_sensors, ns_to_stamp, s_to_ns
 from fourwia_ros.params import ParameterError, check_by
-from fourwia_ros.qos import CLOCK_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, OUTPUT_QOS, SENSOR_QOS
+from fourwia_ros.qos import CLOCK_QOS, LATCHED_QOS, OUTPUT_QOS, SENSOR_QOS
 from fourwia_ros.run import run_node
 
 
@@ -73,6 +79,9 @@ class PlantNode(FourwiaNode):
 
     def __init__(self, name: str = 'plant_node') -> None:
         super().__init__(name)
+
+    def configure(self) -> None:
+        """Parameters, the simulation, publishers, subscriptions, services, timers."""
         p = self.param
         scenario = p('scenario', 'j-turn', 'scenario name (' + ', '.join(list_scenarios())
                      + ') or path of a scenario YAML', check=check_by(load_scenario),
@@ -108,8 +117,6 @@ class PlantNode(FourwiaNode):
         self.resend_timeout_s = p('resend_timeout_s', 1.0, 'lockstep: wall time without the '
                                   'answering command before the sample is published again, s',
                                   lo=0.01, hi=60.0)
-        self.autostart = p('autostart', True, 'start once a command publisher and sensor '
-                           'subscribers are matched (else wait for ~/start)')
         vehicle = self.vehicle_params()
 
         dt = 1.0 / rate
@@ -139,17 +146,16 @@ class PlantNode(FourwiaNode):
             self.pub_imu = self.create_publisher(Imu, 'imu', OUTPUT_QOS)
             self.pub_ref = self.create_publisher(DriverReference, 'driver/reference', OUTPUT_QOS)
         self.pub_truth = self.create_publisher(PlantTruth, 'truth/plant', OUTPUT_QOS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
         self.pub_done = self.create_publisher(Bool, 'plant/done', LATCHED_QOS)
         if self.SENSORS_ON_ROS:
             self.create_decoded_subscription(JointState, 'wheel_torque_cmd', self.on_command,
                                              SENSOR_QOS)
         self.create_service(InjectFault, '~/inject_fault', self.on_inject_fault)
-        self.create_service(Trigger, '~/start', self.on_start)
 
         self.wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.started = False
         self.done = False
+        self.stopping = False                # deactivated: ramping the torques to zero
         self.wheel_angle = np.zeros(4)
         self.last_u = np.zeros(4)            # control signal applied in the last period
         self.last_good_cmd_wall = None       # monotonic s of the newest good command
@@ -181,21 +187,44 @@ class PlantNode(FourwiaNode):
         self.get_logger().info(
             f'plant_node: scenario {self.sim.scenario.name}, mu {self.sim.mu}, faults '
             f'{self.sim.faults.to_string()}, {self.clock_mode} at {rate:g} Hz, '
-            f'{self.duration_s:g} s' + ('' if self.autostart else ', waiting for ~/start'))
+            f'{self.duration_s:g} s' + ('' if self.autostart else ', waiting for activation'))
 
-    # ------------------------------------------------------------ start
+    # ------------------------------------------------------------ lifecycle, start
+    def activate(self) -> None:
+        """The run starts (now if the graph has matched) or resumes where it was paused."""
+        self.stopping = False
+        if not self.started:
+            if self.ready_to_start():
+                self.get_logger().info('activated, graph matched: starting')
+                self.start()
+        elif not self.done and self.clock_mode == 'lockstep':
+            self.publish_sample()          # the exchange goes on from the waiting sample
+
+    def deactivate(self) -> None:
+        """Stop applying commands: ramp the torques to zero, then fall silent."""
+        if not self.started or self.done:
+            return
+        self.stopping = True
+        self.get_logger().info(f'deactivated at t = {self.sim.t_s:.3f} s: torques ramp to zero '
+                               f'at {self.safe_ramp:g} N m/s, then the plant pauses')
+        if self.clock_mode == 'lockstep':   # sim time: the ramp runs now
+            while self.stopping:
+                self.ramp_down_step()
+
+    def ramp_down_step(self) -> None:
+        """One period of the deactivation ramp; silent (paused) once every torque is zero."""
+        if np.any(self.last_u != 0.0) and not self.done:
+            self.advance(SafeRamp(self.safe_ramp).step_u(self.last_u, self.sim.control_dt,
+                                                         self.k0))
+        if self.done or not np.any(self.last_u != 0.0):
+            self.stopping = False
+            self.log_event('paused', f'torques at zero at t = {self.sim.t_s:.3f} s: paused',
+                           'info', period_s=0.0)
+
     def ready_to_start(self) -> bool:
         return (self.pub_wheels.get_subscription_count() > 0
                 and self.pub_odom.get_subscription_count() > 0
                 and self.count_publishers('wheel_torque_cmd') > 0)
-
-    def on_start(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        if self.started:
-            response.success, response.message = False, 'already started'
-            return response
-        self.start()
-        response.success, response.message = True, f'started at t = {self.sim.t_s:g} s'
-        return response
 
     def start(self) -> None:
         self.started = True
@@ -286,6 +315,8 @@ class PlantNode(FourwiaNode):
 
     # ------------------------------------------------------------ commands
     def on_command(self, msg: JointState) -> None:
+        if not self.lifecycle_active:
+            return                          # inactive: commands are not applied
         t_ns = self.input_stamp('wheel_torque_cmd', msg)
         if t_ns is None:
             self.commands_refused += 1
@@ -327,8 +358,10 @@ class PlantNode(FourwiaNode):
 
     # ------------------------------------------------------------ lockstep watchdog
     def lockstep_watchdog(self) -> None:
+        if not self.lifecycle_active:
+            return
         if not self.started:
-            if self.autostart and self.ready_to_start():
+            if self.ready_to_start():
                 self.get_logger().info('graph matched: starting')
                 self.start()
             return
@@ -352,9 +385,15 @@ class PlantNode(FourwiaNode):
 
     # ------------------------------------------------------------ realtime
     def stepping(self) -> bool:
-        """Realtime: start once ready (autostart) and say whether the run steps now."""
+        """Realtime: start once active and ready, run the deactivation ramp, and say whether
+        the run steps now."""
+        if self.stopping:
+            self.ramp_down_step()
+            return False
+        if not self.lifecycle_active:
+            return False
         if not self.started:
-            if not (self.autostart and self.ready_to_start()):
+            if not self.ready_to_start():
                 return False
             self.start()
         return not self.done

@@ -20,7 +20,7 @@ from fourwia_ros import messages as m
 def make_node(*params: str):
     from fourwia_plant.plant_node import PlantNode
 
-    args = ['--ros-args', '-p', 'autostart:=false']
+    args = ['--ros-args']
     for p in params:
         args += ['-p', p]
     rclpy.init(args=args, domain_id=1 + (os.getpid() + 13) % 200)

@@ -15,7 +15,33 @@ Parameters every node has (read-only, set at start like any other, e.g.
   'rclpy' uses rclpy's message objects (for comparison, scripts/bench.py);
 * ``profile_dir``: non-empty: cProfile of the spinning node written to
   ``<profile_dir>/<node name>.prof`` at exit; ``profile_clock``: 'cpu' (the spinning thread's
-  CPU time, default) or 'wall'.
+  CPU time, default) or 'wall';
+* ``autostart``: true (default): the node configures and activates itself as it is created,
+  for ``ros2 run`` without a lifecycle manager (a refused parameter then stops the process with
+  one ``[fatal]`` line, exit code 2); false: it waits, unconfigured, for a manager
+  (fourwia_bringup.lifecycle_manager, or ``ros2 lifecycle set``).
+
+Managed nodes (rclpy lifecycle, the standard ``~/change_state``, ``~/get_state`` services).
+The base runs the state machine; a node fills in its hooks:
+
+* :meth:`FourwiaNode.configure` (configure): declare, read and check the parameters, create
+  publishers, subscriptions, timers and services. A refused value raises ParameterError: the
+  transition returns FAILURE, the node stays unconfigured, everything it had created is
+  released, and the reason is logged and kept in :attr:`FourwiaNode.last_error`;
+* :meth:`FourwiaNode.activate` / :meth:`FourwiaNode.deactivate`: start / stop publishing and
+  commanding (:attr:`FourwiaNode.lifecycle_active` is what callbacks test); a node that
+  commands torque ramps it to zero on deactivation before it falls silent;
+* :meth:`FourwiaNode.release` (cleanup, shutdown, error, destroy): non-ROS resources (a CAN
+  bus). The base destroys every publisher, subscription, timer, service and client that
+  configure created and removes its parameter callbacks; parameters stay declared, with their
+  values, for the next configure.
+
+In every state the node publishes its lifecycle status on ``/diagnostics`` (name
+``fourwia/lifecycle/<node>``, at 1 Hz and at once after each transition: ``state``,
+``last_transition``, ``last_result``, ``last_error``, ``transitions``), so a manager sees it
+is alive and can read why a transition failed. A transition the state machine does not allow
+from the current state is answered ``success = false`` (the node stays up). A node that
+reaches ``finalized`` ends its process (fourwia_ros.run.run_node).
 """
 
 from __future__ import annotations
@@ -24,14 +50,18 @@ from dataclasses import fields, replace
 import json
 import math
 import time
+import traceback
 from typing import Any, Callable, Sequence
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
 from fourwia_model.params import load_vehicle_params
 from fourwia_ros import cdr
+from fourwia_ros.diagnostics import diagnostic_array, diagnostic_status
 from fourwia_ros.gate import InvalidInputError, check_stamp
 from fourwia_ros.params import (
     ParameterError,
@@ -41,6 +71,7 @@ from fourwia_ros.params import (
     refuse_fixed,
     start_value,
 )
+from fourwia_ros.qos import DIAGNOSTICS_QOS
 
 COUNTS_MARKER = 'FOURWIA_PUBLISHED'
 """Prefix of the stdout line in which each node reports its per-topic publish counts at exit."""
@@ -51,14 +82,24 @@ DEFAULT_EXECUTOR = 'single'
 measures both; see :func:`fourwia_ros.run.make_executor` for why 'single')."""
 WIRES = ('cdr', 'rclpy')
 PROFILE_CLOCKS = ('cpu', 'wall')
+LIFECYCLE_STATUS_PERIOD_S = 1.0
+"""How often (wall) every node publishes its lifecycle status on /diagnostics, in every state."""
+
+# goal state of each transition (label as in lifecycle_msgs/Transition) by its result
+_GOAL = {'configure': ('inactive', 'unconfigured'), 'activate': ('active', 'inactive'),
+         'deactivate': ('inactive', 'active'), 'cleanup': ('unconfigured', 'inactive'),
+         'shutdown': ('finalized', 'finalized')}
 
 
-class FourwiaNode(Node):
-    """Node base: typed parameters with descriptors and checks, counted publishing, diagnostics.
+class FourwiaNode(LifecycleNode):
+    """Node base: a managed (lifecycle) node with typed parameters with descriptors and checks,
+    counted publishing, diagnostics.
 
-    Subclasses declare parameters with :meth:`param`, which records a check; values refused by a
-    check stop the node at start (ParameterError) and are refused at run time through the
-    parameter callback with the reason returned to the caller.
+    Subclasses create nothing in ``__init__`` (it only names the node): they declare their
+    parameters with :meth:`param` (which records a check) and create their ROS interfaces in
+    :meth:`configure`; values refused by a check fail the configure transition
+    (ParameterError; with ``autostart`` the process stops at start) and are refused at run time
+    through the parameter callback with the reason returned to the caller.
     """
 
     def __init__(self, name: str, **kwargs: Any) -> None:
@@ -83,6 +124,205 @@ class FourwiaNode(Node):
                    '(<node name>.prof at exit); empty: not profiled', read_only=True)
         self.param('profile_clock', 'cpu', "profile_dir's clock: cpu (the spinning thread's CPU "
                    'time) or wall', choices=PROFILE_CLOCKS, read_only=True)
+        self.autostart = self.param('autostart', True, 'configure and activate at once (ros2 '
+                                    'run without a lifecycle manager); false: wait unconfigured '
+                                    'for a manager', read_only=True)
+        self._init_lifecycle()
+        if self.autostart:
+            self.start_unmanaged()
+
+    # ------------------------------------------------------------ lifecycle
+    lifecycle_active = False
+    """True while the node is active: what its callbacks test before publishing or commanding."""
+    last_error = ''
+    """Why the last transition failed ('' after a successful one); also on /diagnostics."""
+    _configuring = False
+    _configured = False
+
+    def configure(self) -> None:
+        """Hook of the configure transition: declare, read and check parameters, create the
+        node's publishers, subscriptions, timers and services.
+
+        :raises ParameterError: a refused value (the node stays unconfigured, with the reason).
+        """
+
+    def activate(self) -> None:
+        """Hook of the activate transition: start publishing / commanding."""
+
+    def deactivate(self) -> None:
+        """Hook of the deactivate transition (and of shutdown from active): stop commanding;
+        a node that commands torque ramps it to zero first (the ramp may run on after the
+        transition, on the samples that follow), then falls silent."""
+
+    def release(self) -> None:
+        """Hook of cleanup, shutdown and error: free what configure took besides ROS entities
+        (the base destroys those)."""
+
+    def _init_lifecycle(self) -> None:
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
+        self.lifecycle_label = 'unconfigured'
+        self._last = ('', '')              # (transition, result)
+        self._transitions = 0
+        self._configure_callbacks: list = []
+        self._transition_exc: BaseException | None = None
+        self.create_timer(LIFECYCLE_STATUS_PERIOD_S, self.publish_lifecycle_status,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._base_entities = self._entities()
+        change_state = self._service_change_state.callback
+
+        def on_change_state(request, response):
+            # rclpy raises out of the service callback (and so out of the executor) on a
+            # transition the state machine has not registered for the current state
+            try:
+                return change_state(request, response)
+            except Exception as err:  # noqa: BLE001  (rclpy's RCLError)
+                label = request.transition.label or str(request.transition.id)
+                self._finish(label, 'refused', f'transition {label} is not possible from '
+                             f'{self.lifecycle_label}: {" ".join(str(err).split()[:8])}')
+                response.success = False
+                return response
+        self._service_change_state.callback = on_change_state
+
+    def _entities(self) -> dict[str, set]:
+        return {'publisher': set(self.publishers), 'subscription': set(self.subscriptions),
+                'timer': set(self.timers), 'service': set(self.services),
+                'client': set(self.clients)}
+
+    def start_unmanaged(self) -> None:
+        """Configure and activate now (``autostart``).
+
+        :raises ParameterError: configure refused a parameter (the reason).
+        """
+        for trigger in (self.trigger_configure, self.trigger_activate):
+            result = trigger()
+            exc, self._transition_exc = self._transition_exc, None
+            if exc is not None:
+                raise exc
+            if result != TransitionCallbackReturn.SUCCESS:
+                raise ParameterError(self.last_error or f'{trigger.__name__} failed')
+
+    def add_on_set_parameters_callback(self, callback: Callable) -> None:
+        """As rclpy's; a callback added by :meth:`configure` is removed again on cleanup."""
+        if self._configuring:
+            self._configure_callbacks.append(callback)
+        super().add_on_set_parameters_callback(callback)
+
+    def _run_hook(self, transition: str, hook: Callable[[], None]) -> TransitionCallbackReturn:
+        try:
+            hook()
+        except ParameterError as err:
+            self._finish(transition, 'failure', str(err))
+            return TransitionCallbackReturn.FAILURE
+        except Exception as err:  # noqa: BLE001  (kept, logged, re-raised by autostart)
+            self._transition_exc = err
+            if not self.autostart:
+                self.get_logger().error(traceback.format_exc())
+            self._finish(transition, 'error', f'{type(err).__name__}: {err}')
+            return TransitionCallbackReturn.ERROR
+        self._finish(transition, 'success', '')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._configuring = True
+        try:
+            result = self._run_hook('configure', self.configure)
+        finally:
+            self._configuring = False
+        self._configured = True
+        if result != TransitionCallbackReturn.SUCCESS:
+            self._release()
+        return result
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.lifecycle_active = True
+        result = self._run_hook('activate', self.activate)
+        if result != TransitionCallbackReturn.SUCCESS:
+            self.lifecycle_active = False
+        return result
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.lifecycle_active = False
+        return self._run_hook('deactivate', self.deactivate)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return self._run_hook('cleanup', self._release)
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        def shutdown() -> None:
+            if self.lifecycle_active:
+                self.lifecycle_active = False
+                self.deactivate()
+            self._release()
+        return self._run_hook('shutdown', shutdown)
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.lifecycle_active = False
+        try:
+            self._release()
+        except Exception as err:  # noqa: BLE001
+            self.get_logger().error(f'release after an error failed: {err}')
+            return TransitionCallbackReturn.FAILURE
+        return TransitionCallbackReturn.SUCCESS
+
+    def _release(self) -> None:
+        """Release what configure made: the node's own resources, then its ROS entities and
+        parameter callbacks (those of the base stay)."""
+        if not self._configured:
+            return
+        self._configured = False
+        try:
+            self.release()
+        finally:
+            destroy = {'publisher': self.destroy_publisher,
+                       'subscription': self.destroy_subscription,
+                       'timer': self.destroy_timer, 'service': self.destroy_service,
+                       'client': self.destroy_client}
+            for kind, now in self._entities().items():
+                for entity in now - self._base_entities[kind]:
+                    destroy[kind](entity)
+            for callback in self._configure_callbacks:
+                self.remove_on_set_parameters_callback(callback)
+            self._configure_callbacks = []
+            self._topic_names.clear()
+
+    def _finish(self, transition: str, result: str, reason: str) -> None:
+        """Record a transition's result, log a failure with its reason, publish the status."""
+        self._transitions += 1
+        self._last = (transition, result)
+        self.last_error = reason
+        if transition in _GOAL and result in ('success', 'failure'):
+            self.lifecycle_label = _GOAL[transition][result != 'success']
+        elif result == 'error':
+            self.lifecycle_label = 'unconfigured'
+        if reason:
+            self.get_logger().error(f'{transition} {result}: {reason}')
+        else:
+            self.get_logger().info(f'{transition}: {self.lifecycle_label}')
+        self.publish_lifecycle_status()
+
+    @property
+    def finalized(self) -> bool:
+        """The node reached the finalized state (its process should end)."""
+        return self._state_machine.current_state[1] == 'finalized'
+
+    def publish_lifecycle_status(self) -> None:
+        """The node's lifecycle status on /diagnostics (every state; see the module doc)."""
+        transition, result = self._last
+        level = DiagnosticStatus.ERROR if self.last_error else DiagnosticStatus.OK
+        message = (f'{self.lifecycle_label}: {transition} {result}: {self.last_error}'
+                   if self.last_error else self.lifecycle_label)
+        status = diagnostic_status(
+            f'fourwia/lifecycle{self.get_fully_qualified_name()}', level, message,
+            self.get_name(),
+            {'state': self.lifecycle_label, 'last_transition': transition,
+             'last_result': result, 'last_error': self.last_error,
+             'transitions': self._transitions})
+        self.publish(self.pub_diag, diagnostic_array(self.get_clock().now().to_msg(), [status]))
+
+    def destroy_node(self) -> None:
+        self.lifecycle_active = False
+        self._release()
+        super().destroy_node()
 
     # ------------------------------------------------------------ parameters
     def param(self, name: str, default: Any, description: str, *,
@@ -105,6 +345,8 @@ class FourwiaNode(Node):
         self._checks[name] = rule
         if read_only:
             self._read_only.add(name)
+        if self.has_parameter(name):       # declared by an earlier configure: its value now
+            return start_value(name, default, self.get_parameter(name).value, rule)
         try:
             self._refused = None
             value = self.declare_parameter(name, default, desc).value

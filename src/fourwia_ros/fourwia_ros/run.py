@@ -93,10 +93,12 @@ def flush_publishers(node: Any, timeout_s: float = 1.0) -> None:
 
 
 def run_node(make_node: Callable[[], FourwiaNode], args: Sequence[str] | None = None) -> int:
-    """Create a node, spin it until SIGINT/SIGTERM, and shut down cleanly.
+    """Create a node, spin it until SIGINT/SIGTERM or until it is finalized (lifecycle
+    ``shutdown``), and shut down cleanly.
 
-    The node is created first; its ``executor`` parameter then picks the executor, and a
-    non-empty ``profile_dir`` profiles the spinning (see :func:`start_profiler`).
+    The node is created first (with ``autostart`` it configures and activates itself then);
+    its ``executor`` parameter then picks the executor, and a non-empty ``profile_dir``
+    profiles the spinning (see :func:`start_profiler`).
 
     :param make_node: builds the node (after rclpy.init).
     :param args: command-line arguments (default: sys.argv).
@@ -131,7 +133,7 @@ def run_node(make_node: Callable[[], FourwiaNode], args: Sequence[str] | None = 
             profiler = start_profiler(node.get_parameter('profile_clock').value)
         # spin_once in a loop, not spin(): the EventsExecutor's spin() was seen here to never
         # fire timers; spin_once serves both executors the same way.
-        while rclpy.ok() and not stop.is_set():
+        while rclpy.ok() and not stop.is_set() and not node.finalized:
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

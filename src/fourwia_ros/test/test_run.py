@@ -50,7 +50,7 @@ def test_executor_and_profile_from_parameters(tmp_path, executor, clock):
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 0, err
-    assert 'FOURWIA_PUBLISHED {"node": "run_test"}' in out
+    assert 'FOURWIA_PUBLISHED {"node": "run_test", "/diagnostics": ' in out  # lifecycle status
     stats = pstats.Stats(str(tmp_path / 'run_test.prof'))
     spun = {f[0] if f[0] != '~' else f[2] for f in stats.stats if 'spin_once' in f[2]}
     # the executor the parameter chose spun the node: EventsExecutor's spin_once is C++

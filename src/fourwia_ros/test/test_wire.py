@@ -101,7 +101,7 @@ def test_published_views_arrive_as_the_message(ctx, wire):
         want = PlantTruth(sim_time=1.25, k=[30.0, 30.0, 30.0, 9.0], x=-4.5)
         want.header.stamp.sec = 3
         assert got[0] == want
-        assert node.published == {'/wire_truth': 1}
+        assert node.published['/wire_truth'] == 1
     finally:
         executor.shutdown()
         node.destroy_node()
