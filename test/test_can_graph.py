@@ -21,7 +21,7 @@ from sensor_msgs.msg import JointState
 from fourwia_bringup import bringup
 from fourwia_bringup.graph import pick_domain_id, ros_args
 from fourwia_bringup.options import CAN_PORT_BASE, node_commands
-from fourwia_bringup.ready import spin_once, start_plant
+from fourwia_bringup.ready import bring_up, spin_once
 from fourwia_bringup.runlog import stamp_ns
 from fourwia_eval.closed_loop import run_scenario
 from fourwia_model import WHEELS
@@ -175,8 +175,7 @@ def test_second_publisher_never_reaches_a_motor_and_a_killed_bridge_ramps_to_zer
     commands = node_commands(opts, load_scenario(opts.scenario))
     for name, pkg, exe, args in commands:
         graph.start_node(name, pkg, exe, args)
-    start_plant(probe, lambda t: spin_once(probe, t), graph.check_alive,
-                started=lambda: bool(truth), service='/can_vehicle/start')
+    manager = bring_up(probe, lambda t: spin_once(probe, t), graph.check_alive, vehicle='can')
     _wait(probe, graph, lambda: truth and truth[-1].sim_time > 2.0, 60, 'sim time 2 s')
 
     rogue = probe.create_publisher(JointState, '/wheel_torque_cmd', OUTPUT_QOS)
@@ -223,6 +222,9 @@ def test_second_publisher_never_reaches_a_motor_and_a_killed_bridge_ramps_to_zer
     assert 'inverters_safe' not in ecu_diag or ecu_diag['inverters_safe'] == ''
     name, pkg, exe, args = next(c for c in commands if c[0] == 'controller_node')
     graph.start_node('controller_again', pkg, exe, args)
+    manager.wait_for_services()
+    manager.transition('controller_node', 'configure')
+    manager.transition('controller_node', 'activate')
     t_back = truth[-1].sim_time
     _wait(probe, graph, lambda: max(truth[-1].torque) > 1.0 and truth[-1].sim_time > t_back,
           60, 'control back after the restart', alive=False)

@@ -20,6 +20,8 @@ import signal
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
@@ -27,7 +29,6 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool
-from std_srvs.srv import Trigger
 
 from fourwia_bringup.graph import ros_args
 from fourwia_bringup.ready import spin_once, wait_for_endpoints
@@ -70,6 +71,12 @@ def call(probe, graph, srv_type, name, request, timeout_s=30.0):
     wait_until(probe, graph, future.done, timeout_s, f'answer of {name}')
     probe.destroy_client(client)
     return future.result()
+
+
+def change_state(probe, graph, node: str, label: str) -> None:
+    """A lifecycle transition of a managed node started with autostart:=false."""
+    request = ChangeState.Request(transition=Transition(label=label))
+    assert call(probe, graph, ChangeState, f'/{node}/change_state', request).success, label
 
 
 def published_counts(proc) -> dict:
@@ -146,6 +153,7 @@ def test_invalid_parameters_are_refused_at_runtime_with_the_reason(probe, graph)
     start(graph, PLANT, autostart=False)
     start(graph, DIAG)
     start(graph, CTRL)
+    change_state(probe, graph, 'plant_node', 'configure')   # parameters declared, not running
     for node, name, value, ok, reason in RUNTIME:
         result = call(probe, graph, SetParameters, f'/{node}/set_parameters',
                       SetParameters.Request(parameters=[param(name, value)])).results[0]
@@ -382,12 +390,13 @@ def test_malformed_and_extreme_messages_into_a_lockstep_graph(probe, graph):
     start(graph, DIAG, use_sim_time=True)
     start(graph, CTRL, use_sim_time=True)
     rec = Probe(probe)
+    change_state(probe, graph, 'plant_node', 'configure')
     # the probe publishes on every input topic and listens to the outputs
     wait_for_endpoints(probe, {'/wheel_states': (2, 2), '/odom': (2, 2), '/imu': (2, 2),
                                '/driver/reference': (2, 1), '/wheel_torque_cmd': (2, 3),
                                '/fault_diagnosis': (2, 2)}, 60.0, check=graph.check_alive)
     wait_until(probe, graph, rec.matched, 30.0, 'probe matched')
-    assert call(probe, graph, Trigger, '/plant_node/start', Trigger.Request()).success
+    change_state(probe, graph, 'plant_node', 'activate')     # the run starts
     rng = np.random.default_rng(9)
     t0 = time.monotonic()
     bad_faults = 0
@@ -480,10 +489,11 @@ def test_realtime_kill_and_restart_controller_and_diagnosis(probe, graph):
     start(graph, DIAG, **common)
     start(graph, CTRL, **common)
     rec = Probe(probe)
+    change_state(probe, graph, 'plant_node', 'configure')
     wait_for_endpoints(probe, {'/wheel_states': (2, 2), '/wheel_torque_cmd': (2, 3),
                                '/fault_diagnosis': (2, 2)}, 60.0, check=graph.check_alive)
     wait_until(probe, graph, rec.matched, 30.0, 'probe matched')
-    assert call(probe, graph, Trigger, '/plant_node/start', Trigger.Request()).success
+    change_state(probe, graph, 'plant_node', 'activate')     # the run starts
 
     def sim_time():
         return max((t.sim_time for t in rec.truth.values()), default=0.0)

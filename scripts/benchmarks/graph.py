@@ -107,7 +107,7 @@ def run_graph(rate_hz: int, clock: str, duration_s: float, listen: bool, monitor
     from fourwia_bringup.bringup import GRAPH_ENDPOINTS, Monitor, read_counts
     from fourwia_bringup.graph import ProcessGraph
     from fourwia_bringup.options import build_parser, node_commands
-    from fourwia_bringup.ready import start_plant, wait_for_endpoints
+    from fourwia_bringup.ready import bring_up, wait_for_endpoints
     from fourwia_bringup.runlog import score
     from fourwia_plant.scenarios import load_scenario
 
@@ -143,12 +143,20 @@ def run_graph(rate_hz: int, clock: str, duration_s: float, listen: bool, monitor
         for topic, n in extra.items():
             pubs, subs = expected.get(topic, (1, 0))
             expected[topic] = (pubs, subs + n)
-        wait_for_endpoints(probe.node, expected, timeout_s=60.0, check=graph.check_alive)
-        res['ready_s'] = time.monotonic() - t0
         pids = {name: proc.popen.pid for name, proc in graph.processes.items()}
-        cpu0 = {name: cpu_s(pid) for name, pid in pids.items()}
-        cpu0_self = time.process_time()
-        res['start_retries'] = start_plant(probe.node, probe.spin_once, graph.check_alive)
+        cpu0: dict[str, float] = {}
+
+        def ready() -> None:
+            # every node configured: wait for the endpoints; the CPU count starts here (the
+            # plant activates last: the run starts)
+            nonlocal cpu0_self
+            wait_for_endpoints(probe.node, expected, timeout_s=60.0, check=graph.check_alive)
+            res['ready_s'] = time.monotonic() - t0
+            cpu0.update({name: cpu_s(pid) for name, pid in pids.items()})
+            cpu0_self = time.process_time()
+
+        cpu0_self = 0.0
+        bring_up(probe.node, probe.spin_once, graph.check_alive, between=ready)
         t_run = time.monotonic()
         next_rss = t_run + 0.5
         limit = t_run + 30.0 + 20.0 * duration_s

@@ -8,6 +8,8 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
@@ -31,7 +33,6 @@
   <test_depend>python3-pytest</test_depend>
   <!-- the independent reader the bag tests check against (pip: mcap-ros2-support) -->
   <test_depend>python3-mcap-ros2-support</test_depend>
-  <test_depend>diagnostic_msgs</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

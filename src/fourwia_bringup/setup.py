@@ -32,6 +32,7 @@ setup(
     entry_points={
         'console_scripts': [
             'recorder = fourwia_bringup.recorder:main',
+            'lifecycle_manager = fourwia_bringup.lifecycle_manager:main',
         ],
     },
 )

@@ -12,6 +12,7 @@
   <exec_depend>fourwia_model</exec_depend>
   <exec_depend>fourwia_msgs</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>

@@ -3,14 +3,21 @@
 ``scripts/bringup.py`` is the command; this module is its body, also used by the tests.
 
 1. Start ``plant_node``, ``diagnosis_node`` and ``controller_node`` (and optionally the recorder)
-   as separate processes through their installed executables, in one ``ROS_DOMAIN_ID``.
-2. Wait until every publisher/subscriber pair of the graph has matched (and fail with the list
-   of what is missing); then start the plant (``~/start``).
+   as separate processes through their installed executables, in one ``ROS_DOMAIN_ID``, as
+   managed nodes waiting for a manager (``autostart:=false``).
+2. The lifecycle manager (fourwia_bringup.lifecycle_manager) configures every node in order
+   (a refused parameter fails the run with the node's reason); wait until every
+   publisher/subscriber pair of the graph has matched (and fail with the list of what is
+   missing); then the manager activates the nodes in order, the plant last: its activation
+   starts the run.
 3. Spin a monitor node that collects the evaluation truth, diagnosis, commands and controller
-   status, show progress, and fail loudly if a node process dies.
-4. When the plant latches ``plant/done``, stop every process with SIGINT, check exit codes, read
-   the per-topic publish counts the nodes print at exit, and score the run with the same
-   function as ``scripts/simulate.py``.
+   status, show progress, and fail loudly if a node process dies or the manager sees a node
+   fail (no answer to ``get_state``, stale lifecycle status): the graph is then taken down
+   (controller deactivated first).
+4. When the plant latches ``plant/done``, the manager takes the graph down (controller first,
+   then the others in reverse; every node shut down ends its process), any process left gets
+   SIGINT; check exit codes, read the per-topic publish counts the nodes print at exit, and
+   score the run with the same function as ``scripts/simulate.py``.
 """
 
 from __future__ import annotations
@@ -34,6 +41,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 
 from fourwia_bringup.graph import GraphError, ProcessGraph, pick_domain_id
+from fourwia_bringup.lifecycle_manager import LifecycleError, LifecycleManager
 from fourwia_bringup.options import (
     CAN_PORT_BASE,
     RUN_INFO_KEY,
@@ -42,7 +50,12 @@ from fourwia_bringup.options import (
     run_info_from_opts,
     validate,
 )
-from fourwia_bringup.ready import spin_once, start_plant, wait_for_endpoints, wait_for_matched
+from fourwia_bringup.ready import (
+    MANAGED_ORDER,
+    spin_once,
+    wait_for_endpoints,
+    wait_for_matched,
+)
 from fourwia_bringup.runlog import RunRecords, score
 from fourwia_eval.plots import plot_log
 from fourwia_msgs.msg import ControllerStatus, DriverReference, FaultDiagnosis, PlantTruth
@@ -188,6 +201,36 @@ def recorder_counts(graph: ProcessGraph) -> dict[str, int]:
     return {}
 
 
+def wait_exit(graph: ProcessGraph, timeout_s: float = 10.0,
+              keep: Sequence[str] = ('recorder',)) -> None:
+    """Wait until every node process (not those in ``keep``) has exited by itself (after a
+    lifecycle shutdown), at most timeout_s: a signal sent while one is already ending would
+    kill it mid-exit."""
+    deadline = time.monotonic() + timeout_s
+    for name, proc in graph.processes.items():
+        if name in keep:
+            continue
+        try:
+            proc.popen.wait(max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            return
+
+
+def take_down_after(graph: ProcessGraph, manager: LifecycleManager | None,
+                    say: Any) -> None:
+    """A run failed: take the live part of the graph down through the lifecycle manager
+    (controller deactivated first), short timeouts, before the processes are stopped."""
+    if manager is None:
+        return
+    for name in graph.dead():
+        if '/' + name in manager.nodes:
+            manager.mark_failed(name, 'process died')
+    problems = manager.take_down(timeout_s=2.0)
+    if problems:
+        say(f'taking the graph down: {problems}')
+    wait_exit(graph, timeout_s=5.0)
+
+
 def run(opts: argparse.Namespace, progress: Any = None,
         log_out: dict | None = None) -> dict[str, Any]:
     """Run the graph for these options; return the summary dict (see module doc).
@@ -212,6 +255,7 @@ def run(opts: argparse.Namespace, progress: Any = None,
     graph = ProcessGraph(log_dir, domain_id=domain)
     t_start = time.monotonic()
     ok = False
+    manager: LifecycleManager | None = None
     try:
         monitor = Monitor(node)
         if opts.record:
@@ -233,13 +277,23 @@ def run(opts: argparse.Namespace, progress: Any = None,
             if can:   # the bridge's CAN-side topics, and one more /diagnostics publisher
                 expected.update({'/motor/states': (1, 0), '/diagnostics': (4, 0)})
             expected = {t: (p, s + 1) for t, (p, s) in expected.items()}
-        say(f'graph: domain {domain}, logs in {log_dir}; waiting for endpoints to match')
-        wait_for_endpoints(node, expected, timeout_s=60.0, check=graph.check_alive)
-        wait_for_matched(node, monitor.subscriptions, timeout_s=30.0, check=graph.check_alive)
-        t_ready = time.monotonic() - t_start
-        start_plant(node, lambda t: spin_once(node, t), graph.check_alive,
-                    started=lambda: bool(monitor.records.truth), say=say,
-                    service='/can_vehicle/start' if can else '/plant_node/start')
+        t_ready = 0.0
+
+        def wait_graph() -> None:
+            nonlocal t_ready
+            say(f'graph: domain {domain}, logs in {log_dir}; nodes configured, waiting for '
+                'endpoints to match')
+            wait_for_endpoints(node, expected, timeout_s=60.0, check=graph.check_alive)
+            wait_for_matched(node, monitor.subscriptions, timeout_s=30.0,
+                             check=graph.check_alive)
+            t_ready = time.monotonic() - t_start
+
+        manager = LifecycleManager(node, MANAGED_ORDER['can' if can else 'sim'],
+                                   lambda t: spin_once(node, t), graph.check_alive)
+        try:
+            manager.bring_up(between=wait_graph)
+        except LifecycleError as err:
+            raise GraphError(f'bring-up failed: {err}') from None
         say(f'graph ready in {t_ready:.1f} s; running {scenario.name} for {duration:g} s '
             f'({opts.clock}, {opts.rate:g} Hz, {opts.controller})')
         t_run0 = time.monotonic()
@@ -247,6 +301,10 @@ def run(opts: argparse.Namespace, progress: Any = None,
         while not monitor.done:
             spin_once(node, 0.02)
             graph.check_alive()
+            try:
+                manager.watch()
+            except LifecycleError as err:
+                raise GraphError(f'lifecycle manager: {err}') from None
             now = time.monotonic()
             if now - t_start > timeout:
                 raise GraphError(f'run timed out after {timeout:.0f} s at sim time '
@@ -275,6 +333,11 @@ def run(opts: argparse.Namespace, progress: Any = None,
                 quiet_since, last_total = time.monotonic(), total
             elif time.monotonic() - quiet_since > 1.0:
                 break
+        problems = manager.take_down()
+        if problems:
+            raise GraphError(f'graph did not go down cleanly: {problems}')
+        manager = None
+        wait_exit(graph)        # finalized nodes end their processes themselves
         codes = stop_graph(graph)
         bad = {n: c for n, c in codes.items() if c != 0}
         if bad:
@@ -305,6 +368,11 @@ def run(opts: argparse.Namespace, progress: Any = None,
             plot_log(run_log, summary, opts.plot)
         return summary
     finally:
+        if not ok:
+            try:
+                take_down_after(graph, manager, say)
+            except Exception as err:  # noqa: BLE001  (the run's own error is the one to show)
+                say(f'taking the graph down failed: {err}')
         stop_graph(graph)
         executor.shutdown()
         node.destroy_node()

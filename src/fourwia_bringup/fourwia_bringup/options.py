@@ -187,8 +187,10 @@ def node_commands(opts: argparse.Namespace,
         plant['plant_tire'] = opts.plant_tire
     if opts.sensor_fault:
         plant['sensor_faults'] = ','.join(opts.sensor_fault)
-    diag = {'rate_hz': opts.rate, 'use_sim_time': lockstep}
-    ctrl = {'rate_hz': opts.rate, 'use_sim_time': lockstep, 'mode': opts.controller}
+    # every node is managed: it waits unconfigured for bringup's lifecycle manager
+    diag = {'rate_hz': opts.rate, 'use_sim_time': lockstep, 'autostart': False}
+    ctrl = {'rate_hz': opts.rate, 'use_sim_time': lockstep, 'mode': opts.controller,
+            'autostart': False}
     if scenario.k0_override is not None:
         diag['vehicle.k0'] = ctrl['vehicle.k0'] = float(scenario.k0_override)
     if scenario.known_mu:
@@ -219,7 +221,7 @@ def can_commands(opts: argparse.Namespace, plant: dict, base: dict,
     for item in opts.can_param or ():
         key, _, value = item.partition(':=')
         extra[key.strip()] = value.strip()
-    bridge = {**bus, 'rate_hz': opts.rate}
+    bridge = {**bus, 'rate_hz': opts.rate, 'autostart': False}
     if scenario.k0_override is not None:
         bridge['vehicle.k0'] = float(scenario.k0_override)
     return [('can_vehicle', 'fourwia_plant', 'can_vehicle',

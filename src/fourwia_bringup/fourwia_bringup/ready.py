@@ -1,4 +1,5 @@
-"""Readiness of a ROS graph: wait until expected publishers and subscribers have matched."""
+"""Readiness of a ROS graph: wait until expected publishers and subscribers have matched;
+bring the fourwia graph's managed nodes up in order."""
 
 from __future__ import annotations
 
@@ -7,9 +8,8 @@ from typing import Callable, Mapping
 
 import rclpy
 from rclpy.node import Node
-from std_srvs.srv import Trigger
 
-from fourwia_bringup.graph import GraphError
+from fourwia_bringup.lifecycle_manager import LifecycleManager
 
 
 def spin_once(node: Node, timeout_s: float) -> None:
@@ -79,46 +79,27 @@ def wait_for_matched(node: Node, subscriptions: Mapping[str, object], timeout_s:
         spin_once(node, poll_s)
 
 
-def start_plant(node: Node, spin: Callable[[float], None], check: Callable[[], None],
-                started: Callable[[], bool] = lambda: False,
-                say: Callable[[str], None] | None = None, timeout_s: float = 30.0,
-                service: str = '/plant_node/start') -> int:
-    """Call /plant_node/start (or ``service``) and wait until it has started.
+MANAGED_ORDER = {
+    'sim': ('diagnosis_node', 'controller_node', 'plant_node'),
+    'can': ('can_bridge_node', 'diagnosis_node', 'controller_node', 'can_vehicle'),
+}
+"""The graph's managed nodes in bring-up order, per ``--vehicle``: the vehicle side (the CAN
+bridge), diagnosis, controller, and last the simulated vehicle, whose activation starts the
+run (fourwia_bringup.lifecycle_manager)."""
 
-    A service reply can be lost right after discovery (rmw drops a response to a client reader
-    not matched yet; seen once): without an answer after 5 s the request is sent again (a plant
-    that did start answers 'already started'), and ``started()`` (e.g. its first sample has
-    arrived) counts as started, answered or not.
 
-    :param node: the node that calls the service
-    :param spin: spin(timeout_s) serves the node's callbacks once
+def bring_up(node: Node, spin: Callable[[float], None], check: Callable[[], None],
+             vehicle: str = 'sim', between: Callable[[], None] | None = None,
+             say: Callable[[str], None] | None = None) -> LifecycleManager:
+    """Configure, then activate the graph's managed nodes in order (the run starts with the
+    simulated vehicle's activation); ``between`` runs after every node is configured (their
+    publishers and subscriptions exist from then on: wait for the endpoints there).
+
+    :param node: the node the manager's clients live on (spun by ``spin``)
     :param check: called while waiting; raises when the graph died
-    :param started: True once the plant is seen running
-    :param say: progress messages
-    :param timeout_s: give up after this long, s
-    :return: how many times the request was sent again
-    :raises GraphError: no service, no answer within timeout_s, or a refusal
+    :return: the manager (watch the graph with it, take it down with it)
+    :raises LifecycleError: a node refused a transition, with its reason
     """
-    client = node.create_client(Trigger, service)
-    if not client.wait_for_service(timeout_sec=timeout_s):
-        raise GraphError(f'plant_node/start service not available after {timeout_s:g} s')
-    future = client.call_async(Trigger.Request())
-    deadline = time.monotonic() + timeout_s
-    retry_at = time.monotonic() + 5.0
-    retries = 0
-    while not future.done() and not started():
-        spin(0.01)
-        check()
-        now = time.monotonic()
-        if now > deadline:
-            raise GraphError(f'plant_node did not answer ~/start within {timeout_s:g} s')
-        if now > retry_at:
-            if say is not None:
-                say('no answer to ~/start after 5 s: asking again')
-            future = client.call_async(Trigger.Request())
-            retry_at = now + 5.0
-            retries += 1
-    if future.done() and not future.result().success and \
-            future.result().message != 'already started':
-        raise GraphError(f'plant_node refused to start: {future.result().message}')
-    return retries
+    manager = LifecycleManager(node, MANAGED_ORDER[vehicle], spin, check, say)
+    manager.bring_up(between)
+    return manager

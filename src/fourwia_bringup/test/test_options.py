@@ -47,9 +47,10 @@ def test_defaults_give_the_nodes_no_node_base_parameters():
     assert params['plant_node'] == {'scenario': 'j-turn', 'clock_mode': 'lockstep',
                                     'rate_hz': '200.0', 'faults': 'scenario',
                                     'autostart': 'false', 'seed': '0'}
-    assert params['diagnosis_node'] == {'rate_hz': '200.0', 'use_sim_time': 'true'}
+    assert params['diagnosis_node'] == {'rate_hz': '200.0', 'use_sim_time': 'true',
+                                        'autostart': 'false'}
     assert params['controller_node'] == {'rate_hz': '200.0', 'use_sim_time': 'true',
-                                         'mode': 'ftc'}
+                                         'mode': 'ftc', 'autostart': 'false'}
 
 
 def test_option_defaults_are_the_node_base_defaults():
