@@ -222,7 +222,11 @@ def test_second_publisher_never_reaches_a_motor_and_a_killed_bridge_ramps_to_zer
     assert 'inverters_safe' not in ecu_diag or ecu_diag['inverters_safe'] == ''
     name, pkg, exe, args = next(c for c in commands if c[0] == 'controller_node')
     graph.start_node('controller_again', pkg, exe, args)
-    manager.wait_for_services()
+    manager.check = lambda: None          # the killed controller stays dead
+    restarted = manager.nodes['/controller_node']
+    restarted.status = {}                 # the new process's own lifecycle status next
+    _wait(probe, graph, lambda: restarted.status.get('state') == 'unconfigured', 60,
+          'the restarted controller', alive=False)
     manager.transition('controller_node', 'configure')
     manager.transition('controller_node', 'activate')
     t_back = truth[-1].sim_time
