@@ -139,15 +139,20 @@ def test_bag_is_decoded_whole_by_the_independent_reader(recorded):
     for node, prefix in by_node.items():
         times = [msg.log_time * 1e-9 for _, _, msg, m in decoded['/diagnostics']
                  if m.status[0].name.startswith(prefix)]
+        # the node's lifecycle status (1 s ticks in every state, and one per transition)
+        lifecycle = [msg.log_time * 1e-9 for _, _, msg, m in decoded['/diagnostics']
+                     if m.status[0].name == f'fourwia/lifecycle/{node}']
         sent = recorded['per_node'][node].get('/diagnostics', 0)
-        lost = sent - len(times)
-        # Only ticks from before the run can be missing: at most one per second between the
-        # node's start (its first log line) and the run's start ...
+        lost = sent - len(times) - len(lifecycle)
+        # Only ticks from before the run can be missing: at most one per second and stream
+        # (health, lifecycle) between the node's start (its first log line) and the run's
+        # start, and the statuses of its configure and activate ...
         started = _first_log_time(recorded['base'] / 'logs' / f'{node}.err')
-        assert 0 <= lost <= int(run_start - started) + 1, (node, lost)
-        # ... and during the run its 1 s ticks are all there.
-        during = [run_start] + [t for t in times if run_start < t < run_end] + [run_end]
-        assert np.max(np.diff(during)) < 1.5, node
+        assert 0 <= lost <= 2 * (int(run_start - started) + 1) + 2, (node, lost)
+        # ... and during the run the 1 s ticks of both are all there.
+        for stream in (times, lifecycle):
+            during = [run_start] + [t for t in stream if run_start < t < run_end] + [run_end]
+            assert np.max(np.diff(during)) < 1.5, node
 
     # Stamps: publish time is the header stamp; the samples are consecutive control periods.
     for topic in ('/truth/plant', '/wheel_states', '/odom', '/imu', '/wheel_torque_cmd',

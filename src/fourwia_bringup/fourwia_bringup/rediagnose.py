@@ -108,10 +108,12 @@ class RediagnoseResult:
 
 def diagnosis_command(opts: argparse.Namespace,
                       overrides: Mapping[str, Any] | None = None) -> list[str]:
-    """Arguments of diagnosis_node for a run (as bringup starts it) plus parameter overrides."""
+    """Arguments of diagnosis_node for a run (as bringup starts it) plus parameter overrides;
+    it runs alone, without a lifecycle manager: ``autostart`` (the last value given wins)."""
     (args,) = [a for name, _, _, a in node_commands(opts, load_scenario(opts.scenario))
                if name == 'diagnosis_node']
     args = list(args)
+    overrides = {'autostart': True, **(overrides or {})}
     if overrides:
         extra = ros_args(params=overrides)
         args += extra if not args else extra[1:]
