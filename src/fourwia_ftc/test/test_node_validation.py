@@ -297,3 +297,38 @@ def test_the_packaged_yaml_as_params_file_sets_the_node(tmp_path):
         n.destroy_node()
     finally:
         rclpy.try_shutdown()
+
+
+def test_deactivated_controller_ramps_to_zero_then_is_silent_and_resumes(lockstep, samples):
+    n = lockstep
+    t0 = 5_000_000_000
+    for k in range(30):
+        feed(n, samples[k], t0 + k * DT_NS)
+        n.on_diagnosis(healthy_diagnosis(t0 + k * DT_NS))
+    last = np.array(commands(n)[-1].effort)
+    assert np.all(last > 1.0)
+    n.trigger_deactivate()
+    assert n._state_machine.current_state[1] == 'inactive'
+    k = 30
+    ramp = []
+    while n.stop_ramp is not None:         # the samples after the transition: ramped answers
+        feed(n, samples[k], t0 + k * DT_NS)
+        n.on_diagnosis(healthy_diagnosis(t0 + k * DT_NS))
+        ramp.append(np.array(commands(n)[-1].effort))
+        assert statuses(n)[-1].fallback == 'deactivated' and statuses(n)[-1].safe_mode
+        k += 1
+    for i, effort in enumerate(ramp, start=1):   # no hold: 2000 N m/s from the next sample on
+        assert effort == pytest.approx(np.maximum(last - 2000.0 * i * DT_NS * 1e-9, 0.0),
+                                       abs=1e-6)
+    assert np.all(ramp[-1] == 0.0) and len(ramp) == int(np.ceil(last.max() / 10.0))
+    sent = len(commands(n))
+    for j in range(5):                     # inactive: nothing answered, a re-sent sample too
+        feed(n, samples[k + j], t0 + (k + j) * DT_NS)
+    n.on_part('wheel_states', m.encode_sensors(samples[k], t0 + k * DT_NS, [0.0] * 4)[0])
+    assert len(commands(n)) == sent
+    resets = []
+    n.ctrl.reset = (lambda orig=n.ctrl.reset: (resets.append(1), orig())[1])
+    n.trigger_activate()                   # the core restarts from the measurements
+    feed(n, samples[k + 5], t0 + (k + 5) * DT_NS)
+    assert resets == [1] and len(commands(n)) == sent + 1
+    assert not statuses(n)[-1].safe_mode

@@ -136,3 +136,51 @@ def test_vehicle_parameters_reach_the_plant():
     finally:
         n.destroy_node()
         rclpy.try_shutdown()
+
+
+
+STEP_U = 2000.0 * 0.005 / 30.0                  # deactivation ramp per period, control signal
+
+
+def _ramp_periods(u: float) -> int:
+    """Periods the ramp takes from u to zero (in the plant's floating-point steps)."""
+    k = 0
+    while u > 0.0:
+        u, k = max(u - STEP_U, 0.0), k + 1
+    return k
+
+
+def _deactivate_while_driving(n) -> None:
+    """Drive at 90 N m, deactivate: every torque ramps to zero, then the plant is silent."""
+    rt = n.clock_mode == 'realtime'
+    n.start()
+    if rt:
+        n.realtime_tick()
+    n.on_command(m.encode_command([90.0] * 4, sample_stamps(n)[-1]))
+    if rt:
+        n.realtime_tick()
+    assert list(n.last_u) == [3.0] * 4
+    n.trigger_deactivate()
+    if rt:                                       # a period per tick
+        ticks = 0
+        while n.stopping:
+            n.realtime_tick()
+            ticks += 1
+            assert ticks < 100
+        assert ticks == _ramp_periods(3.0)           # the one reaching zero pauses
+    assert list(n.last_u) == [0.0] * 4 and not n.stopping
+    published, t_s = len(sample_stamps(n)), n.sim.t_s
+    n.on_command(m.encode_command([90.0] * 4, sample_stamps(n)[-1]))   # not applied
+    n.realtime_tick() if rt else n.lockstep_watchdog()
+    assert len(sample_stamps(n)) == published and n.sim.t_s == t_s      # silent
+    assert list(n.last_u) == [0.0] * 4
+
+
+def test_deactivated_plant_ramps_to_zero_at_once_in_lockstep_then_pauses(lockstep):
+    _deactivate_while_driving(lockstep)
+    # the ramp ran in the transition, one sample per period of sim time
+    assert lockstep.sim.t_s == pytest.approx(0.005 * (1 + _ramp_periods(3.0)))
+
+
+def test_deactivated_plant_ramps_to_zero_tick_by_tick_in_realtime_then_pauses(realtime):
+    _deactivate_while_driving(realtime)
