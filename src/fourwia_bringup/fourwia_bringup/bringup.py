@@ -223,8 +223,10 @@ def take_down_after(graph: ProcessGraph, manager: LifecycleManager | None,
     if manager is None:
         return
     for name in graph.dead():
-        if '/' + name in manager.nodes:
+        try:
             manager.mark_failed(name, 'process died')
+        except KeyError:
+            pass                           # not a managed node (the recorder)
     problems = manager.take_down(timeout_s=2.0)
     if problems:
         say(f'taking the graph down: {problems}')
