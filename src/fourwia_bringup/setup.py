@@ -35,6 +35,7 @@ setup(
         'console_scripts': [
             'recorder = fourwia_bringup.recorder:main',
             'liveview = fourwia_bringup.liveview:main',
+            'lifecycle_manager = fourwia_bringup.lifecycle_manager:main',
         ],
     },
 )

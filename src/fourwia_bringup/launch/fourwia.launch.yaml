@@ -27,7 +27,7 @@ launch:
 - arg: {name: seed, default: '0', description: 'sensor-noise seed'}
 - arg: {name: plant_tire, default: '', description: "the plant's true tire as factors on the nominal Magic Formula (B=0.8,rear.D=1.2)"}
 - arg: {name: sensor_faults, default: '', description: 'wheel-speed sensor faults WHEEL:KIND:VALUE@SECONDS[,...]'}
-- arg: {name: autostart, default: 'true', description: 'the plant starts once the graph is connected (false: on its ~/start service)'}
+- arg: {name: autostart, default: 'true', description: 'every node configures and activates itself (the plant starts its run once the graph is connected); false: they wait unconfigured for a lifecycle manager (scripts/bringup.py runs one)'}
 - arg: {name: controller, default: ftc, description: 'ftc, no-reconfig or open-loop'}
 - arg: {name: path_feedback, default: 'true', description: "controller path feedback on the pose (false with vehicle:=can: its pose is dead-reckoned)"}
 - arg: {name: k0, default: '30.0', description: 'nominal motor gain of the onboard model, N m per unit command (diag-model-error: 60)'}
@@ -113,6 +113,7 @@ launch:
     - {name: port, value: $(var can_port), type: int}
     - {name: rate_hz, value: $(var rate_hz), type: float}
     - {name: vehicle.k0, value: $(var k0), type: float}
+    - {name: autostart, value: $(var autostart), type: bool}
     - {name: executor, value: $(var executor), type: str}
     - {name: wire, value: $(var wire), type: str}
     - {name: profile_dir, value: $(var profile_dir), type: str}
@@ -131,6 +132,7 @@ launch:
     - {name: vehicle.k0, value: $(var k0), type: float}
     - {name: friction.known_mu, value: $(var known_mu), type: bool}
     - {name: friction.mu_known, value: $(var mu_known), type: float}
+    - {name: autostart, value: $(var autostart), type: bool}
     - {name: executor, value: $(var executor), type: str}
     - {name: wire, value: $(var wire), type: str}
     - {name: profile_dir, value: $(var profile_dir), type: str}
@@ -152,6 +154,7 @@ launch:
     - {name: path.feedback, value: $(var path_feedback), type: bool}
     - {name: vehicle.k0, value: $(var k0), type: float}
     - {name: constant_torque_nm, value: $(var constant_torque_nm), type: float}
+    - {name: autostart, value: $(var autostart), type: bool}
     - {name: executor, value: $(var executor), type: str}
     - {name: wire, value: $(var wire), type: str}
     - {name: profile_dir, value: $(var profile_dir), type: str}

@@ -54,9 +54,10 @@ def test_defaults_give_the_nodes_the_node_base_defaults():
                                             'rate_hz': '200.0', 'faults': 'scenario',
                                             'autostart': 'false', 'seed': '0'}.items()
     assert params['diagnosis_node'].items() >= {'rate_hz': '200.0',
-                                                'use_sim_time': 'true'}.items()
+                                                'use_sim_time': 'true',
+                                                'autostart': 'false'}.items()
     assert params['controller_node'].items() >= {'rate_hz': '200.0', 'use_sim_time': 'true',
-                                                 'mode': 'ftc'}.items()
+                                                 'mode': 'ftc', 'autostart': 'false'}.items()
 
 
 def test_option_defaults_are_the_node_base_defaults():
