@@ -100,7 +100,14 @@ def test_two_vehicles_in_one_domain_never_see_each_other(two_cars):
     for car in CARS:
         for name in ('fourwia/plant', 'fourwia/controller', 'fourwia/diagnosis/inputs'):
             assert f'{car}/{name}' in statuses, (car, name, sorted(statuses))
-    assert not {s for s in statuses if s.startswith('fourwia/')}, statuses
+    # nothing unqualified: the lifecycle statuses name the node by its full name
+    # (fourwia/lifecycle/car1/plant_node), the others carry the namespace in front
+    assert not {s for s in statuses if s.startswith('fourwia/')
+                and not s.startswith(('fourwia/lifecycle/car1/', 'fourwia/lifecycle/car2/'))}, \
+        statuses
+    for car in CARS:
+        assert {f'fourwia/lifecycle/{car}/{n}' for n in ('plant_node', 'diagnosis_node',
+                                                         'controller_node')} <= statuses
 
     for car, wheel in CARS.items():
         summary = json.loads((tmp_path / f'{car}.json').read_text())

@@ -171,6 +171,8 @@ class LiveView(Node):
         with self._lock:
             if topic in self._latched:
                 self._latched[topic] = (data, log_ns)
+                # a replay still pending is served by this message (no second copy)
+                self._replay.discard(topic)
         self._channels[topic].log(data, log_time=log_ns)
 
     def request_replay(self, topic: str) -> None:

@@ -274,7 +274,8 @@ def _split(args: list[str]) -> tuple[dict[str, str], list[str], list[tuple[str, 
 def test_default_runs_pass_the_parameter_values_they_always_did():
     """Every option set of the golden file: the same nodes, every -p of ded5a21 with the same
     text, and only the nodes' own defaults beside them (parameter files the nodes read their
-    defaults from, the default node name, /clock on /clock)."""
+    defaults from, the default node name, /clock on /clock), but for ``autostart: false`` on
+    every node (bringup's lifecycle manager brings them up)."""
     defaults = _node_defaults()
     golden = json.loads(GOLDEN.read_text())
     assert len(golden['cases']) >= 10
@@ -289,7 +290,10 @@ def test_default_runs_pass_the_parameter_values_they_always_did():
             params, files, remaps = _split(args)
             assert params.items() >= old_params.items(), (case['argv'], name)
             declared = defaults[exe]['params']
-            for key in params.keys() - old_params.keys():
+            # bringup now manages every node (lifecycle): autostart false for all, not only
+            # for the plant as at ded5a21
+            assert params.get('autostart') == 'false', (case['argv'], name)
+            for key in params.keys() - old_params.keys() - {'autostart'}:
                 assert _same(yaml.safe_load(params[key]), declared[key]), \
                     (case['argv'], name, key, params[key])
             for path in files:   # each value in it is the node's default (test above)
