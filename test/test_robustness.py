@@ -384,7 +384,7 @@ def test_malformed_and_extreme_messages_into_a_lockstep_graph(probe, graph):
     rec = Probe(probe)
     # the probe publishes on every input topic and listens to the outputs
     wait_for_endpoints(probe, {'/wheel_states': (2, 2), '/odom': (2, 2), '/imu': (2, 2),
-                               '/driver/reference': (2, 1), '/wheel_torque_cmd': (2, 3),
+                               '/driver/reference': (2, 1), '/wheel_torque_cmd': (2, 2),
                                '/fault_diagnosis': (2, 2)}, 60.0, check=graph.check_alive)
     wait_until(probe, graph, rec.matched, 30.0, 'probe matched')
     assert call(probe, graph, Trigger, '/plant_node/start', Trigger.Request()).success
@@ -480,7 +480,7 @@ def test_realtime_kill_and_restart_controller_and_diagnosis(probe, graph):
     start(graph, DIAG, **common)
     start(graph, CTRL, **common)
     rec = Probe(probe)
-    wait_for_endpoints(probe, {'/wheel_states': (2, 2), '/wheel_torque_cmd': (2, 3),
+    wait_for_endpoints(probe, {'/wheel_states': (2, 2), '/wheel_torque_cmd': (2, 2),
                                '/fault_diagnosis': (2, 2)}, 60.0, check=graph.check_alive)
     wait_until(probe, graph, rec.matched, 30.0, 'probe matched')
     assert call(probe, graph, Trigger, '/plant_node/start', Trigger.Request()).success

@@ -51,10 +51,11 @@ from fourwia_ros.base_node import COUNTS_MARKER
 from fourwia_ros.qos import DIAGNOSIS_QOS, LATCHED_QOS, RECORD_QOS
 
 # topic -> (publishers, subscribers) of the three nodes; the monitor (and recorder) add one
-# subscriber to the topics they listen to.
+# subscriber to the topics they listen to. wheel_torque_cmd: the plant (or the CAN bridge) only;
+# the diagnosis takes u from the samples (wheel_states effort).
 GRAPH_ENDPOINTS = {
     '/wheel_states': (1, 2), '/odom': (1, 2), '/imu': (1, 2), '/driver/reference': (1, 1),
-    '/wheel_torque_cmd': (1, 2), '/fault_diagnosis': (1, 1),
+    '/wheel_torque_cmd': (1, 1), '/fault_diagnosis': (1, 1),
 }
 MONITORED = ('/truth/plant', '/fault_diagnosis', '/wheel_torque_cmd', '/controller/status',
              '/plant/done', '/driver/reference')

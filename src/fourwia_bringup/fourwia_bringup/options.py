@@ -108,6 +108,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument('--can-param', action='append', default=None, metavar='NAME:=VALUE',
                     help='extra can_vehicle parameter (bus fault injection, e.g. '
                     'drop_fraction:=0.05, gap_at_s:=3); repeatable')
+    ap.add_argument('--plant-param', action='append', default=None, metavar='NAME:=VALUE',
+                    help='extra plant_node parameter (e.g. command_delay_periods:=1, a '
+                    'controller one period late); repeatable')
     ap.add_argument('--quiet', action='store_true', help='no progress lines')
     return ap
 
@@ -139,6 +142,9 @@ def validate(opts: argparse.Namespace) -> None:
         for item in opts.can_param or ():
             if ':=' not in item:
                 raise ValueError(f'--can-param {item!r}: use NAME:=VALUE')
+    for item in getattr(opts, 'plant_param', None) or ():
+        if ':=' not in item:
+            raise ValueError(f'--plant-param {item!r}: use NAME:=VALUE')
     if opts.profile is not None and Path(opts.profile).exists() and \
             not Path(opts.profile).is_dir():
         raise ValueError(f'--profile {opts.profile}: exists and is not a directory')
@@ -196,6 +202,9 @@ def node_commands(opts: argparse.Namespace,
         diag['friction.mu_known'] = float(opts.mu if opts.mu is not None else scenario.mu)
     if scenario.constant_torque_nm is not None:
         ctrl['constant_torque_nm'] = float(scenario.constant_torque_nm)
+    for item in getattr(opts, 'plant_param', None) or ():
+        key, _, value = item.partition(':=')
+        plant[key.strip()] = value.strip()
     vehicle = [('plant_node', 'fourwia_plant', 'plant_node', ros_args(params={**plant, **base}))]
     if getattr(opts, 'vehicle', 'sim') == 'can':
         vehicle = can_commands(opts, plant, base, scenario)

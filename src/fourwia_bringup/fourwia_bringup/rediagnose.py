@@ -15,6 +15,10 @@ until the answer stamped t_k has arrived, so timing (machine load, replay speed,
 order of the recording) cannot change what the node sees.
 
 Same code, same input: the answers are expected to be bit-identical (default tolerance 0).
+
+A bag recorded before ``/wheel_states`` carried the applied torque (empty effort arrays) is
+re-diagnosed with the node's old pairing (``applied_source: previous_command``), as it was
+diagnosed when recorded (:func:`legacy_pairing_needed`).
 """
 
 from __future__ import annotations
@@ -34,6 +38,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
 import yaml
 
 from fourwia_bringup.bag import BagReader, header_stamp_ns
@@ -116,6 +121,14 @@ def diagnosis_command(opts: argparse.Namespace,
         extra = ros_args(params=overrides)
         args += extra if not args else extra[1:]
     return args
+
+
+def legacy_pairing_needed(reader: Any) -> bool:
+    """True when the bag's first ``/wheel_states`` has no effort (recorded before the samples
+    said what was applied): its diagnosis paired each sample with the previous command."""
+    for msg in reader.messages(topics=[SENSOR_TOPICS[0]]):
+        return len(deserialize_message(msg.data, JointState).effort) == 0
+    return False
 
 
 def causal_order(reader: Any, topics: Sequence[str], end_ns: int | None = None
@@ -261,6 +274,10 @@ def rediagnose(bag: str, *, opts: argparse.Namespace | None = None,
         recorded_raw[stamp] = bytes(msg.data)
     order, triggers, expected = causal_order(reader, played, end_ns)
 
+    if legacy_pairing_needed(reader) and 'applied_source' not in (params or {}):
+        params = {**(params or {}), 'applied_source': 'previous_command'}
+        say('recorded before wheel_states carried the applied torque: the old pairing '
+            '(applied_source previous_command)')
     args = diagnosis_command(opts, params)
     domain = domain_id if domain_id is not None else pick_domain_id()
     logs = Path(log_dir) if log_dir else Path(tempfile.mkdtemp(prefix='fourwia-rediag-'))

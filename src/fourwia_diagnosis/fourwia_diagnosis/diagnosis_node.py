@@ -1,9 +1,13 @@
 """diagnosis_node: the four per-wheel fault estimators (paper Sec. 3) on the ROS graph.
 
-Inputs: ``wheel_states``, ``odom``, ``imu`` (one sample per stamp, paired by header.stamp) and
-``wheel_torque_cmd`` (the command answering each sample). The sample stamped t_k is diagnosed
-with the command that was applied during the period ending at t_k, i.e. the one stamped t_{k-1}
-(zero for the first sample of a run). Outputs: ``fault_diagnosis`` (fourwia_msgs/FaultDiagnosis,
+Inputs: ``wheel_states``, ``odom``, ``imu`` (one sample per stamp, paired by header.stamp).
+The sample stamped t_k is diagnosed with the control signals its ``wheel_states`` effort says
+the motor drivers executed over the period ending at t_k (fourwia_diagnosis.pairing: the
+plant's or the inverters' own report, so a late controller, a held command or a safe ramp are
+diagnosed with what was applied); a sample is answered as soon as its three messages are here.
+Only with ``applied_source: previous_command`` (recordings made before wheel_states carried
+the effort) does the node subscribe ``wheel_torque_cmd`` and pair the sample with the command
+stamped t_{k-1}, the old assumption. Outputs: ``fault_diagnosis`` (fourwia_msgs/FaultDiagnosis,
 latched so a late joiner gets the newest) for every sample, and ``/diagnostics`` (one status per
 wheel: OK healthy, WARN cannot tell, ERROR faulty) at ``diagnostics_rate_hz`` and at once on a
 change. Each fault onset is logged once.
@@ -18,9 +22,12 @@ per episode, shown on ``/diagnostics``):
   of the node's clock, is dropped (in lockstep a bad part stamped with the current sim time
   completes its sample as invalid, so the sample is answered);
 * a complete sample that is invalid, moved faster than the vehicle can (SampleGate), or whose
-  command never came, is not given to the estimator. A ``fault_diagnosis`` is published for it
-  all the same: the held estimates and fault flags, every wheel ``excited = false`` ("cannot
-  tell") and ``inputs_valid = false``. Nothing is raised or cleared from such a sample;
+  applied torque is not reported, of the wrong length or unknown (NaN; counted
+  ``refused_applied_missing`` / ``_applied_bad_length`` / ``_applied_unknown``), or (legacy
+  pairing) whose command never came, is not given to the estimator. A ``fault_diagnosis``
+  is published for it all the same: the held estimates and fault flags, every wheel
+  ``excited = false`` ("cannot tell") and ``inputs_valid = false``. Nothing is raised or
+  cleared from such a sample;
 * realtime: no sample for ``input_timeout_s`` (wall) = inputs stale: ``/diagnostics`` says
   "cannot tell (inputs stale)" for every wheel until samples return (the estimates are held:
   the estimator only moves on samples).
@@ -39,7 +46,7 @@ from sensor_msgs.msg import Imu, JointState
 
 from fourwia_diagnosis.config import _KEY_TO_FIELD, config_from_parameters, load_diagnosis_config
 from fourwia_diagnosis.estimator import FaultDiagnoser
-from fourwia_diagnosis.pairing import CommandPairing
+from fourwia_diagnosis.pairing import CommandPairing, applied_control
 from fourwia_model import WHEELS
 from fourwia_model.actuators import applied_u
 from fourwia_model.tire import load_tire_model
@@ -74,6 +81,11 @@ class DiagnosisNode(FourwiaNode):
         self.wait_cmd_s = p('lockstep_command_wait_s', 2.0, 'lockstep: wall time a sample '
                             'waits for the command it needs before it is skipped, s', lo=0.0,
                             hi=60.0)
+        self.applied_source = p('applied_source', 'sample', "where u comes from: 'sample' (the "
+                                "wheel_states effort: what the drivers executed) or "
+                                "'previous_command' (the command stamped t_{k-1}: only for "
+                                "recordings made before wheel_states carried it)",
+                                choices=('sample', 'previous_command'), read_only=True)
         self.input_timeout_s = p('input_timeout_s', 0.1, 'realtime: no sensor sample for this '
                                  'long (wall) = inputs stale, every wheel "cannot tell", s',
                                  lo=0.005, hi=60.0)
@@ -112,11 +124,13 @@ class DiagnosisNode(FourwiaNode):
         self.create_decoded_subscription(Odometry, 'odom', lambda m: self.on_part('odom', m),
                                          SENSOR_QOS)
         self.create_decoded_subscription(Imu, 'imu', lambda m: self.on_part('imu', m), SENSOR_QOS)
-        # Transient local (the controller publishes OUTPUT_QOS): a command published before
-        # this reader matched (start-up, a restart) is still delivered.
-        self.create_decoded_subscription(JointState, 'wheel_torque_cmd', self.on_command,
-                                         OUTPUT_QOS)
-        self.pairing = CommandPairing()   # samples waiting for the command applied before them
+        self.legacy = self.applied_source == 'previous_command'
+        if self.legacy:
+            # Transient local (the controller publishes OUTPUT_QOS): a command published
+            # before this reader matched (start-up, a restart) is still delivered.
+            self.create_decoded_subscription(JointState, 'wheel_torque_cmd', self.on_command,
+                                             OUTPUT_QOS)
+        self.pairing = CommandPairing()   # legacy: samples waiting for the command before them
         self.last_out = None
         self.last_levels: tuple | None = None
         self.last_diag_pub_s = -math.inf
@@ -179,8 +193,18 @@ class DiagnosisNode(FourwiaNode):
             except InvalidInputError as err:
                 self.input_error(err.kind, f'sample at {t_ns * 1e-9:.3f} s: {err.detail}')
                 sample, reason = None, err.kind
-        self.pairing.add_sample(t_ns, sample, reason, self.wall_s())
-        self.drain()
+        if self.legacy:
+            self.pairing.add_sample(t_ns, sample, reason, self.wall_s())
+            self.drain()
+            return
+        if sample is not None:
+            u, reason = applied_control(sample, self.k0, self.u_min, self.u_max)
+            if u is not None:
+                self.diagnose(t_ns, sample, u)
+                return
+            self.input_error(reason, f'sample at {t_ns * 1e-9:.3f} s: applied torque '
+                             f'{reason[len("applied_"):].replace("_", " ")}')
+        self.publish_cannot_tell(t_ns, reason)
 
     def on_command(self, msg: JointState) -> None:
         t_ns = self.input_stamp('wheel_torque_cmd', msg)
@@ -197,7 +221,7 @@ class DiagnosisNode(FourwiaNode):
         self.drain()
 
     def drain(self) -> None:
-        """Diagnose waiting samples, in order, as soon as the command each one needs is here.
+        """Legacy pairing: diagnose waiting samples, in order, once each one's command is here.
 
         A sample whose command has not come is skipped ("cannot tell") in realtime as soon as a
         newer sample is here; in lockstep only after ``lockstep_command_wait_s`` (wall): there
@@ -311,7 +335,7 @@ class DiagnosisNode(FourwiaNode):
         now = self.now_ns()
         newest = self.gate.newest_ns
         sample_age = math.inf if newest is None else max(0.0, (now - newest) * 1e-9)
-        newest_cmd = self.pairing.newest_cmd_ns
+        newest_cmd = self.pairing.newest_cmd_ns   # legacy pairing only (else no commands)
         cmd_age = math.inf if newest_cmd is None else max(0.0, (now - newest_cmd) * 1e-9)
         return sample_age, cmd_age
 
@@ -325,6 +349,7 @@ class DiagnosisNode(FourwiaNode):
         status = diagnostic_status(
             'fourwia/diagnosis/inputs', level, message, 'diagnosis_node',
             {'sample_age_s': sample_age, 'command_age_s': cmd_age, 'stale': self.stale,
+             'applied_source': self.applied_source,
              'samples_diagnosed': self.samples,
              'command_wait_max_s': self.command_wait_max_s, 'stale_entries': self.stale_entries,
              'cannot_tell_samples': self.cannot_tell,

@@ -1,10 +1,23 @@
-"""Pairing of sensor samples with the command applied before each (pure; used by the node).
+"""Which control signals were applied over the period before a sensor sample (pure; used by
+the node and by the in-process loop alike).
 
-The sample stamped t_k is diagnosed with the command that was applied during the period ending
-at t_k: the command stamped t_{k-1} (zero for the first sample of a run). Samples are answered
-in stamp order; one whose command has not come waits, and is given up ("cannot tell",
-``missing_command``) once a newer sample is here (realtime) or after ``max_wait_s`` (lockstep,
-where the command is only late).
+**The rule: the sample says it.** Each sample carries the torque setpoint the motor drivers
+executed over the period ending at its stamp (``SensorSample.applied_torque_nm``: the plant's
+k0 u after its clamp, hold or safe ramp; on CAN the command whose counter the inverter echoed).
+:func:`applied_control` turns it into u = T / k0 (clipped as the drivers clip). Nothing is
+assumed about when the controller answered: a late controller, a held command or the plant's
+safe ramp are diagnosed with what was really applied, and no sample waits for a command. A
+sample without the field, with the wrong number of values or with a value unknown (NaN) is
+"cannot tell" (reasons ``applied_missing``, ``applied_bad_length``, ``applied_unknown``).
+
+**The old rule, for recordings made before the field existed** (:class:`CommandPairing`,
+diagnosis_node ``applied_source: previous_command``): the sample stamped t_k is diagnosed with
+the command stamped t_{k-1} (zero for the first sample of a run). It is right only while every
+command reaches the plant within one period; a controller one period late makes it pair
+sample k with command k-1 while the plant applied k-2 (test_late_controller.py shows the
+wrong k_hat it gives). Samples are answered in stamp order; one whose command has not come
+waits, and is given up ("cannot tell", ``missing_command``) once a newer sample is here
+(realtime) or after ``max_wait_s`` (lockstep, where the command is only late).
 """
 
 from __future__ import annotations
@@ -15,8 +28,32 @@ from typing import Any
 
 import numpy as np
 
+from fourwia_model.actuators import applied_u
+
 MAX_COMMANDS = 200
 """Commands kept (the oldest are dropped first)."""
+
+
+def applied_control(sample: Any, k0: float, u_min: float, u_max: float
+                    ) -> tuple[np.ndarray | None, str]:
+    """The control signals a sample says were applied over the period before it.
+
+    :param sample: a SensorSample (its ``applied_torque_nm``, N m).
+    :param k0: nominal motor gain, N m per unit u.
+    :param u_min: lower control-signal limit (-).
+    :param u_max: upper control-signal limit (-).
+    :return: (u [4], '') or (None, reason): ``applied_missing`` (not reported),
+        ``applied_bad_length`` (not four values), ``applied_unknown`` (a value not finite).
+    """
+    torque = getattr(sample, 'applied_torque_nm', None)
+    if torque is None:
+        return None, 'applied_missing'
+    torque = np.asarray(torque, dtype=float)
+    if torque.shape != (4,):
+        return None, 'applied_bad_length'
+    if not np.all(np.isfinite(torque)):
+        return None, 'applied_unknown'
+    return applied_u(torque, k0, u_min, u_max), ''
 
 
 @dataclass

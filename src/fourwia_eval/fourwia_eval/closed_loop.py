@@ -4,13 +4,16 @@ One control period (200 Hz):
 
     v_des, delta = sim.driver_reference()          # scenario + driver correction (eq. 47)
     out = controller.update(sample_k, v_des, delta, diag_{k-1})
-    diag_k = diagnoser.update(sample_k, u_{k-1})   # u applied during the period ending at k
+    diag_k = diagnoser.update(sample_k, applied u of sample_k)   # what ran over (t_{k-1}, t_k]
     sample_{k+1} = sim.step(out.u)                 # plant, motors with faults, sensors
 
 This is the node graph's lockstep order exactly: at each stamp the controller answers with the
 diagnosis of the previous stamp (the diagnosis of this stamp is computed in parallel, in another
-process), and the diagnosis pairs each sample with the command that was applied before it
-(zero before the first command). So the graph and this loop give the same numbers. The
+process), and the diagnosis takes u from what the sample says was applied over the period
+before it (fourwia_diagnosis.pairing.applied_control: PlantSim reports it, zero before the
+first command), as diagnosis_node does from the ``wheel_states`` effort. So the graph and this
+loop give the same numbers. ``command_delay_periods`` makes the plant apply each command that
+many periods late (a controller that answers late), as plant_node's parameter of that name. The
 controller side runs the controller node's logic from the ftc core: the stamp pairing
 (fourwia_ftc.pairing, lockstep), the fault memory (fourwia_ftc.fault_memory: a restarted or
 forgetting diagnosis does not un-flag a wheel), and the safe command (fourwia_ftc.safe_command)
@@ -57,7 +60,7 @@ import numpy as np
 
 from fourwia_diagnosis.config import load_diagnosis_config
 from fourwia_diagnosis.estimator import FaultDiagnoser
-from fourwia_diagnosis.pairing import CommandPairing
+from fourwia_diagnosis.pairing import applied_control
 from fourwia_ftc.config import MODES, ControllerConfig, load_controller_config
 from fourwia_ftc.controller import FaultTolerantController
 from fourwia_ftc.fault_memory import FaultMemory
@@ -178,7 +181,8 @@ def run_scenario(scenario: Scenario | str, controller: str = 'ftc', faults: Any 
                  reference_path: np.ndarray | None | str = 'auto',
                  progress: Callable[[float, float], None] | None = None,
                  plant_tire: str | None = None, sensor_faults: Any = None,
-                 speed_scale: float | None = None) -> tuple[dict, dict]:
+                 speed_scale: float | None = None,
+                 command_delay_periods: int = 0) -> tuple[dict, dict]:
     """Run one scenario in-process and score it.
 
     :param scenario: Scenario or its name
@@ -206,6 +210,9 @@ def run_scenario(scenario: Scenario | str, controller: str = 'ftc', faults: Any 
     :param sensor_faults: wheel-speed sensor faults ('rr:bias:1.5@3', a list of them)
     :param speed_scale: None = the scenario's speeds; else its initial speed and desired-speed
         profile times this factor (> 0; the fault-free reference path is run at the same speed)
+    :param command_delay_periods: the plant applies the command answering sample k over the
+        period ending at k + 1 + this (0: on time; the command given before the first ones
+        arrive is zero). A late controller; the diagnosis still sees what was applied
     :return: (log dict of numpy arrays, summary dict)
     :raises ValueError: on bad options
     """
@@ -251,7 +258,10 @@ def run_scenario(scenario: Scenario | str, controller: str = 'ftc', faults: Any 
     scoring_ref = ReferenceModel(nom, tire_nom, cfg, control_dt)
     memory = FaultMemory()   # controller_node's defaults, as the graph runs them
     pairing = DiagnosisPairing(lockstep=True)
-    command_pairing = CommandPairing()   # each sample with the command applied before it
+    if not (isinstance(command_delay_periods, int) and 0 <= command_delay_periods <= 100):
+        raise ValueError(f'command_delay_periods must be an int in 0..100, got '
+                         f'{command_delay_periods!r}')
+    late = [np.zeros(4)] * command_delay_periods   # commands not yet at the plant, oldest first
     safe = SafeCommand(SafeRamp(SAFE_RAMP_NM_PER_S, SAFE_HOLD_S), nom.k0)
 
     n = int(round(duration / control_dt))
@@ -285,9 +295,11 @@ def run_scenario(scenario: Scenario | str, controller: str = 'ftc', faults: Any 
         t = st.t_s
         v_des, delta = sim.driver_reference()
         t_ns = int(round(t * 1e9))
-        command_pairing.add_sample(t_ns, sample)
-        (paired,) = command_pairing.pop_ready()   # diagnosis_node's pairing, lockstep
-        diag_now = diagnoser.update(paired.sample, paired.u)
+        u_applied, why = applied_control(sample, k0, nom.u_min, nom.u_max)  # as the node
+        if u_applied is None:
+            raise RuntimeError(f'the plant sample at {t:.3f} s does not say what was applied '
+                               f'({why})')
+        diag_now = diagnoser.update(sample, u_applied)
         out = None
         if step < n:
             if constant:
@@ -351,8 +363,11 @@ def run_scenario(scenario: Scenario | str, controller: str = 'ftc', faults: Any 
                 log['fallback'][step] = True
                 key = out.fallback.split(':')[0]
                 fallback_reasons[key] = fallback_reasons.get(key, 0) + 1
-        sample = sim.step(u)
-        command_pairing.add_command(t_ns, u)
+        if late:
+            late.append(u)
+            sample = sim.step(late.pop(0))
+        else:
+            sample = sim.step(u)
         if progress is not None and sim.t_s >= next_progress:
             progress(sim.t_s, duration)
             next_progress += 1.0

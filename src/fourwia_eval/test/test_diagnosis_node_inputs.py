@@ -24,12 +24,13 @@ from fourwia_ros import messages as m
 K0 = 30.0
 
 
-@pytest.fixture
-def node():
+def _node(*params: str):
     from fourwia_diagnosis.diagnosis_node import DiagnosisNode
 
-    rclpy.init(args=['--ros-args', '-p', 'use_sim_time:=true'],
-               domain_id=1 + os.getpid() % 200)
+    args = ['--ros-args', '-p', 'use_sim_time:=true']
+    for p in params:
+        args += ['-p', p]
+    rclpy.init(args=args, domain_id=1 + os.getpid() % 200)
     n = DiagnosisNode()
     n.sent = []
     n.publish = lambda pub, msg: n.sent.append((pub.topic_name, msg))
@@ -38,6 +39,17 @@ def node():
     finally:
         n.destroy_node()
         rclpy.try_shutdown()
+
+
+@pytest.fixture
+def node():
+    yield from _node()
+
+
+@pytest.fixture
+def legacy_node():
+    """The old pairing (applied_source previous_command: recordings without the effort)."""
+    yield from _node('applied_source:=previous_command')
 
 
 def feed_sample(n, js, odom, imu) -> None:
@@ -174,7 +186,47 @@ def test_bad_parts_and_stamps_are_refused_counted_and_never_diagnosed(node, heal
     assert len(diagnoses(node)) == n_before + 1
 
 
-def test_bad_commands_are_refused_and_a_missing_command_is_cannot_tell(node, healthy_j_turn):
+def test_applied_torque_missing_unknown_or_wrong_length_is_cannot_tell(node, healthy_j_turn):
+    """The sample says what was applied; without a usable value it is "cannot tell" (counted by
+    kind), the estimates are held, and the next good sample is diagnosed at once."""
+    steps = healthy_j_turn[:110]
+    run_stream(node, steps[:100])
+    held = node.diagnoser.last_output
+    n_before = len(diagnoses(node))
+    for k, (effort, kind) in enumerate((([], 'applied_missing'),
+                                        ([1.0, 2.0, 3.0, 4.0, math.nan, 5.0],
+                                         'applied_bad_length'),
+                                        ([math.nan, 1.0, 1.0, 1.0, math.nan],
+                                         'applied_unknown'),
+                                        ([1e5, 1.0, 1.0, 1.0, math.nan], 'applied_unknown'))):
+        sample, t_ns, _ = steps[100 + k]
+        js, odom, imu = m.encode_sensors(sample, t_ns, [0.0] * 4)
+        js.effort = effort
+        feed_sample(node, js, odom, imu)
+        last = diagnoses(node)[-1]
+        assert m.stamp_to_ns(last.header.stamp) == t_ns
+        assert not last.inputs_valid and not any(last.excited), kind
+        assert node.diagnoser.last_output is held
+        assert node.input_errors.get(kind, 0) >= 1, (kind, node.input_errors)
+    assert len(diagnoses(node)) == n_before + 4
+    sample, t_ns, _ = steps[104]
+    feed_sample(node, *m.encode_sensors(sample, t_ns, [0.0] * 4))
+    assert diagnoses(node)[-1].inputs_valid and node.diagnoser.last_output is not held
+
+
+def test_diagnosis_needs_no_command(node, healthy_j_turn):
+    """Each sample is answered when its three messages are here; no command is awaited (the
+    node does not even subscribe wheel_torque_cmd)."""
+    for sample, t_ns, _ in healthy_j_turn[:50]:
+        feed_sample(node, *m.encode_sensors(sample, t_ns, [0.0] * 4))
+    out = diagnoses(node)
+    assert len(out) == 50 and all(d.inputs_valid for d in out)
+    assert all(s.topic_name != '/wheel_torque_cmd' for s in node.subscriptions)
+
+
+def test_legacy_pairing_bad_commands_refused_missing_command_cannot_tell(legacy_node,
+                                                                          healthy_j_turn):
+    node = legacy_node
     steps = healthy_j_turn[:120]
     run_stream(node, steps[:100])
     held = node.diagnoser.last_output

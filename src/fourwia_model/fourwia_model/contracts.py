@@ -30,6 +30,11 @@ class SensorSample:
     :param x_m: global x, m.
     :param y_m: global y, m.
     :param psi_rad: heading, rad.
+    :param applied_torque_nm: the torque setpoint [4] the actuators executed over the period
+        ending at ``t_s``, N m: k0 times the control signal the motor drivers applied (after
+        their clipping, a held command or a safe ramp), not the true torque of a faulty motor.
+        The diagnosis takes its u from here (u = T / k0). None: not reported; NaN in a wheel:
+        not known (e.g. a CAN status frame naming a command the bridge does not know).
     """
 
     t_s: float
@@ -43,6 +48,7 @@ class SensorSample:
     x_m: float = 0.0
     y_m: float = 0.0
     psi_rad: float = 0.0
+    applied_torque_nm: np.ndarray | None = None
 
 
 @dataclass

@@ -108,6 +108,9 @@ class PlantNode(FourwiaNode):
         self.resend_timeout_s = p('resend_timeout_s', 1.0, 'lockstep: wall time without the '
                                   'answering command before the sample is published again, s',
                                   lo=0.01, hi=60.0)
+        delay = p('command_delay_periods', 0, 'test: each controller command is applied this '
+                  'many periods late (a controller that answers late; the samples report what '
+                  'was applied, wheel_states effort), periods', lo=0, hi=100, read_only=True)
         self.autostart = p('autostart', True, 'start once a command publisher and sensor '
                            'subscribers are matched (else wait for ~/start)')
         vehicle = self.vehicle_params()
@@ -154,6 +157,7 @@ class PlantNode(FourwiaNode):
         self.last_u = np.zeros(4)            # control signal applied in the last period
         self.last_good_cmd_wall = None       # monotonic s of the newest good command
         self.pending_u = np.zeros(4)         # realtime: newest good command (control signal)
+        self.late_u: deque[np.ndarray] = deque([np.zeros(4)] * delay)   # test: not yet applied
         self.safe_mode = False
         self.commands_applied = 0
         self.commands_refused = 0
@@ -307,7 +311,7 @@ class PlantNode(FourwiaNode):
                 return
             self.input_ok()
             self.commands_applied += 1
-            self.advance(u)
+            self.advance(self.delayed(u))
         else:
             if t_ns not in self.recent_set:
                 self.commands_refused += 1
@@ -324,6 +328,14 @@ class PlantNode(FourwiaNode):
             self.commands_applied += 1
             self.pending_u = u
             self.last_good_cmd_wall = time.monotonic()
+
+    def delayed(self, u: np.ndarray) -> np.ndarray:
+        """The command to apply now: u itself, or (``command_delay_periods``) the one given
+        that many periods ago."""
+        if not self.late_u:
+            return u
+        self.late_u.append(u)
+        return self.late_u.popleft()
 
     # ------------------------------------------------------------ lockstep watchdog
     def lockstep_watchdog(self) -> None:
@@ -369,7 +381,7 @@ class PlantNode(FourwiaNode):
             if self.safe_mode:
                 self.log_event('safe_left', 'commands are back: leaving the safe command', 'info')
             self.safe_mode = False
-            u = self.pending_u
+            u = self.delayed(self.pending_u)
         else:
             if not self.safe_mode and self.last_good_cmd_wall is not None:
                 self.safe_entries += 1

@@ -19,7 +19,12 @@ from typing import Any, Callable, Dict
 
 import numpy as np
 
-from fourwia_model.actuators import SPEED_KP_N_PER_MPS, speed_following_torques
+from fourwia_model.actuators import (
+    SPEED_KP_N_PER_MPS,
+    clip_u,
+    speed_following_torques,
+    u_to_torque,
+)
 from fourwia_model.contracts import SensorSample
 from fourwia_model.params import VehicleParams, load_vehicle_params, with_overrides
 from fourwia_model.tire import TireModel, load_tire_model
@@ -141,6 +146,10 @@ class PlantSim:
         if self.sensor_faults:
             sample = dataclasses.replace(
                 sample, omega_radps=self.sensor_faults.apply(sample.t_s, sample.omega_radps))
+        # what the motor drivers executed over the period just ended (the setpoint, k0 u
+        # after their clamp; a faulty motor's true torque differs: that is what is diagnosed)
+        p = self.params
+        sample.applied_torque_nm = u_to_torque(clip_u(self._u, p.u_min, p.u_max), p.k0)
         return sample
 
     # ------------------------------------------------------------------ stepping

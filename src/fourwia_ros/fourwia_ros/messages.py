@@ -3,8 +3,13 @@
 Topics and types (wheel order fl, fr, rl, rr; ISO 8855; SI):
 
 * ``wheel_states`` (sensor_msgs/JointState): joints ``wheel_fl..wheel_rr`` (position: wheel
-  rotation angle, rad; velocity: wheel speed, rad/s) and ``front_steer`` (position: front
-  road-wheel angle, rad, positive left).
+  rotation angle, rad; velocity: wheel speed, rad/s; effort: the torque setpoint the motor
+  driver executed over the period ending at the stamp, N m = k0 u of the control signal it
+  applied after its clamp, a held command or a safe ramp; not the true torque of a faulty
+  motor; NaN = not known, e.g. a CAN status frame naming a command the bridge never sent)
+  and ``front_steer`` (position: front road-wheel angle, rad, positive left; effort NaN). An
+  empty effort array = not reported (recordings made before the field existed). The diagnosis
+  takes its u from the effort (fourwia_diagnosis.pairing); the controller ignores it.
 * ``odom`` (nav_msgs/Odometry): pose x, y, yaw in ``odom``; twist vx, vy, yaw rate (``base_link``).
 * ``imu`` (sensor_msgs/Imu): linear acceleration ax, ay (m/s^2), angular velocity z (rad/s).
 * ``wheel_torque_cmd`` (sensor_msgs/JointState): joints ``wheel_fl..wheel_rr``, effort = commanded
@@ -89,6 +94,8 @@ def encode_sensors(sample: SensorSample, t_ns: int, wheel_angle_rad: Sequence[fl
     js.name = list(SENSOR_JOINTS)
     js.position = [float(a) for a in wheel_angle_rad] + [float(sample.delta_rad)]
     js.velocity = [float(w) for w in sample.omega_radps] + [0.0]
+    applied = sample.applied_torque_nm
+    js.effort = [] if applied is None else [float(v) for v in applied] + [math.nan]
 
     odom = new(Odometry)
     odom.header.stamp = stamp
@@ -131,6 +138,34 @@ def decode_wheel_states(msg: JointState) -> tuple[np.ndarray, float]:
     return np.array(omega), delta
 
 
+def decode_applied_torque(msg: JointState) -> np.ndarray | None:
+    """JointState ``wheel_states`` -> the applied torque setpoints [4] N m (fl, fr, rl, rr).
+
+    Never raises (the controller does not use the field; the diagnosis judges it with
+    fourwia_diagnosis.pairing.applied_control): None when the effort array is empty (not
+    reported); an empty array when its length is not the joints' (unusable); NaN for a wheel
+    whose value is non-finite or beyond the torque plausibility limit (unknown).
+    """
+    n = len(msg.effort)
+    if n == 0:
+        return None
+    try:
+        idx = joint_index(msg.name, SENSOR_JOINTS)
+    except InvalidInputError:
+        return np.zeros(0)
+    if n != len(msg.name):
+        return np.zeros(0)
+    limit = LIMITS['torque_nm']
+    out = np.array([float(msg.effort[i]) for i in idx[:4]])
+    out[~(np.abs(out) <= limit)] = math.nan
+    return out
+
+
+def _decode_wheel_part(msg: JointState) -> tuple[np.ndarray, float, np.ndarray | None]:
+    omega, delta = decode_wheel_states(msg)
+    return omega, delta, decode_applied_torque(msg)
+
+
 def decode_odometry(msg: Odometry) -> tuple[float, float, float, float, float, float]:
     """Odometry -> (x, y, yaw, vx, vy, yaw rate).
 
@@ -167,25 +202,27 @@ def decode_imu(msg: Imu) -> tuple[float, float]:
 def decode_part(part: str, msg) -> tuple:
     """Decode one part of a sensor sample ('wheel_states', 'odom' or 'imu').
 
-    :return: the decode_* tuple of that part.
+    :return: the decode_* tuple of that part; wheel_states: (wheel speeds, road-wheel angle,
+        applied torque setpoints or None: :func:`decode_applied_torque`).
     :raises InvalidInputError: the part fails a content rule (the stamp is the node base's).
     :raises KeyError: an unknown part name.
     """
     return _PART_DECODERS[part](msg)
 
 
-_PART_DECODERS = {'wheel_states': decode_wheel_states, 'odom': decode_odometry,
+_PART_DECODERS = {'wheel_states': _decode_wheel_part, 'odom': decode_odometry,
                   'imu': decode_imu}
 
 
 def sample_from_parts(t_ns: int, wheels: tuple, odom: tuple, imu: tuple) -> SensorSample:
     """SensorSample from the decoded parts of one stamp (see :func:`decode_part`)."""
-    omega, delta = wheels
+    omega, delta, *applied = wheels     # (omega, delta[, applied torque]) of the part
     x, y, psi, vx, vy, r = odom
     ax, ay = imu
     return SensorSample(t_s=t_ns * 1e-9, omega_radps=omega, vx_mps=vx, vy_mps=vy,
                         yaw_rate_radps=r, ax_mps2=ax, ay_mps2=ay, delta_rad=delta,
-                        x_m=x, y_m=y, psi_rad=psi)
+                        x_m=x, y_m=y, psi_rad=psi,
+                        applied_torque_nm=applied[0] if applied else None)
 
 
 def decode_sensors(js: JointState, odom: Odometry, imu: Imu) -> SensorSample:
@@ -197,7 +234,7 @@ def decode_sensors(js: JointState, odom: Odometry, imu: Imu) -> SensorSample:
     t_ns = check_stamp(js.header.stamp)
     if stamp_to_ns(odom.header.stamp) != t_ns or stamp_to_ns(imu.header.stamp) != t_ns:
         raise InvalidInputError('stamp_mismatch', 'wheel_states, odom and imu stamps differ')
-    return sample_from_parts(t_ns, decode_wheel_states(js), decode_odometry(odom),
+    return sample_from_parts(t_ns, _decode_wheel_part(js), decode_odometry(odom),
                              decode_imu(imu))
 
 
