@@ -8,6 +8,11 @@ of its last frame on the system clock; see fourwia_can.receiver). Odometry's pos
 dead-reckoned from the measured speeds and yaw rate (a car would take it from its
 localisation). Stale or invalid signals are
 published as NaN, which every input gate refuses: the estimators answer "cannot tell".
+``wheel_states`` effort is what each inverter executed over the cycle: the torque of the
+command frame whose counter its status frame names (fourwia_can.command.CommandEncoder
+.sent_torque), NaN when it names none (no command yet, its own timeout ramp) or one the bridge
+did not send lately; the diagnosis answers such a sample "cannot tell" (counted here as
+``applied_none`` / ``applied_unknown``, per wheel and sample).
 
 Encodes ``wheel_torque_cmd`` into the four E2E-protected command frames; applies the command
 timeout and the command authority (fourwia_can.command). Publishes the inverters' telemetry
@@ -124,6 +129,7 @@ class CanBridgeNode(FourwiaNode):
         self.samples_published = 0
         self.all_seen = False
         self.samples_incomplete = 0
+        self.applied_counts = {'applied_none': 0, 'applied_unknown': 0}
         self.commands_forwarded = 0
         self.frames_sent = 0
         self.safe_frames = 0
@@ -183,7 +189,8 @@ class CanBridgeNode(FourwiaNode):
         sample = SensorSample(t_s=t_ns * 1e-9, omega_radps=s.omega_radps, vx_mps=s.vx_mps,
                               vy_mps=s.vy_mps, yaw_rate_radps=s.yaw_rate_radps,
                               ax_mps2=s.ax_mps2, ay_mps2=s.ay_mps2, delta_rad=s.delta_rad,
-                              x_m=self.pose[0], y_m=self.pose[1], psi_rad=self.pose[2])
+                              x_m=self.pose[0], y_m=self.pose[1], psi_rad=self.pose[2],
+                              applied_torque_nm=self._applied(s))
         new = self.new_message
         wheels, odom, imu = encode_sensors(sample, t_ns, self.wheel_angle, new=new)
         ref = new(DriverReference)
@@ -216,6 +223,21 @@ class CanBridgeNode(FourwiaNode):
                             f'{self._motor_text(i, lvl)}')
                 self.motor_levels = levels
                 self._publish_status()
+
+    def _applied(self, s: CanSample) -> np.ndarray:
+        """Per wheel the torque of the command its inverter says it executed (NaN: unknown)."""
+        now = time.monotonic()
+        out = np.full(4, math.nan)
+        for i, counter in enumerate(s.executed_counter):
+            if not math.isfinite(s.omega_radps[i]):
+                continue                     # status frame missing: the sample is refused
+            if counter is None:
+                self.applied_counts['applied_none'] += 1
+                continue
+            out[i] = self.encoder.sent_torque(i, counter, now)
+            if not math.isfinite(out[i]):
+                self.applied_counts['applied_unknown'] += 1
+        return out
 
     def _dead_reckon(self, s: CanSample) -> None:
         if self.last_pose_t is None:
@@ -269,7 +291,7 @@ class CanBridgeNode(FourwiaNode):
             self.log_event('safe_left', 'controller commands are back: forwarding them', 'info')
 
     def send(self, torque) -> None:
-        for frame_id, payload in self.encoder.frames(torque):
+        for frame_id, payload in self.encoder.frames(torque, time.monotonic()):
             if self.link.send(frame_id, payload):
                 self.frames_sent += 1
 
@@ -346,7 +368,8 @@ class CanBridgeNode(FourwiaNode):
                   'safe_frames': self.safe_frames, 'authority_alarm': a.alarm,
                   'authority_alarms': a.alarms, 'authority_refused': a.refused,
                   'other_publishers': ','.join(a.others),
-                  'gap_last_s': self.sup.last_gap_s, 'gap_max_s': self.sup.max_gap_s}
+                  'gap_last_s': self.sup.last_gap_s, 'gap_max_s': self.sup.max_gap_s,
+                  **self.applied_counts}
         values.update({f'frames_{k}': v for k, v in sorted(self.sup.counts.items())})
         values.update({f'bus_{k}': v for k, v in sorted(link.counts.items())})
         values.update(refused_values(self.input_errors))

@@ -11,7 +11,10 @@ Pure code (no rclpy, no python-can).
   authority alarm is up, the bridge itself sends the safe command (fourwia_model.actuators
   .SafeRamp): the last good torques held (for ``hold_s`` after an alarm; the timeout is the
   hold otherwise), then ramped to zero at ``ramp_nm_per_s``, then zero.
-* :class:`CommandEncoder`: torques -> the four E2E-protected frames with their counters.
+* :class:`CommandEncoder`: torques -> the four E2E-protected frames with their counters; it
+  remembers, per wheel and counter, the torque each frame carried (as the inverter decodes it,
+  quantised) and when it was sent, so that a status frame naming the counter of the command its
+  inverter executed tells the bridge what was applied (:meth:`CommandEncoder.sent_torque`).
 """
 
 from __future__ import annotations
@@ -154,20 +157,41 @@ class CommandPath:
 
 
 class CommandEncoder:
-    """Four torques -> the four E2E-protected command frames (each its own counter)."""
+    """Four torques -> the four E2E-protected command frames (each its own counter).
 
-    def __init__(self, codec: CanCodec) -> None:
+    :param max_age_s: a counter named by a status frame is looked up among the frames sent
+        within this long (s); an older one cannot be what the inverter executed (its own
+        timeout, 0.05 s, would have ramped), and the counter has wrapped by then.
+    """
+
+    def __init__(self, codec: CanCodec, max_age_s: float = 0.06) -> None:
         self.codec = codec
         self.ids = [codec.frame_id(n) for n in COMMAND_FRAMES]
         self.counters = [0] * 4
         self.ranges = [codec.signal_range(n, 'TorqueCmd') for n in COMMAND_FRAMES]
+        self.max_age_s = max_age_s
+        # per wheel, per counter value: (torque as the inverter decodes it, N m; send time, s)
+        self.sent = [[(math.nan, -math.inf)] * 16 for _ in COMMAND_FRAMES]
 
-    def frames(self, torque_nm) -> list[tuple[int, bytes]]:
+    def frames(self, torque_nm, t_s: float = -math.inf) -> list[tuple[int, bytes]]:
+        """The four frames for these torques (N m), remembered as sent at t_s (monotonic s)."""
         out = []
         for i, name in enumerate(COMMAND_FRAMES):
             lo, hi = self.ranges[i]
             value = min(max(float(torque_nm[i]), lo), hi)
-            out.append((self.ids[i], self.codec.encode(name, {'TorqueCmd': value},
-                                                       self.counters[i])))
-            self.counters[i] = (self.counters[i] + 1) % 16
+            counter = self.counters[i]
+            payload = self.codec.encode(name, {'TorqueCmd': value}, counter)
+            out.append((self.ids[i], payload))
+            executed = self.codec.decode(self.ids[i], payload).values['TorqueCmd']
+            self.sent[i][counter] = (executed, t_s)
+            self.counters[i] = (counter + 1) % 16
         return out
+
+    def sent_torque(self, wheel: int, counter: int | None, t_s: float) -> float:
+        """The torque (N m) of the frame sent to ``wheel`` with ``counter``, NaN when unknown:
+        no counter (the inverter ran no command), or none sent with it within max_age_s of
+        t_s (monotonic s)."""
+        if counter is None or not 0 <= counter < 16:
+            return math.nan
+        torque, sent_s = self.sent[wheel][counter]
+        return torque if t_s - sent_s <= self.max_age_s else math.nan

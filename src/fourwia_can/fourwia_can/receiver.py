@@ -13,6 +13,11 @@ frame), or (c) :meth:`InputSupervisor.poll` finds it open for longer than ``clos
 ``stale_factor`` cycles of its own (counted in sample cycles: 5 at 5 ms for a 10 ms frame).
 NaN is refused by every downstream input gate (fourwia_ros.gate, kind non_finite): the
 estimators answer "cannot tell", never a motor fault.
+
+**What was applied.** Each status frame names the torque command its inverter executed over
+the cycle just ended (``TorqueCmdCounter``, valid with ``TorqueCmdExecuted``); the sample keeps
+it per wheel (:attr:`CanSample.executed_counter`, None when the inverter ran no command or the
+frame is missing) for the bridge to look up the torque it sent with that counter.
 More than ``gap_factor`` periods (3) between two samples is a gap, counted with its length
 (``last_gap_s``, ``max_gap_s``).
 """
@@ -34,6 +39,14 @@ from fourwia_can.codec import (
     CounterCheck,
     FrameError,
 )
+
+
+def _executed(status: dict | None) -> int | None:
+    """The counter of the command a status frame says its inverter executed, or None."""
+    if status is None or not status['TorqueCmdExecuted'] >= 0.5:
+        return None
+    counter = status['TorqueCmdCounter']
+    return int(counter) if math.isfinite(counter) else None
 
 
 @dataclass
@@ -64,6 +77,7 @@ class CanSample:
     desired_speed_mps: float
     reference_angle_rad: float
     corrective_angle_rad: float
+    executed_counter: tuple = (None,) * 4   # per wheel: counter of the command executed
     missing: tuple = ()         # frames whose signals are stale in this sample
     invalid: tuple = ()         # 'Frame.Signal' outside the DBC range in this sample
     stamp_ns: int | None = None  # newest interface receive time of its frames (system clock)
@@ -205,6 +219,7 @@ class InputSupervisor:
             desired_speed_mps=dv.get('DesiredSpeed', nan),
             reference_angle_rad=dv.get('RoadWheelAngle', nan),
             corrective_angle_rad=dv.get('CorrectiveAngle', nan),
+            executed_counter=tuple(_executed(got.get(n)) for n in STATUS_FRAMES),
             missing=missing, invalid=tuple(self.invalid_open), stamp_ns=self.open_stamp_ns)
         if math.isfinite(self.last_sample_t):
             interval = t_s - self.last_sample_t

@@ -46,7 +46,7 @@ def test_the_dbc_has_every_frame_with_units_and_cycles():
         assert msg.cycle_time in (5, 10), name
         for s in msg.signals:
             assert s.minimum is not None and s.maximum is not None, (name, s.name)
-            if s.name not in ('CRC', 'Counter') and s.length > 1:
+            if s.name not in ('CRC', 'Counter', 'TorqueCmdCounter') and s.length > 1:
                 assert s.unit, (name, s.name)
     assert CODEC.cycle_s('MotorTorqueCmd_RR') == 0.005
 
@@ -249,6 +249,32 @@ def test_command_encoder_frames_decode_with_rolling_counters():
             assert checks[i].check(dec.counter, 0.005 * k)[0]
             assert dec.values['TorqueCmd'] == pytest.approx(
                 [min(10.0 * k, 500), -1.0, 500.0, 0.0][i], abs=0.05)
+
+
+def test_status_frames_name_the_executed_command_and_the_encoder_knows_its_torque():
+    """What was applied on CAN: the inverter echoes the counter of the command it executed; the
+    bridge's encoder gives the torque it sent with that counter (quantised as the inverter
+    decodes it), NaN for no command, an unknown counter or one too old to be executed."""
+    enc = CommandEncoder(CODEC)
+    for k in range(3):
+        enc.frames([10.0 * k + 0.04, 20.0, 30.0, 40.0], t_s=1.0 + 0.005 * k)
+    # the third frame of each wheel went out with counter 2 at 1.01 s: 20.04 N m -> 20.0
+    assert enc.sent_torque(0, 2, 1.02) == pytest.approx(20.0, abs=1e-9)
+    assert enc.sent_torque(0, 0, 1.02) == pytest.approx(0.0, abs=1e-9)
+    assert enc.sent_torque(3, 1, 1.02) == pytest.approx(40.0, abs=1e-9)
+    assert math.isnan(enc.sent_torque(0, 2, 1.2))       # too old to be what ran
+    assert math.isnan(enc.sent_torque(0, 7, 1.02))      # never sent
+    assert math.isnan(enc.sent_torque(0, None, 1.02))   # the inverter ran no command
+    sup = InputSupervisor(CODEC, 0.005)
+    status = {n: {**random_values(n), 'TorqueCmdCounter': 2.0, 'TorqueCmdExecuted': 1.0}
+              for n in SAMPLE_FRAMES if n.startswith('MotorStatus')}
+    status['MotorStatus_RR']['TorqueCmdExecuted'] = 0.0
+    samples = []
+    for k in range(3):
+        samples += _cycle(sup, k, 0.005 * k, values=status)
+    assert samples[-1].executed_counter == (2, 2, 2, None)
+    samples = _cycle(sup, 3, 0.015, skip=('MotorStatus_FR',), values=status) + sup.poll(0.03)
+    assert samples[-1].executed_counter == (2, None, 2, None)
 
 
 def test_bus_link_over_the_virtual_bus_filters_own_frames():

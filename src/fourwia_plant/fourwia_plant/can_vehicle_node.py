@@ -10,6 +10,9 @@ plant publishes for evaluation stays on ROS as plant_node has it: ``truth/plant`
 Each inverter checks its command frames itself (CRC, alive counter: fourwia_can.codec) and has
 its own timeout: no good frame for ``command_timeout_s`` and its torque ramps to zero at
 ``safe_ramp_nm_per_s`` (reported on /diagnostics, like plant_node's realtime safe command).
+Its status frame names the command it executed over the step just ended
+(``TorqueCmdCounter``, ``TorqueCmdExecuted`` 0 while it runs none: before the first command,
+its own ramp), so the bridge can say what was applied.
 
 Fault injection on the bus (bench tests): ``drop_fraction`` of the frames sent are dropped at
 random (seed ``drop_seed``); no frame at all is sent for ``gap_s`` from sim time ``gap_at_s``;
@@ -95,6 +98,8 @@ class CanVehicleNode(PlantNode):
         self.cmd_ids = {self.codec.frame_id(n): i for i, n in enumerate(COMMAND_FRAMES)}
         self.cmd_checks = [CounterCheck(3, 0.02) for _ in COMMAND_FRAMES]
         self.cmd_u = np.zeros(4)
+        self.cmd_counter = [0] * 4           # counter of the frame that set cmd_u, per wheel
+        self.executed: list[int | None] = [None] * 4   # counter run over the last step
         self.cmd_wall: list[float | None] = [None] * 4
         self.counters: dict[str, int] = {}
         self.cycle = 0
@@ -148,6 +153,7 @@ class CanVehicleNode(PlantNode):
             self.commands_applied += 1
             self.cmd_u[i] = float(applied_u([torque], self.k0, self.sim.params.u_min,
                                             self.sim.params.u_max)[0])
+            self.cmd_counter[i] = dec.counter
             self.cmd_wall[i] = t_s
             self.last_good_cmd_wall = t_s
 
@@ -165,7 +171,9 @@ class CanVehicleNode(PlantNode):
                     self.log_event('safe_left', f'{WHEELS[i]} commands are back', 'info')
                 self.wheel_safe[i] = False
                 u[i] = self.cmd_u[i]
+                self.executed[i] = self.cmd_counter[i]
                 continue
+            self.executed[i] = None           # no command ran: none yet, or the own ramp
             if seen is None and self.sim.t_s <= 0.5:
                 u[i] = 0.0
                 continue
@@ -218,9 +226,11 @@ class CanVehicleNode(PlantNode):
                     'FaultDcLink': 0, 'Derating': float(self.temperature[i] > 120.0)}
             if fault is not None and fault[0] == i and self.sim.t_s >= fault[2]:
                 bits[fault[1]] = 1
+            executed = self.executed[i]
             self._send(name, {'WheelSpeed': s.omega_radps[i], 'TorqueActual': torque[i],
                               'PhaseCurrent': current[i], 'Temperature': self.temperature[i],
-                              **bits})
+                              'TorqueCmdCounter': executed or 0,
+                              'TorqueCmdExecuted': float(executed is not None), **bits})
         self._send('SteeringAngle', {'RoadWheelAngle': s.delta_rad})
         self._send('IMU', {'YawRate': s.yaw_rate_radps, 'Ax': s.ax_mps2, 'Ay': s.ay_mps2})
         self._send('VehicleSpeed', {'Vx': s.vx_mps, 'Vy': s.vy_mps})
