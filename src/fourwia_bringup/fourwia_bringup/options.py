@@ -111,6 +111,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument('--plant-param', action='append', default=None, metavar='NAME:=VALUE',
                     help='extra plant_node parameter (e.g. command_delay_periods:=1, a '
                     'controller one period late); repeatable')
+    ap.add_argument('--controller-param', action='append', default=None, metavar='NAME:=VALUE',
+                    help='extra controller_node parameter (e.g. path.feedback:=false, as '
+                    '--vehicle can sets it); repeatable')
     ap.add_argument('--quiet', action='store_true', help='no progress lines')
     return ap
 
@@ -142,9 +145,10 @@ def validate(opts: argparse.Namespace) -> None:
         for item in opts.can_param or ():
             if ':=' not in item:
                 raise ValueError(f'--can-param {item!r}: use NAME:=VALUE')
-    for item in getattr(opts, 'plant_param', None) or ():
-        if ':=' not in item:
-            raise ValueError(f'--plant-param {item!r}: use NAME:=VALUE')
+    for flag in ('plant_param', 'controller_param'):
+        for item in getattr(opts, flag, None) or ():
+            if ':=' not in item:
+                raise ValueError(f'--{flag.replace("_", "-")} {item!r}: use NAME:=VALUE')
     if opts.profile is not None and Path(opts.profile).exists() and \
             not Path(opts.profile).is_dir():
         raise ValueError(f'--profile {opts.profile}: exists and is not a directory')
@@ -211,6 +215,9 @@ def node_commands(opts: argparse.Namespace,
         # no frame of this CAN carries a position: the bridge's pose is dead-reckoned, so the
         # controller's path feedback (which needs a GPS/INS pose) is off
         ctrl['path.feedback'] = False
+    for item in getattr(opts, 'controller_param', None) or ():
+        key, _, value = item.partition(':=')
+        ctrl[key.strip()] = value.strip()
     return vehicle + [
             ('diagnosis_node', 'fourwia_diagnosis', 'diagnosis_node',
              ros_args(params={**diag, **base})),

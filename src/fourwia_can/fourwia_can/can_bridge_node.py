@@ -3,8 +3,9 @@
 Receives the vehicle's frames (fourwia.dbc: inverter status x4, steering angle, IMU, vehicle
 speed, driver input) on a python-can bus and publishes exactly what plant_node publishes in
 realtime, with the same types and QoS: ``wheel_states``, ``odom``, ``imu``,
-``driver/reference`` (one sample per cycle of frames, stamped with the interface's receive time
-of its last frame on the system clock; see fourwia_can.receiver). Odometry's pose is
+``driver/reference`` (one sample per cycle of frames, stamped on the vehicle's cycle: one
+period per cycle its alive counters count, bounded by the interface's receive time of its last
+frame on the system clock; see fourwia_can.receiver.SampleClock). Odometry's pose is
 dead-reckoned from the measured speeds and yaw rate (a car would take it from its
 localisation). Stale or invalid signals are
 published as NaN, which every input gate refuses: the estimators answer "cannot tell".
@@ -38,7 +39,7 @@ from sensor_msgs.msg import Imu, JointState
 from fourwia_can.codec import COMMAND_FRAMES, INPUT_FRAMES, WHEEL_CODES, CanCodec
 from fourwia_can.command import Authority, CommandEncoder, CommandPath
 from fourwia_can.link import BusLink, bus_factory
-from fourwia_can.receiver import CanSample, InputSupervisor
+from fourwia_can.receiver import CanSample, InputSupervisor, SampleClock
 from fourwia_model.actuators import SAFE_HOLD_S, SAFE_RAMP_NM_PER_S
 from fourwia_model.contracts import SensorSample
 from fourwia_msgs.msg import DriverReference
@@ -87,6 +88,11 @@ class CanBridgeNode(FourwiaNode):
         self.command_source = p('command_source', '/controller_node', 'the one node allowed '
                                 'to publish wheel_torque_cmd (fully qualified name)',
                                 read_only=True)
+        self.cycle_stamps = p('cycle_stamps', True, 'stamp samples on the vehicle cycle (one '
+                              'period per cycle, bounded by the receive time) instead of the '
+                              'receive time itself', read_only=True)
+        max_lag = p('stamp_max_lag_s', 0.015, 'cycle stamps: at most this long before the '
+                    'receive time, s', lo=0.0, hi=1.0, read_only=True)
         telemetry = p('telemetry_rate_hz', 50.0, 'motor/states rate, Hz', lo=0.1, hi=2000.0,
                       read_only=True)
         vehicle = self.vehicle_params()
@@ -100,6 +106,7 @@ class CanBridgeNode(FourwiaNode):
         self.path = CommandPath(vehicle.k0 * vehicle.u_min, vehicle.k0 * vehicle.u_max,
                                 self.command_timeout_s, ramp, hold)
         self.encoder = CommandEncoder(self.codec)
+        self.clock = SampleClock(int(round(self.period_s * 1e9)), int(round(max_lag * 1e9)))
         self.authority = Authority(self.command_source)
         self.telemetry_dt = 1.0 / telemetry
 
@@ -169,23 +176,24 @@ class CanBridgeNode(FourwiaNode):
             self.all_seen = len(self.sup.latest) == len(INPUT_FRAMES)
             if not self.all_seen:
                 return
-        # Stamped with when its frames arrived (the interface's receive time), never later
-        # than now, always after the last sample published.
+        # Stamped on the vehicle's cycle (fourwia_can.receiver.SampleClock): one period per
+        # vehicle cycle, within [receive time - max lag, receive time] of the interface's
+        # receive time (never later than now), always after the last sample published.
         now_ns = self.get_clock().now().nanoseconds
-        t_ns = min(s.stamp_ns, now_ns) if s.stamp_ns else now_ns
-        if self.recent and t_ns <= self.recent[-1]:
-            t_ns = self.recent[-1] + 1
+        received = min(s.stamp_ns, now_ns) if s.stamp_ns else now_ns
+        t_ns = self.clock.stamp(received, s.cycles) if self.cycle_stamps else max(
+            received, (self.recent[-1] + 1) if self.recent else 0)
         if len(self.recent) == self.recent.maxlen:
             self.recent_set.discard(self.recent[0])
         self.recent.append(t_ns)
         self.recent_set.add(t_ns)
         if not s.complete:
             self.samples_incomplete += 1
-        self._dead_reckon(s)
+        self._dead_reckon(s, t_ns * 1e-9)
         if np.all(np.isfinite(s.omega_radps)):
-            dt = 0.0 if self.last_pose_t is None else s.t_s - self.last_pose_t
+            dt = 0.0 if self.last_pose_t is None else t_ns * 1e-9 - self.last_pose_t
             self.wheel_angle = np.mod(self.wheel_angle + s.omega_radps * dt, 2.0 * math.pi)
-        self.last_pose_t = s.t_s
+        self.last_pose_t = t_ns * 1e-9     # the sample stamps: the vehicle's cycle
         sample = SensorSample(t_s=t_ns * 1e-9, omega_radps=s.omega_radps, vx_mps=s.vx_mps,
                               vy_mps=s.vy_mps, yaw_rate_radps=s.yaw_rate_radps,
                               ax_mps2=s.ax_mps2, ay_mps2=s.ay_mps2, delta_rad=s.delta_rad,
@@ -226,7 +234,7 @@ class CanBridgeNode(FourwiaNode):
 
     def _applied(self, s: CanSample) -> np.ndarray:
         """Per wheel the torque of the command its inverter says it executed (NaN: unknown)."""
-        now = time.monotonic()
+        now = s.t_s        # when the cycle's frames came (monotonic): the age is the frames'
         out = np.full(4, math.nan)
         for i, counter in enumerate(s.executed_counter):
             if not math.isfinite(s.omega_radps[i]):
@@ -239,10 +247,10 @@ class CanBridgeNode(FourwiaNode):
                 self.applied_counts['applied_unknown'] += 1
         return out
 
-    def _dead_reckon(self, s: CanSample) -> None:
+    def _dead_reckon(self, s: CanSample, t_s: float) -> None:
         if self.last_pose_t is None:
             return
-        dt = s.t_s - self.last_pose_t
+        dt = t_s - self.last_pose_t
         if not all(math.isfinite(v) for v in (s.vx_mps, s.vy_mps, s.yaw_rate_radps)):
             return
         x, y, psi = self.pose
@@ -392,7 +400,8 @@ class CanBridgeNode(FourwiaNode):
             f'can_bridge_node: {self.samples_published} samples published '
             f'({self.samples_incomplete} incomplete), {self.commands_forwarded} commands '
             f'forwarded, frames: {self.sup.counts}, bus: {self.link.counts}, refused: '
-            f'{self.input_errors}, gap max {self.sup.max_gap_s:.3f} s')
+            f'{self.input_errors}, gap max {self.sup.max_gap_s:.3f} s, applied: '
+            f'{self.applied_counts}')
         self.link.stop()
         super().destroy_node()
 

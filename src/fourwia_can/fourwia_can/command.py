@@ -160,11 +160,12 @@ class CommandEncoder:
     """Four torques -> the four E2E-protected command frames (each its own counter).
 
     :param max_age_s: a counter named by a status frame is looked up among the frames sent
-        within this long (s); an older one cannot be what the inverter executed (its own
-        timeout, 0.05 s, would have ramped), and the counter has wrapped by then.
+        within this long before that frame came (s): an older frame cannot be what the
+        inverter executed (its own timeout, 0.05 s from its receive, plus the 5 ms step and
+        the way there), and 16 frames later (80 ms at the 5 ms cycle) the counter repeats.
     """
 
-    def __init__(self, codec: CanCodec, max_age_s: float = 0.06) -> None:
+    def __init__(self, codec: CanCodec, max_age_s: float = 0.075) -> None:
         self.codec = codec
         self.ids = [codec.frame_id(n) for n in COMMAND_FRAMES]
         self.counters = [0] * 4

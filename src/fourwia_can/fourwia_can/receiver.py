@@ -20,6 +20,15 @@ it per wheel (:attr:`CanSample.executed_counter`, None when the inverter ran no 
 frame is missing) for the bridge to look up the torque it sent with that counter.
 More than ``gap_factor`` periods (3) between two samples is a gap, counted with its length
 (``last_gap_s``, ``max_gap_s``).
+
+**Sample time.** The vehicle sampled cycle k at its own period; when its frames reached the
+bridge is that time plus a delay that jitters (bus, interface, the bridge's thread: p99 17 ms
+here on a loaded machine). The estimators integrate over the stamps' differences, so a
+receive-time stamp is a wrong dt in every sample it jitters. Each sample carries how many
+vehicle cycles passed since the previous one (:attr:`CanSample.cycles`, from the frames'
+alive counters) and :class:`SampleClock` stamps it one period per cycle after the previous
+stamp, kept within [receive time - ``max_lag_s``, receive time]: the stamps follow the earliest
+arrivals (the least delayed) and advance by whole periods as the vehicle's cycles do.
 """
 
 from __future__ import annotations
@@ -30,6 +39,7 @@ import math
 import numpy as np
 
 from fourwia_can.codec import (
+    COUNTER_MODULO,
     FAULT_BITS,
     INPUT_FRAMES,
     SAMPLE_FRAMES,
@@ -78,6 +88,7 @@ class CanSample:
     reference_angle_rad: float
     corrective_angle_rad: float
     executed_counter: tuple = (None,) * 4   # per wheel: counter of the command executed
+    cycles: int = 1             # vehicle cycles since the previous sample (alive counters)
     missing: tuple = ()         # frames whose signals are stale in this sample
     invalid: tuple = ()         # 'Frame.Signal' outside the DBC range in this sample
     stamp_ns: int | None = None  # newest interface receive time of its frames (system clock)
@@ -127,6 +138,8 @@ class InputSupervisor:
         self.frames_ok = 0
         self.cycles_since_driver = 0
         self.open_stamp_ns: int | None = None
+        self.open_counters: dict[str, int] = {}
+        self.last_counters: dict[str, int] = {}
 
     def count(self, kind: str, n: int = 1) -> None:
         self.counts[kind] = self.counts.get(kind, 0) + n
@@ -166,6 +179,7 @@ class InputSupervisor:
             if not self.open:
                 self.open_since = t_s
             self.open[name] = dec.values
+            self.open_counters[name] = dec.counter
             if stamp_ns is not None:
                 self.open_stamp_ns = max(self.open_stamp_ns or 0, stamp_ns)
             self.invalid_open += [f'{name}.{s}' for s in dec.bad]
@@ -220,6 +234,7 @@ class InputSupervisor:
             reference_angle_rad=dv.get('RoadWheelAngle', nan),
             corrective_angle_rad=dv.get('CorrectiveAngle', nan),
             executed_counter=tuple(_executed(got.get(n)) for n in STATUS_FRAMES),
+            cycles=self._cycles(t_s),
             missing=missing, invalid=tuple(self.invalid_open), stamp_ns=self.open_stamp_ns)
         if math.isfinite(self.last_sample_t):
             interval = t_s - self.last_sample_t
@@ -233,4 +248,47 @@ class InputSupervisor:
         self.invalid_open = []
         self.open_since = math.inf
         self.open_stamp_ns = None
+        self.last_counters = self.open_counters
+        self.open_counters = {}
         return sample
+
+    def _cycles(self, t_s: float) -> int:
+        """Vehicle cycles since the previous sample: the counter step of a frame in both (the
+        vehicle counts every cycle it sends, lost frames too), the one of its values modulo
+        16 nearest to the receive-time interval; that interval alone without a common frame."""
+        if not math.isfinite(self.last_sample_t):
+            return 1
+        elapsed = (t_s - self.last_sample_t) / self.period_s
+        for name, counter in self.open_counters.items():
+            before = self.last_counters.get(name)
+            if before is not None:
+                step = (counter - before) % COUNTER_MODULO or COUNTER_MODULO
+                wraps = max(0, round((elapsed - step) / COUNTER_MODULO))
+                return step + COUNTER_MODULO * wraps
+        return max(1, round(elapsed))
+
+
+@dataclass
+class SampleClock:
+    """Stamps for the bridge's samples on the vehicle's cycle (see the module doc).
+
+    :param period_ns: the vehicle's sample period, ns.
+    :param max_lag_ns: a stamp is at most this much before its receive time, ns (a vehicle
+        that fell behind its schedule is followed; larger delay spikes shift one stamp).
+    """
+
+    period_ns: int
+    max_lag_ns: int
+    last_ns: int | None = None
+
+    def stamp(self, receive_ns: int, cycles: int = 1) -> int:
+        """The stamp of a sample received at receive_ns, ``cycles`` vehicle cycles after the
+        previous one: increasing, never after its receive time when that is after the last."""
+        if self.last_ns is None:
+            t = receive_ns
+        else:
+            t = min(receive_ns, max(self.last_ns + max(1, cycles) * self.period_ns,
+                                    receive_ns - self.max_lag_ns))
+            t = max(t, self.last_ns + 1)
+        self.last_ns = t
+        return t

@@ -18,7 +18,7 @@ from fourwia_can.codec import (
 )
 from fourwia_can.command import Authority, CommandEncoder, CommandPath
 from fourwia_can.link import BusLink
-from fourwia_can.receiver import InputSupervisor
+from fourwia_can.receiver import InputSupervisor, SampleClock
 import numpy as np
 import pytest
 
@@ -275,6 +275,38 @@ def test_status_frames_name_the_executed_command_and_the_encoder_knows_its_torqu
     assert samples[-1].executed_counter == (2, 2, 2, None)
     samples = _cycle(sup, 3, 0.015, skip=('MotorStatus_FR',), values=status) + sup.poll(0.03)
     assert samples[-1].executed_counter == (2, None, 2, None)
+
+
+def test_samples_count_the_vehicle_cycles_between_them_lost_and_wrapped_too():
+    sup = InputSupervisor(CODEC, 0.005)
+    got = []
+    for k in list(range(5)) + [7, 8] + [30, 31]:     # 2 cycles lost, then 22 (a wrap)
+        got += _cycle(sup, k, 0.005 * k)
+    assert [s.cycles for s in got] == [1, 1, 1, 1, 1, 3, 1, 22, 1]
+
+
+def test_sample_clock_advances_one_period_per_cycle_within_the_receive_time():
+    """Receive times jitter by a delay >= 0; the stamps follow the least delayed arrivals and
+    advance by whole periods, so their differences are the vehicle's, not the jitter."""
+    period, rng = 5_000_000, np.random.default_rng(3)
+    clock = SampleClock(period, 15_000_000)
+    true_ns = 10**12 + period * np.arange(400)
+    delay = 200_000 + rng.exponential(1_500_000, 400)
+    delay[100] += 25_000_000                          # one spike beyond max_lag
+    received = [int(t + d) for t, d in zip(true_ns, delay)]
+    stamps = [clock.stamp(r) for r in received]
+    # never after the receive time, unless that is before the previous stamp (after a spike)
+    assert all(s <= max(r, p + 1) for s, r, p in zip(stamps[1:], received[1:], stamps))
+    steps = np.diff(stamps)
+    assert np.all(steps > 0)
+    exact = np.mean(np.abs(steps - period) < 1000)    # within 1 us of the period
+    raw = np.mean(np.abs(np.diff(true_ns + delay) - period) < 1000)
+    print(f'stamp steps within 1 us of the period: cycle clock {exact:.2f}, receive time '
+          f'{raw:.2f}')
+    assert exact > 0.9 and raw < 0.1
+    # lost cycles: the stamp moves by as many periods
+    later = int(true_ns[-1] + 3 * period + 300_000)
+    assert clock.stamp(later, cycles=3) == stamps[-1] + 3 * period
 
 
 def test_bus_link_over_the_virtual_bus_filters_own_frames():
