@@ -39,7 +39,7 @@ from sensor_msgs.msg import Imu, JointState
 from fourwia_can.codec import COMMAND_FRAMES, INPUT_FRAMES, WHEEL_CODES, CanCodec
 from fourwia_can.command import Authority, CommandEncoder, CommandPath
 from fourwia_can.link import BusLink, bus_factory
-from fourwia_can.receiver import CanSample, InputSupervisor, SampleClock
+from fourwia_can.receiver import CanSample, InputSupervisor
 from fourwia_model.actuators import SAFE_HOLD_S, SAFE_RAMP_NM_PER_S
 from fourwia_model.contracts import SensorSample
 from fourwia_msgs.msg import DriverReference
@@ -88,11 +88,9 @@ class CanBridgeNode(FourwiaNode):
         self.command_source = p('command_source', '/controller_node', 'the one node allowed '
                                 'to publish wheel_torque_cmd (fully qualified name)',
                                 read_only=True)
-        self.cycle_stamps = p('cycle_stamps', True, 'stamp samples on the vehicle cycle (one '
-                              'period per cycle, bounded by the receive time) instead of the '
-                              'receive time itself', read_only=True)
-        max_lag = p('stamp_max_lag_s', 0.015, 'cycle stamps: at most this long before the '
-                    'receive time, s', lo=0.0, hi=1.0, read_only=True)
+        max_lag = p('stamp_max_lag_s', 0.015, 'samples are stamped on the vehicle cycle, at '
+                    'most this long before their receive time, s; < 0: the receive time '
+                    'itself', lo=-1.0, hi=1.0, read_only=True)
         telemetry = p('telemetry_rate_hz', 50.0, 'motor/states rate, Hz', lo=0.1, hi=2000.0,
                       read_only=True)
         vehicle = self.vehicle_params()
@@ -102,11 +100,11 @@ class CanBridgeNode(FourwiaNode):
                                  f'({default_ids})')
         self.period_s = 1.0 / rate
         self.sup = InputSupervisor(self.codec, self.period_s, max_delta=max_delta,
-                                   close_after_s=2.0 * self.period_s)
+                                   close_after_s=2.0 * self.period_s,
+                                   stamp_max_lag_s=None if max_lag < 0 else max_lag)
         self.path = CommandPath(vehicle.k0 * vehicle.u_min, vehicle.k0 * vehicle.u_max,
                                 self.command_timeout_s, ramp, hold)
         self.encoder = CommandEncoder(self.codec)
-        self.clock = SampleClock(int(round(self.period_s * 1e9)), int(round(max_lag * 1e9)))
         self.authority = Authority(self.command_source)
         self.telemetry_dt = 1.0 / telemetry
 
@@ -180,9 +178,9 @@ class CanBridgeNode(FourwiaNode):
         # vehicle cycle, within [receive time - max lag, receive time] of the interface's
         # receive time (never later than now), always after the last sample published.
         now_ns = self.get_clock().now().nanoseconds
-        received = min(s.stamp_ns, now_ns) if s.stamp_ns else now_ns
-        t_ns = self.clock.stamp(received, s.cycles) if self.cycle_stamps else max(
-            received, (self.recent[-1] + 1) if self.recent else 0)
+        t_ns = min(s.stamp_ns, now_ns) if s.stamp_ns else now_ns
+        if self.recent and t_ns <= self.recent[-1]:
+            t_ns = self.recent[-1] + 1
         if len(self.recent) == self.recent.maxlen:
             self.recent_set.discard(self.recent[0])
         self.recent.append(t_ns)

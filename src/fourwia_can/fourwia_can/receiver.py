@@ -91,7 +91,8 @@ class CanSample:
     cycles: int = 1             # vehicle cycles since the previous sample (alive counters)
     missing: tuple = ()         # frames whose signals are stale in this sample
     invalid: tuple = ()         # 'Frame.Signal' outside the DBC range in this sample
-    stamp_ns: int | None = None  # newest interface receive time of its frames (system clock)
+    stamp_ns: int | None = None  # its stamp (ns, system clock): on the vehicle cycle
+    receive_ns: int | None = None  # newest interface receive time of its frames
 
     @property
     def complete(self) -> bool:
@@ -107,7 +108,9 @@ class InputSupervisor:
     :param max_delta: largest accepted counter step (max_delta - 1 frames lost).
     :param stale_factor: a slower frame is stale after this many of its cycles.
     :param close_after_s: an open cycle is closed by :meth:`poll` after this long, s.
-    :param gap_factor: more periods than this between two samples is a gap.
+    :param gap_factor: more periods than this between two samples is a gap (measured on
+        the stamps when the frames have receive times: vehicle cycles, not receive jitter).
+    :param stamp_max_lag_s: SampleClock's bound, s; None: stamps are the receive times.
     """
 
     codec: CanCodec
@@ -116,6 +119,7 @@ class InputSupervisor:
     stale_factor: float = 2.5
     close_after_s: float | None = None
     gap_factor: float = 3.0
+    stamp_max_lag_s: float | None = 0.015
     counts: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -138,6 +142,9 @@ class InputSupervisor:
         self.frames_ok = 0
         self.cycles_since_driver = 0
         self.open_stamp_ns: int | None = None
+        self.clock = None if self.stamp_max_lag_s is None else SampleClock(
+            int(round(self.period_s * 1e9)), int(round(self.stamp_max_lag_s * 1e9)))
+        self.last_stamp_ns: int | None = None
         self.open_counters: dict[str, int] = {}
         self.last_counters: dict[str, int] = {}
 
@@ -235,9 +242,19 @@ class InputSupervisor:
             corrective_angle_rad=dv.get('CorrectiveAngle', nan),
             executed_counter=tuple(_executed(got.get(n)) for n in STATUS_FRAMES),
             cycles=self._cycles(t_s),
-            missing=missing, invalid=tuple(self.invalid_open), stamp_ns=self.open_stamp_ns)
-        if math.isfinite(self.last_sample_t):
+            missing=missing, invalid=tuple(self.invalid_open), stamp_ns=self.open_stamp_ns,
+            receive_ns=self.open_stamp_ns)
+        if sample.receive_ns is not None and self.clock is not None:
+            sample.stamp_ns = self.clock.stamp(sample.receive_ns, sample.cycles)
+        if sample.stamp_ns is not None and self.last_stamp_ns is not None:
+            interval = (sample.stamp_ns - self.last_stamp_ns) * 1e-9
+        elif sample.stamp_ns is None and math.isfinite(self.last_sample_t):
             interval = t_s - self.last_sample_t
+        else:
+            interval = 0.0
+        if sample.stamp_ns is not None:
+            self.last_stamp_ns = sample.stamp_ns
+        if interval:
             if interval > self.gap_factor * self.period_s:
                 self.count('gap')
                 self.last_gap_s = interval
@@ -253,18 +270,22 @@ class InputSupervisor:
         return sample
 
     def _cycles(self, t_s: float) -> int:
-        """Vehicle cycles since the previous sample: the counter step of a frame in both (the
-        vehicle counts every cycle it sends, lost frames too), the one of its values modulo
-        16 nearest to the receive-time interval; that interval alone without a common frame."""
+        """Vehicle cycles since the previous sample. Within 12 periods (the 4-bit counters
+        cannot alias): the counter step of a frame in both cycles (the vehicle counts every
+        cycle it sends, frames lost on the wire too). Beyond, or without a common frame: the
+        interval from the previous sample's stamp (on the cycle) to this receive time, in
+        periods (a silent sender counts nothing, and the counters wrap)."""
         if not math.isfinite(self.last_sample_t):
             return 1
-        elapsed = (t_s - self.last_sample_t) / self.period_s
-        for name, counter in self.open_counters.items():
-            before = self.last_counters.get(name)
-            if before is not None:
-                step = (counter - before) % COUNTER_MODULO or COUNTER_MODULO
-                wraps = max(0, round((elapsed - step) / COUNTER_MODULO))
-                return step + COUNTER_MODULO * wraps
+        if self.open_stamp_ns is not None and self.last_stamp_ns is not None:
+            elapsed = (self.open_stamp_ns - self.last_stamp_ns) * 1e-9 / self.period_s
+        else:
+            elapsed = (t_s - self.last_sample_t) / self.period_s
+        if elapsed < 12.0:
+            for name, counter in self.open_counters.items():
+                before = self.last_counters.get(name)
+                if before is not None:
+                    return (counter - before) % COUNTER_MODULO or COUNTER_MODULO
         return max(1, round(elapsed))
 
 
