@@ -232,7 +232,9 @@ class CanBridgeNode(FourwiaNode):
 
     def _applied(self, s: CanSample) -> np.ndarray:
         """Per wheel the torque of the command its inverter says it executed (NaN: unknown)."""
-        now = s.t_s        # when the cycle's frames came (monotonic): the age is the frames'
+        # when the cycle's frames came (the interface's receive time, system clock): the age
+        # is the frames', not this thread's
+        now = s.receive_ns * 1e-9 if s.receive_ns else time.time()
         out = np.full(4, math.nan)
         for i, counter in enumerate(s.executed_counter):
             if not math.isfinite(s.omega_radps[i]):
@@ -297,7 +299,7 @@ class CanBridgeNode(FourwiaNode):
             self.log_event('safe_left', 'controller commands are back: forwarding them', 'info')
 
     def send(self, torque) -> None:
-        for frame_id, payload in self.encoder.frames(torque, time.monotonic()):
+        for frame_id, payload in self.encoder.frames(torque, time.time()):
             if self.link.send(frame_id, payload):
                 self.frames_sent += 1
 

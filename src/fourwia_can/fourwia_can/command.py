@@ -160,12 +160,15 @@ class CommandEncoder:
     """Four torques -> the four E2E-protected command frames (each its own counter).
 
     :param max_age_s: a counter named by a status frame is looked up among the frames sent
-        within this long before that frame came (s): an older frame cannot be what the
-        inverter executed (its own timeout, 0.05 s from its receive, plus the 5 ms step and
-        the way there), and 16 frames later (80 ms at the 5 ms cycle) the counter repeats.
+        within this long before that frame came (s; the same clock for both: the system
+        clock of the interface's receive times): an older frame cannot be what the inverter
+        executed (its own timeout, 0.05 s from its receive, plus its step and the ways there
+        and back). The newest frame with the counter is taken: 16 frames (80 ms at the 5 ms
+        cycle) after the one executed the counter repeats, so an inverter that ran a frame
+        more than 80 ms after it was sent would be credited with its successor.
     """
 
-    def __init__(self, codec: CanCodec, max_age_s: float = 0.075) -> None:
+    def __init__(self, codec: CanCodec, max_age_s: float = 0.1) -> None:
         self.codec = codec
         self.ids = [codec.frame_id(n) for n in COMMAND_FRAMES]
         self.counters = [0] * 4
@@ -175,7 +178,7 @@ class CommandEncoder:
         self.sent = [[(math.nan, -math.inf)] * 16 for _ in COMMAND_FRAMES]
 
     def frames(self, torque_nm, t_s: float = -math.inf) -> list[tuple[int, bytes]]:
-        """The four frames for these torques (N m), remembered as sent at t_s (monotonic s)."""
+        """The four frames for these torques (N m), remembered as sent at t_s (s)."""
         out = []
         for i, name in enumerate(COMMAND_FRAMES):
             lo, hi = self.ranges[i]
@@ -190,8 +193,8 @@ class CommandEncoder:
 
     def sent_torque(self, wheel: int, counter: int | None, t_s: float) -> float:
         """The torque (N m) of the frame sent to ``wheel`` with ``counter``, NaN when unknown:
-        no counter (the inverter ran no command), or none sent with it within max_age_s of
-        t_s (monotonic s)."""
+        no counter (the inverter ran no command), or none sent with it within max_age_s before
+        t_s (s, the clock of :meth:`frames`)."""
         if counter is None or not 0 <= counter < 16:
             return math.nan
         torque, sent_s = self.sent[wheel][counter]
