@@ -88,7 +88,7 @@ class CanBridgeNode(FourwiaNode):
         self.command_source = p('command_source', '/controller_node', 'the one node allowed '
                                 'to publish wheel_torque_cmd (fully qualified name)',
                                 read_only=True)
-        max_lag = p('stamp_max_lag_s', 0.015, 'samples are stamped on the vehicle cycle, at '
+        max_lag = p('stamp_max_lag_s', 0.01, 'samples are stamped on the vehicle cycle, at '
                     'most this long before their receive time, s; < 0: the receive time '
                     'itself', lo=-1.0, hi=1.0, read_only=True)
         telemetry = p('telemetry_rate_hz', 50.0, 'motor/states rate, Hz', lo=0.1, hi=2000.0,
@@ -377,6 +377,8 @@ class CanBridgeNode(FourwiaNode):
                   'authority_alarms': a.alarms, 'authority_refused': a.refused,
                   'other_publishers': ','.join(a.others),
                   'gap_last_s': self.sup.last_gap_s, 'gap_max_s': self.sup.max_gap_s,
+                  'stamp_lag_max_s': self.sup.stamp_lag_max_s,
+                  'stamp_lag_mean_s': self.sup.stamp_lag_sum_s / max(1, self.sup.samples),
                   **self.applied_counts}
         values.update({f'frames_{k}': v for k, v in sorted(self.sup.counts.items())})
         values.update({f'bus_{k}': v for k, v in sorted(link.counts.items())})
@@ -401,7 +403,9 @@ class CanBridgeNode(FourwiaNode):
             f'({self.samples_incomplete} incomplete), {self.commands_forwarded} commands '
             f'forwarded, frames: {self.sup.counts}, bus: {self.link.counts}, refused: '
             f'{self.input_errors}, gap max {self.sup.max_gap_s:.3f} s, applied: '
-            f'{self.applied_counts}')
+            f'{self.applied_counts}, stamp lag mean '
+            f'{self.sup.stamp_lag_sum_s / max(1, self.sup.samples) * 1e3:.2f} ms, max '
+            f'{self.sup.stamp_lag_max_s * 1e3:.2f} ms')
         self.link.stop()
         super().destroy_node()
 

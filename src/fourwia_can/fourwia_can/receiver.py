@@ -27,8 +27,10 @@ here on a loaded machine). The estimators integrate over the stamps' differences
 receive-time stamp is a wrong dt in every sample it jitters. Each sample carries how many
 vehicle cycles passed since the previous one (:attr:`CanSample.cycles`, from the frames'
 alive counters) and :class:`SampleClock` stamps it one period per cycle after the previous
-stamp, kept within [receive time - ``max_lag_s``, receive time]: the stamps follow the earliest
-arrivals (the least delayed) and advance by whole periods as the vehicle's cycles do.
+stamp, kept within [receive time - ``stamp_max_lag_s`` (10 ms), receive time]: the stamps
+follow the earliest arrivals (the least delayed) and advance by whole periods as the
+vehicle's cycles do. The lag (receive time - stamp) is counted (``stamp_lag_max_s``, mean):
+it is what the samples' age grows by against receive-time stamps.
 """
 
 from __future__ import annotations
@@ -119,7 +121,7 @@ class InputSupervisor:
     stale_factor: float = 2.5
     close_after_s: float | None = None
     gap_factor: float = 3.0
-    stamp_max_lag_s: float | None = 0.015
+    stamp_max_lag_s: float | None = 0.01
     counts: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -145,6 +147,8 @@ class InputSupervisor:
         self.clock = None if self.stamp_max_lag_s is None else SampleClock(
             int(round(self.period_s * 1e9)), int(round(self.stamp_max_lag_s * 1e9)))
         self.last_stamp_ns: int | None = None
+        self.stamp_lag_max_s = 0.0      # receive time - stamp: largest, and summed
+        self.stamp_lag_sum_s = 0.0
         self.open_counters: dict[str, int] = {}
         self.last_counters: dict[str, int] = {}
 
@@ -246,6 +250,9 @@ class InputSupervisor:
             receive_ns=self.open_stamp_ns)
         if sample.receive_ns is not None and self.clock is not None:
             sample.stamp_ns = self.clock.stamp(sample.receive_ns, sample.cycles)
+            lag = (sample.receive_ns - sample.stamp_ns) * 1e-9
+            self.stamp_lag_max_s = max(self.stamp_lag_max_s, lag)
+            self.stamp_lag_sum_s += lag
         if sample.stamp_ns is not None and self.last_stamp_ns is not None:
             interval = (sample.stamp_ns - self.last_stamp_ns) * 1e-9
         elif sample.stamp_ns is None and math.isfinite(self.last_sample_t):

@@ -287,13 +287,13 @@ def test_samples_count_the_vehicle_cycles_between_them_lost_and_wrapped_too():
 
 def test_a_silent_sender_gap_is_measured_on_the_cycle_stamps_not_on_a_late_arrival():
     """The vehicle silent for 20 cycles (its counters stop), the last cycle before it received
-    13 ms late: the gap between the stamps is the silence (21 periods), where the receive times
-    alone said 92 ms."""
+    9 ms late: the gap between the stamps is the silence (21 periods), where the receive times
+    alone said 96 ms."""
     sup = InputSupervisor(CODEC, 0.005)
     got = []
     t0 = 10**12
     for k in range(12):
-        late = 13_000_000 if k == 9 else 300_000
+        late = 9_000_000 if k == 9 else 300_000
         counter = k if k < 10 else k      # frozen during the silence: 9 then 10
         cycle_t_ns = t0 + 5_000_000 * (k if k < 10 else k + 20) + late
         for name in ('DriverInput',) + SAMPLE_FRAMES:
@@ -303,7 +303,7 @@ def test_a_silent_sender_gap_is_measured_on_the_cycle_stamps_not_on_a_late_arriv
     assert [s.cycles for s in got][-2:] == [21, 1]
     assert sup.counts.get('gap') == 1
     assert sup.max_gap_s == pytest.approx(0.105, abs=1e-6)
-    assert (got[-2].receive_ns - got[-3].receive_ns) * 1e-9 == pytest.approx(0.0923, abs=1e-6)
+    assert (got[-2].receive_ns - got[-3].receive_ns) * 1e-9 == pytest.approx(0.0963, abs=1e-6)
     assert np.all(np.diff(stamps)[:8] == 5_000_000)
 
 
