@@ -3,11 +3,14 @@ can_bridge_node -> diagnosis and controller -> CAN -> can_vehicle, realtime at 2
 like the plant runs (fourwia_bringup.bringup.run with --vehicle can).
 
 The j-turn comparison with the sim plant runs 2 x 10 s of wall time: marked slow.
+Samples through CAN say what each inverter executed (the command counter it echoes) and are
+stamped on the vehicle cycle (fourwia_can.receiver), as the sim plant's say what it applied.
 """
 
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 import os
 from pathlib import Path
 import re
@@ -15,6 +18,7 @@ import signal
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
+import numpy as np
 import pytest
 from sensor_msgs.msg import JointState
 
@@ -24,6 +28,7 @@ from fourwia_bringup.options import CAN_PORT_BASE, node_commands
 from fourwia_bringup.ready import spin_once, start_plant
 from fourwia_bringup.runlog import stamp_ns
 from fourwia_eval.closed_loop import run_scenario
+from fourwia_ftc.config import load_controller_config
 from fourwia_model import WHEELS
 from fourwia_msgs.msg import PlantTruth
 from fourwia_plant.scenarios import load_scenario
@@ -105,34 +110,59 @@ def test_dropped_frames_and_a_gap_give_no_false_motor_fault_and_control_resumes(
     assert summary['tracking']['vx_rms_error_mps'] <= 0.5
 
 
-@pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason='issue 12 left open: through CAN the j-turn rr:0.3 is '
-                   'detected about 0.2 s later than with the sim plant (2.67 s vs 2.47 s, '
-                   'quiet machine) and the diagnosis stiffness factor settles at 1.70 vs 1.12; '
-                   'and bringup turns the path feedback off for --vehicle can (no position on '
-                   'this CAN), on for the sim plant')
+def _figures(summary: dict, log: dict) -> dict:
+    """Detection, tracking and the diagnosis' own state at the end of a j-turn run."""
+    t = np.asarray(log['t_s'])
+    last = t > t[-1] - 2.0
+    det = summary['diagnosis']['detected']
+    return {'detected_s': det[0]['time_s'] if det else None,
+            'wheels': [d['wheel'] for d in det],
+            'k_hat_at_detection': det[0]['k_hat'] if det else None,
+            'k_hat_healthy_end': [round(float(v), 2) for v in
+                                  np.nanmean(np.asarray(log['k_hat'])[last, :3], axis=0)],
+            'stiffness_end': float(np.nanmean(np.asarray(log['stiffness_factor'])[last])),
+            **{k: summary['tracking'][k] for k in ('lateral_error_max_m', 'vx_rms_error_mps',
+                                                   'yaw_rate_rms_error_radps')}}
+
+
+@pytest.mark.slow   # 2 x 10 s realtime
 def test_j_turn_through_can_within_10_percent_of_the_sim_plant(tmp_path):
-    """Detection and tracking of j-turn rr:0.3@2.3 through CAN within 10 % of the same run
-    with the sim plant, both realtime (what differs: the DBC's quantisation, one more hop of
-    latency, the dead-reckoned pose). Realtime needs a machine that keeps 200 Hz: when the sim
-    plant's own realtime run detects more than 50 % later than the same run in-process (the
-    diagnosis starved of samples and answers), the machine, not the bridge, is measured, and
-    the test is skipped saying so (seen at load average 7 on 2 cores: 5.3 s against 2.6 s)."""
+    """Detection and tracking of j-turn rr:0.3@2.3 through CAN within 10 % of the same run with
+    the sim plant, both realtime and both with the controller's path feedback off (the CAN
+    carries no position: the bridge's pose is dead-reckoned, so --vehicle can turns it off;
+    the sim run is given the same controller). What still differs: the DBC's quantisation, one
+    more hop each way (both stamp on the vehicle's cycle: the plant with ``stamp_on_cycle``).
+    Realtime needs a machine that keeps 200 Hz: when the sim plant's own run is
+    off the in-process run (detection more than 50 % later, or the stiffness factor more than
+    10 % off: its tick stamps jitter on a loaded machine, and the estimators integrate over
+    the stamps), the machine, not the bridge, would be measured, and the test is skipped
+    saying so."""
     common = ['--scenario', 'j-turn', '--fault', 'rr:0.3@2.3', '--clock', 'realtime']
-    _, ref = run_scenario('j-turn', faults='rr:0.3@2.3')
-    delay_ref = ref['diagnosis']['detected'][0]['time_s'] - 2.3
-    sim = bringup.run(_opts(tmp_path, *common))
-    d_sim = sim['diagnosis']['detected']
-    if not d_sim or d_sim[0]['time_s'] - 2.3 > 1.5 * delay_ref:
-        pytest.skip(f'sim plant realtime detection {d_sim} against {delay_ref + 2.3:.3f} s '
-                    'in-process: machine too loaded for a realtime comparison')
-    can = bringup.run(_opts(tmp_path, *common, '--vehicle', 'can'))
-    d_can = can['diagnosis']['detected']
-    assert [d['wheel'] for d in d_can] == [d['wheel'] for d in d_sim] == ['rr']
-    delay_sim, delay_can = d_sim[0]['time_s'] - 2.3, d_can[0]['time_s'] - 2.3
+    ctrl = load_controller_config()
+    ref_log, ref = run_scenario('j-turn', faults='rr:0.3@2.3', controller_config=replace(
+        ctrl, path_feedback=False))
+    f_ref = _figures(ref, ref_log)
+    sim_log: dict = {}
+    sim = bringup.run(_opts(tmp_path, *common, '--controller-param', 'path.feedback:=false',
+                            '--plant-param', 'stamp_on_cycle:=true'), log_out=sim_log)
+    f_sim = _figures(sim, sim_log)
+    print(f'load {os.getloadavg()[0]:.1f}; in-process {f_ref}; sim {f_sim}')
+    if (f_sim['detected_s'] is None or f_sim['detected_s'] - 2.3 > 1.5 * (
+            f_ref['detected_s'] - 2.3)
+            or abs(f_sim['stiffness_end'] / f_ref['stiffness_end'] - 1.0) > 0.1):
+        pytest.skip(f'sim plant realtime {f_sim} against in-process {f_ref}: machine too '
+                    'loaded for a realtime comparison')
+    can_log: dict = {}
+    can = bringup.run(_opts(tmp_path, *common, '--vehicle', 'can'), log_out=can_log)
+    f_can = _figures(can, can_log)
+    print(f'load {os.getloadavg()[0]:.1f}; CAN {f_can}')
+    assert f_can['wheels'] == f_sim['wheels'] == ['rr']
+    assert can['diagnosis']['false_alarms'] == []
+    delay_sim, delay_can = f_sim['detected_s'] - 2.3, f_can['detected_s'] - 2.3
     assert abs(delay_can - delay_sim) <= 0.1 * delay_sim + 0.01, (delay_sim, delay_can)
+    assert abs(f_can['stiffness_end'] / f_sim['stiffness_end'] - 1.0) <= 0.1, (f_sim, f_can)
     for key in ('lateral_error_max_m', 'vx_rms_error_mps', 'yaw_rate_rms_error_radps'):
-        a, b = sim['tracking'][key], can['tracking'][key]
+        a, b = f_sim[key], f_can[key]
         assert abs(b - a) <= 0.1 * abs(a) + 0.01, (key, a, b)
 
 

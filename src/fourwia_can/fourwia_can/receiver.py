@@ -51,6 +51,7 @@ from fourwia_can.codec import (
     CounterCheck,
     FrameError,
 )
+from fourwia_model.sample_clock import SampleClock
 
 
 def _executed(status: dict | None) -> int | None:
@@ -294,29 +295,3 @@ class InputSupervisor:
                 if before is not None:
                     return (counter - before) % COUNTER_MODULO or COUNTER_MODULO
         return max(1, round(elapsed))
-
-
-@dataclass
-class SampleClock:
-    """Stamps for the bridge's samples on the vehicle's cycle (see the module doc).
-
-    :param period_ns: the vehicle's sample period, ns.
-    :param max_lag_ns: a stamp is at most this much before its receive time, ns (a vehicle
-        that fell behind its schedule is followed; larger delay spikes shift one stamp).
-    """
-
-    period_ns: int
-    max_lag_ns: int
-    last_ns: int | None = None
-
-    def stamp(self, receive_ns: int, cycles: int = 1) -> int:
-        """The stamp of a sample received at receive_ns, ``cycles`` vehicle cycles after the
-        previous one: increasing, never after its receive time when that is after the last."""
-        if self.last_ns is None:
-            t = receive_ns
-        else:
-            t = min(receive_ns, max(self.last_ns + max(1, cycles) * self.period_ns,
-                                    receive_ns - self.max_lag_ns))
-            t = max(t, self.last_ns + 1)
-        self.last_ns = t
-        return t

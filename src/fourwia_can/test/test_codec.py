@@ -18,9 +18,11 @@ from fourwia_can.codec import (
 )
 from fourwia_can.command import Authority, CommandEncoder, CommandPath
 from fourwia_can.link import BusLink
-from fourwia_can.receiver import InputSupervisor, SampleClock
+from fourwia_can.receiver import InputSupervisor
 import numpy as np
 import pytest
+
+from fourwia_model.sample_clock import SampleClock
 
 CODEC = CanCodec()
 RNG = np.random.default_rng(12)

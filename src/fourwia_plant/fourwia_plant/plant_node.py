@@ -44,6 +44,7 @@ from std_srvs.srv import Trigger
 from fourwia_model import WHEELS
 from fourwia_model.actuators import SAFE_RAMP_NM_PER_S, SafeRamp, applied_u
 from fourwia_model.params import load_vehicle_params
+from fourwia_model.sample_clock import SampleClock
 from fourwia_msgs.msg import DriverReference, PlantTruth
 from fourwia_msgs.srv import InjectFault
 from fourwia_plant.build import build_plant_sim
@@ -111,6 +112,10 @@ class PlantNode(FourwiaNode):
         delay = p('command_delay_periods', 0, 'test: each controller command is applied this '
                   'many periods late (a controller that answers late; the samples report what '
                   'was applied, wheel_states effort), periods', lo=0, hi=100, read_only=True)
+        stamp_on_cycle = p('stamp_on_cycle', False, 'realtime: stamp the samples one period '
+                           'apart (fourwia_model.sample_clock, at most 10 ms before the tick) '
+                           "as the physics advances, instead of the tick's wall time",
+                           read_only=True)
         self.autostart = p('autostart', True, 'start once a command publisher and sensor '
                            'subscribers are matched (else wait for ~/start)')
         vehicle = self.vehicle_params()
@@ -132,6 +137,7 @@ class PlantNode(FourwiaNode):
         except ValueError as err:
             raise ParameterError(str(err)) from None
         self.dt_ns = s_to_ns(dt)
+        self.sample_clock = SampleClock(self.dt_ns, 10_000_000) if stamp_on_cycle else None
         self.duration_s = duration if duration > 0 else self.sim.scenario.duration_s
         self.k0 = self.sim.params.k0
 
@@ -211,7 +217,8 @@ class PlantNode(FourwiaNode):
     def stamp_ns(self) -> int:
         if self.clock_mode == 'lockstep':
             return s_to_ns(self.sim.t_s)
-        return self.get_clock().now().nanoseconds
+        now = self.get_clock().now().nanoseconds
+        return now if self.sample_clock is None else self.sample_clock.stamp(now)
 
     def publish_sample(self) -> None:
         t_ns = self.stamp_ns()
