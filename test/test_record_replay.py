@@ -60,6 +60,8 @@ def _as_plain(value):
     """A decoded message (rclpy or mcap_ros2) as nested dicts/lists of plain values."""
     if isinstance(value, bytes):   # rclpy gives a 'byte' field as bytes, mcap_ros2 as int
         return value[0] if len(value) == 1 else list(value)
+    if isinstance(value, float) and value != value:
+        return 'nan'       # NaN (the steering joint's effort in wheel_states) equals itself
     if isinstance(value, (bool, int, float, str)):
         return value
     if isinstance(value, np.generic):    # numpy scalars of a uint8[N] field (rclpy: ndarray)
