@@ -99,7 +99,9 @@ def test_dropped_frames_and_a_gap_give_no_false_motor_fault_and_control_resumes(
     assert summary['diagnosis']['false_alarms'] == []
     report = _bridge_report(opts)
     gap = float(re.search(r'gap max ([0-9.]+) s', report).group(1))
-    assert gap >= 0.08, report[-600:]    # 0.1 s injected; receive times jitter by ~10 ms
+    # 0.1 s injected: 20 cycles without a frame, 21 periods between the stamps on the vehicle
+    # cycle (receive times alone jitter by ~10 ms, and a late last arrival shortens the gap)
+    assert 0.095 <= gap <= 0.13, report[-600:]
     assert 'inverter fl reports: derating' in report     # its own word, beside diagnosis
     stale = sum(int(n) for n in re.findall(r"'stale_MotorStatus_\w+': (\d+)", report))
     assert stale > 20                     # the drops were seen and counted
