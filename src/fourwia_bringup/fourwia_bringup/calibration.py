@@ -8,7 +8,8 @@ after the common-slip rejection, per sample and wheel, and the excitation) are n
 :mod:`fourwia_bringup.rediagnose` does but in this process (no DDS): the sensor and command
 messages in the order the node needs them (:func:`rediagnose.causal_order`), decoded by the
 node's own codecs (``fourwia_ros.messages``), clipped to the actuator range as the node does,
-paired sample <-> applied command by ``fourwia_diagnosis.pairing`` and given to a
+each sample with the applied torque it carries (``fourwia_diagnosis.pairing``; a bag recorded
+before the samples carried it: the node's old pairing with the previous command) and given to a
 ``FaultDiagnoser`` with the parameters the run's diagnosis_node had. The answers are compared
 with the recorded ``/fault_diagnosis`` (same code, same inputs: identical), so a bag whose
 diagnosis this path does not reproduce is refused rather than fitted on.
@@ -37,10 +38,11 @@ from fourwia_bringup.rediagnose import (
     SENSOR_TOPICS,
     causal_order,
     diagnosis_command,
+    legacy_pairing_needed,
 )
 from fourwia_diagnosis.config import _KEY_TO_FIELD, load_diagnosis_config
 from fourwia_diagnosis.estimator import FaultDiagnoser
-from fourwia_diagnosis.pairing import CommandPairing
+from fourwia_diagnosis.pairing import CommandPairing, applied_control
 from fourwia_eval.campaign import traces
 from fourwia_eval.closed_loop import parse_faults
 from fourwia_model.actuators import applied_u
@@ -92,7 +94,9 @@ def _node_parameters(opts: Any) -> dict[str, Any]:
 
 
 def rediagnose_in_process(bag: str) -> BagDiagnosis:
-    """Re-run the diagnosis core on a bag's recorded inputs (see the module docstring).
+    """Re-run the diagnosis core on a bag's recorded inputs (see the module docstring), each
+    sample with what it says was applied, as diagnosis_node does (a bag recorded before the
+    samples said it: the command of the previous sample, the node's old pairing).
 
     :raises ValueError: the bag lacks the topics or the run description
     :raises FileNotFoundError: no such bag
@@ -112,12 +116,15 @@ def rediagnose_in_process(bag: str) -> BagDiagnosis:
     if absent:
         raise ValueError(f'{bag}: topics {absent} not recorded')
     order, _, _ = causal_order(reader, [*SENSOR_TOPICS, COMMAND_TOPIC])
+    legacy = legacy_pairing_needed(reader)
     parts: dict[int, dict] = {}
     pairing = CommandPairing()
     answers: dict[int, Any] = {}
     for msg in order:
         stamp = header_stamp_ns(msg.data)
         if msg.topic == COMMAND_TOPIC:
+            if not legacy:
+                continue
             torque = decode_command(deserialize_message(msg.data, JointState))
             pairing.add_command(stamp, applied_u(torque, nom.k0, nom.u_min, nom.u_max))
             continue
@@ -129,8 +136,13 @@ def rediagnose_in_process(bag: str) -> BagDiagnosis:
         if len(have) < 3:
             continue
         sample = sample_from_parts(stamp, have['wheel_states'], have['odom'], have['imu'])
-        pairing.add_sample(stamp, sample)
         del parts[stamp]
+        if not legacy:
+            u, _ = applied_control(sample, nom.k0, nom.u_min, nom.u_max)
+            if u is not None:
+                answers[stamp] = diagnoser.update(sample, u)
+            continue
+        pairing.add_sample(stamp, sample)
         for p in pairing.pop_ready():
             if p.sample is not None:
                 answers[p.t_ns] = diagnoser.update(p.sample, p.u)
