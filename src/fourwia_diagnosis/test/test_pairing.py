@@ -57,3 +57,19 @@ def test_unusable_sample_is_answered_with_its_reason_and_commands_are_bounded():
     for k in range(MAX_COMMANDS + 5):
         p.add_command(k, np.zeros(4))
     assert len(p.commands) == MAX_COMMANDS and next(iter(p.commands)) == 5
+
+
+def test_applied_control_is_what_the_sample_says_or_a_reason():
+    from fourwia_diagnosis.pairing import applied_control
+    from fourwia_model.contracts import SensorSample
+
+    k0, lo, hi = 30.0, 0.0, 10.0
+    s = SensorSample(0.005, applied_torque_nm=np.array([30.0, 60.0, -3.0, 600.0]))
+    u, why = applied_control(s, k0, lo, hi)
+    assert why == '' and list(u) == [1.0, 2.0, 0.0, 10.0]     # clipped as the drivers clip
+    for torque, kind in ((None, 'applied_missing'), (np.zeros(3), 'applied_bad_length'),
+                         (np.zeros(0), 'applied_bad_length'),
+                         (np.array([1.0, np.nan, 1.0, 1.0]), 'applied_unknown'),
+                         (np.array([1.0, np.inf, 1.0, 1.0]), 'applied_unknown')):
+        u, why = applied_control(SensorSample(0.005, applied_torque_nm=torque), k0, lo, hi)
+        assert u is None and why == kind, kind

@@ -32,6 +32,31 @@ def test_sensor_round_trip_is_exact():
     assert back.psi_rad == pytest.approx(0.3, abs=1e-12)
 
 
+def test_applied_torque_round_trip_and_its_defined_answers():
+    """wheel_states effort carries the applied torque exactly; empty = not reported (None),
+    a length unlike the joints' = unusable (empty array), a non-finite or implausible value =
+    unknown (NaN); none of these refuses the message (the controller does not use it)."""
+    s = sample()
+    s.applied_torque_nm = np.array([90.0, 91.5, 0.0, 300.0])
+    js, odom, imu = m.encode_sensors(s, m.s_to_ns(s.t_s), [0.0] * 4)
+    assert list(js.effort[:4]) == [90.0, 91.5, 0.0, 300.0] and math.isnan(js.effort[4])
+    assert list(m.decode_sensors(js, odom, imu).applied_torque_nm) == [90.0, 91.5, 0.0, 300.0]
+    js.name = list(reversed(js.name))
+    js.velocity, js.position = list(reversed(js.velocity)), list(reversed(js.position))
+    js.effort = list(reversed(js.effort))
+    assert list(m.decode_applied_torque(js)) == [90.0, 91.5, 0.0, 300.0]   # by joint name
+    js.effort = []
+    assert m.decode_applied_torque(js) is None
+    assert m.decode_sensors(js, odom, imu).applied_torque_nm is None
+    js.effort = [1.0, 2.0]
+    assert m.decode_applied_torque(js).shape == (0,)
+    js.effort = [0.0, 1e6, math.inf, 2.0, 1.0]     # joints reversed: steer, rr, rl, fr, fl
+    got = m.decode_applied_torque(js)
+    assert list(got[:2]) == [1.0, 2.0] and math.isnan(got[2]) and math.isnan(got[3])
+    s.applied_torque_nm = None
+    assert list(m.encode_sensors(s, 0, [0.0] * 4)[0].effort) == []
+
+
 def test_joint_order_is_by_name_not_position():
     js, _, _ = m.encode_sensors(sample(), 0, [0.0] * 4)
     js.name = list(reversed(js.name))
