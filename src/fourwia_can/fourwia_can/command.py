@@ -19,6 +19,7 @@ Pure code (no rclpy, no python-can).
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, field
 import math
 from typing import Iterable
@@ -163,10 +164,13 @@ class CommandEncoder:
         within this long before that frame came (s; the same clock for both: the system
         clock of the interface's receive times): an older frame cannot be what the inverter
         executed (its own timeout, 0.05 s from its receive, plus its step and the ways there
-        and back). The newest frame with the counter is taken: 16 frames (80 ms at the 5 ms
-        cycle) after the one executed the counter repeats, so an inverter that ran a frame
-        more than 80 ms after it was sent would be credited with its successor.
+        and back). The newest frame with the counter sent before the status frame came is
+        taken: a frame sent later cannot have been executed, and 16 frames after the one
+        executed the counter repeats (80 ms at one frame per 5 ms cycle).
     """
+
+    HISTORY = 48
+    """Frames remembered per wheel (time, counter, torque)."""
 
     def __init__(self, codec: CanCodec, max_age_s: float = 0.1) -> None:
         self.codec = codec
@@ -174,8 +178,8 @@ class CommandEncoder:
         self.counters = [0] * 4
         self.ranges = [codec.signal_range(n, 'TorqueCmd') for n in COMMAND_FRAMES]
         self.max_age_s = max_age_s
-        # per wheel, per counter value: (torque as the inverter decodes it, N m; send time, s)
-        self.sent = [[(math.nan, -math.inf)] * 16 for _ in COMMAND_FRAMES]
+        # per wheel, newest last: (send time s, counter, torque as the inverter decodes it N m)
+        self.sent: list[deque] = [deque(maxlen=self.HISTORY) for _ in COMMAND_FRAMES]
 
     def frames(self, torque_nm, t_s: float = -math.inf) -> list[tuple[int, bytes]]:
         """The four frames for these torques (N m), remembered as sent at t_s (s)."""
@@ -187,15 +191,21 @@ class CommandEncoder:
             payload = self.codec.encode(name, {'TorqueCmd': value}, counter)
             out.append((self.ids[i], payload))
             executed = self.codec.decode(self.ids[i], payload).values['TorqueCmd']
-            self.sent[i][counter] = (executed, t_s)
+            self.sent[i].append((t_s, counter, executed))
             self.counters[i] = (counter + 1) % 16
         return out
 
     def sent_torque(self, wheel: int, counter: int | None, t_s: float) -> float:
-        """The torque (N m) of the frame sent to ``wheel`` with ``counter``, NaN when unknown:
-        no counter (the inverter ran no command), or none sent with it within max_age_s before
-        t_s (s, the clock of :meth:`frames`)."""
-        if counter is None or not 0 <= counter < 16:
+        """The torque (N m) of the newest frame sent to ``wheel`` with ``counter`` before t_s
+        (s, the clock of :meth:`frames`: when the status frame naming it came), NaN when
+        unknown: no counter (the inverter ran no command), or none within max_age_s."""
+        if counter is None:
             return math.nan
-        torque, sent_s = self.sent[wheel][counter]
-        return torque if t_s - sent_s <= self.max_age_s else math.nan
+        for sent_s, sent_counter, torque in reversed(self.sent[wheel]):
+            if sent_s > t_s:
+                continue
+            if t_s - sent_s > self.max_age_s:
+                break
+            if sent_counter == counter:
+                return torque
+        return math.nan

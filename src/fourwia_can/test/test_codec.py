@@ -267,6 +267,12 @@ def test_status_frames_name_the_executed_command_and_the_encoder_knows_its_torqu
     assert math.isnan(enc.sent_torque(0, 2, 1.2))       # too old to be what ran
     assert math.isnan(enc.sent_torque(0, 7, 1.02))      # never sent
     assert math.isnan(enc.sent_torque(0, None, 1.02))   # the inverter ran no command
+    # 16 frames later counter 2 comes round again: a status frame that came before that send
+    # still names the earlier frame, one that came after names the new one
+    for k in range(3, 19):
+        enc.frames([99.0] * 4, t_s=1.0 + 0.005 * k)
+    assert enc.sent_torque(0, 2, 1.05) == pytest.approx(20.0, abs=1e-9)
+    assert enc.sent_torque(0, 2, 1.095) == pytest.approx(99.0, abs=1e-9)
     sup = InputSupervisor(CODEC, 0.005)
     status = {n: {**random_values(n), 'TorqueCmdCounter': 2.0, 'TorqueCmdExecuted': 1.0}
               for n in SAMPLE_FRAMES if n.startswith('MotorStatus')}
