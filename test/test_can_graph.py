@@ -133,7 +133,9 @@ def test_j_turn_through_can_within_10_percent_of_the_sim_plant(tmp_path):
     the sim plant, both realtime and both with the controller's path feedback off (the CAN
     carries no position: the bridge's pose is dead-reckoned, so --vehicle can turns it off;
     the sim run is given the same controller). What still differs: the DBC's quantisation, one
-    more hop each way (both stamp on the vehicle's cycle: the plant with ``stamp_on_cycle``).
+    more hop each way. Both vehicles keep their physics on the wall schedule after a late tick
+    (``catch_up``: every period due is stepped and published, stamped on the schedule), so the
+    stamps' steps are the physics' periods in both (the bridge stamps on the vehicle cycle).
     Realtime needs a machine that keeps 200 Hz: when the sim plant's own run is
     off the in-process run (detection more than 50 % later, or the stiffness factor more than
     10 % off: its tick stamps jitter on a loaded machine, and the estimators integrate over
@@ -146,7 +148,7 @@ def test_j_turn_through_can_within_10_percent_of_the_sim_plant(tmp_path):
     f_ref = _figures(ref, ref_log)
     sim_log: dict = {}
     sim = bringup.run(_opts(tmp_path, *common, '--controller-param', 'path.feedback:=false',
-                            '--plant-param', 'stamp_on_cycle:=true'), log_out=sim_log)
+                            '--plant-param', 'catch_up:=true'), log_out=sim_log)
     f_sim = _figures(sim, sim_log)
     print(f'load {os.getloadavg()[0]:.1f}; in-process {f_ref}; sim {f_sim}')
     if (f_sim['detected_s'] is None or f_sim['detected_s'] - 2.3 > 1.5 * (
@@ -155,7 +157,8 @@ def test_j_turn_through_can_within_10_percent_of_the_sim_plant(tmp_path):
         pytest.skip(f'sim plant realtime {f_sim} against in-process {f_ref}: machine too '
                     'loaded for a realtime comparison')
     can_log: dict = {}
-    can = bringup.run(_opts(tmp_path, *common, '--vehicle', 'can'), log_out=can_log)
+    can = bringup.run(_opts(tmp_path, *common, '--vehicle', 'can', '--can-param',
+                            'catch_up:=true'), log_out=can_log)
     f_can = _figures(can, can_log)
     print(f'load {os.getloadavg()[0]:.1f}; CAN {f_can}')
     assert f_can['wheels'] == f_sim['wheels'] == ['rr']

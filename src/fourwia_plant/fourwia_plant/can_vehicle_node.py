@@ -189,7 +189,9 @@ class CanVehicleNode(PlantNode):
         self.safe_mode = any(self.wheel_safe)
         if self.safe_mode:
             self.safe_ticks += 1
-        self.advance(u)
+        for _ in range(self.periods_due()):
+            if not self.done:
+                self.advance(u)
 
     # ------------------------------------------------------------ sensors to CAN
     def _send(self, name: str, values: dict) -> None:

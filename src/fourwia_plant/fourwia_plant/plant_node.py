@@ -116,6 +116,9 @@ class PlantNode(FourwiaNode):
                            'apart (fourwia_model.sample_clock, at most 10 ms before the tick) '
                            "as the physics advances, instead of the tick's wall time",
                            read_only=True)
+        self.catch_up = p('catch_up', False, 'realtime: after a late tick step (and publish) '
+                          'every period the wall clock advanced, samples stamped on that '
+                          'schedule, instead of one period per tick', read_only=True)
         self.autostart = p('autostart', True, 'start once a command publisher and sensor '
                            'subscribers are matched (else wait for ~/start)')
         vehicle = self.vehicle_params()
@@ -218,6 +221,8 @@ class PlantNode(FourwiaNode):
         if self.clock_mode == 'lockstep':
             return s_to_ns(self.sim.t_s)
         now = self.get_clock().now().nanoseconds
+        if self.catch_up and self.started:      # its time on the wall schedule
+            return min(self.t0_wall_ns + s_to_ns(self.sim.t_s), now)
         return now if self.sample_clock is None else self.sample_clock.stamp(now)
 
     def publish_sample(self) -> None:
@@ -272,6 +277,17 @@ class PlantNode(FourwiaNode):
         self.publish(self.pub_imu, imu)
         self.publish(self.pub_odom, odom)
         self.publish(self.pub_wheels, wheels)
+
+    def periods_due(self) -> int:
+        """Realtime: control periods to step now: 1, or with ``catch_up`` every period the
+        wall clock has advanced past the physics (0 on a tick before the next one is due; at
+        most 20: a longer stall is not re-run), each one published (a late sampler's samples
+        come late, none is left out)."""
+        if not self.catch_up:
+            return 1
+        behind = (time.time_ns() - self.t0_wall_ns) // self.dt_ns - round(
+            self.sim.t_s * 1e9 / self.dt_ns)
+        return int(min(max(behind, 0), 20))
 
     def advance(self, u: np.ndarray) -> None:
         """Step the plant one control period with control signals u, then publish."""
@@ -400,7 +416,9 @@ class PlantNode(FourwiaNode):
             if self.safe_mode:
                 self.safe_ticks += 1
             u = SafeRamp(self.safe_ramp).step_u(self.last_u, self.sim.control_dt, self.k0)
-        self.advance(u)
+        for _ in range(self.periods_due()):
+            if not self.done:
+                self.advance(u)
 
     # ------------------------------------------------------------ services, status
     def on_inject_fault(self, request: InjectFault.Request,

@@ -1,0 +1,85 @@
+"""plant_node's test and realtime options of issue 15: what a sample says was applied
+(wheel_states effort), a controller one period late (``command_delay_periods``), the physics
+kept on the wall schedule after a late tick (``catch_up``) and stamps on the cycle
+(``stamp_on_cycle``). Nodes made in-process, callbacks fed directly."""
+
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+import pytest
+import rclpy
+
+from fourwia_ros import messages as m
+
+
+@pytest.fixture
+def make():
+    made = []
+
+    def build(*params: str):
+        from fourwia_plant.plant_node import PlantNode
+
+        args = ['--ros-args', '-p', 'autostart:=false', '-p', 'faults:=none']
+        for p in params:
+            args += ['-p', p]
+        rclpy.init(args=args, domain_id=1 + (os.getpid() + 29) % 200)
+        n = PlantNode()
+        n.sent = []
+        n.publish = lambda pub, msg: n.sent.append((pub.topic_name, msg))
+        made.append(n)
+        return n
+    yield build
+    for n in made:
+        n.destroy_node()
+    rclpy.try_shutdown()
+
+
+def _wheels(n) -> list:
+    return [msg for topic, msg in n.sent if topic == '/wheel_states']
+
+
+def test_lockstep_effort_is_the_applied_torque_one_period_late(make):
+    n = make('command_delay_periods:=1')
+    n.start()
+    torques = [[10.0 * k + 1.0] * 4 for k in range(1, 6)]
+    for torque in torques:
+        n.on_command(m.encode_command(torque, n.current_ns))
+    efforts = [list(js.effort[:4]) for js in _wheels(n)]
+    assert efforts[0] == [0.0] * 4                 # t = 0: nothing applied yet
+    assert efforts[1] == [0.0] * 4                 # the first command is one period late
+    for k in range(2, len(efforts)):
+        assert efforts[k] == pytest.approx(torques[k - 2]), k
+
+
+def test_catch_up_steps_every_period_the_wall_clock_advanced(make):
+    n = make('clock_mode:=realtime', 'catch_up:=true')
+    n.start()
+    n.t0_wall_ns = time.time_ns() - 31_000_000     # the first tick comes 31 ms late
+    n.realtime_tick()
+    stamps = [m.stamp_to_ns(js.header.stamp) for js in _wheels(n)]
+    assert len(stamps) == 6                        # 6 periods due: each one published
+    assert np.all(np.diff(stamps) == n.dt_ns)      # on the schedule, one period apart
+    assert n.sim.t_s == pytest.approx(6 * 0.005)
+    n.realtime_tick()                    # early for the next period: nothing, or one when due
+    stamps = [m.stamp_to_ns(js.header.stamp) for js in _wheels(n)]
+    assert 6 <= len(stamps) <= 7 and np.all(np.diff(stamps) == n.dt_ns)
+    assert stamps[-1] <= time.time_ns()
+
+
+def test_stamp_on_cycle_advances_one_period_per_tick(make):
+    n = make('clock_mode:=realtime', 'stamp_on_cycle:=true')
+    n.start()
+    ticks = []
+    for _ in range(5):
+        ticks.append(time.time_ns())
+        n.realtime_tick()
+        time.sleep(0.006)           # ticks 6+ ms apart (late): stamps one period apart ...
+    stamps = np.array([m.stamp_to_ns(js.header.stamp) for js in _wheels(n)])
+    assert len(stamps) == 5
+    steps = np.diff(stamps)
+    assert steps[0] == n.dt_ns and np.all(steps >= n.dt_ns)
+    lag = np.array(ticks) - stamps        # ... until they would trail the ticks by 10 ms
+    assert np.all(lag <= 10_000_000 + 2_000_000) and np.all(lag >= -2_000_000)
