@@ -164,18 +164,13 @@ class CommandEncoder:
         within this long before that frame came (s; the same clock for both: the system
         clock of the interface's receive times): an older frame cannot be what the inverter
         executed (its own timeout, 0.05 s from its receive, plus its step and the ways there
-        and back).
-
-    Which frame a counter names: an inverter runs its frames in the order sent (the newest it
-    has at each step), so the frame executed is never older than the one credited before; it
-    is the first frame with that counter after the one credited last (the counter advances by
-    one per frame, so this holds while fewer than 16 frames come in one inverter step), sent
-    before the status frame came. Without such a frame (the bridge restarted, a frame lost),
-    the newest one with the counter in the window resynchronises.
+        and back). The newest frame with the counter sent before the status frame came is
+        taken: a frame sent later cannot have been executed, and 16 frames after the one
+        executed the counter repeats (80 ms at one frame per 5 ms cycle).
     """
 
     HISTORY = 48
-    """Frames remembered per wheel (time, counter, torque, index)."""
+    """Frames remembered per wheel (time, counter, torque)."""
 
     def __init__(self, codec: CanCodec, max_age_s: float = 0.1) -> None:
         self.codec = codec
@@ -183,11 +178,8 @@ class CommandEncoder:
         self.counters = [0] * 4
         self.ranges = [codec.signal_range(n, 'TorqueCmd') for n in COMMAND_FRAMES]
         self.max_age_s = max_age_s
-        # per wheel, oldest first: (send time s, counter, torque as the inverter decodes it
-        # N m, index of the frame among those sent to the wheel)
+        # per wheel, newest last: (send time s, counter, torque as the inverter decodes it N m)
         self.sent: list[deque] = [deque(maxlen=self.HISTORY) for _ in COMMAND_FRAMES]
-        self.index = [0] * 4
-        self.credited = [-1] * 4          # index of the frame credited last, per wheel
 
     def frames(self, torque_nm, t_s: float = -math.inf) -> list[tuple[int, bytes]]:
         """The four frames for these torques (N m), remembered as sent at t_s (s)."""
@@ -199,23 +191,21 @@ class CommandEncoder:
             payload = self.codec.encode(name, {'TorqueCmd': value}, counter)
             out.append((self.ids[i], payload))
             executed = self.codec.decode(self.ids[i], payload).values['TorqueCmd']
-            self.sent[i].append((t_s, counter, executed, self.index[i]))
-            self.index[i] += 1
+            self.sent[i].append((t_s, counter, executed))
             self.counters[i] = (counter + 1) % 16
         return out
 
     def sent_torque(self, wheel: int, counter: int | None, t_s: float) -> float:
-        """The torque (N m) of the frame a status frame that came at t_s (s, the clock of
-        :meth:`frames`) names by ``counter`` for ``wheel`` (see the class doc); NaN when
-        unknown: no counter (the inverter ran no command), or no such frame within
-        max_age_s."""
+        """The torque (N m) of the newest frame sent to ``wheel`` with ``counter`` before t_s
+        (s, the clock of :meth:`frames`: when the status frame naming it came), NaN when
+        unknown: no counter (the inverter ran no command), or none within max_age_s."""
         if counter is None:
             return math.nan
-        window = [e for e in self.sent[wheel]
-                  if e[0] <= t_s and t_s - e[0] <= self.max_age_s and e[1] == counter]
-        if not window:
-            return math.nan
-        after = [e for e in window if e[3] >= self.credited[wheel]]
-        chosen = after[0] if after else window[-1]
-        self.credited[wheel] = chosen[3]
-        return chosen[2]
+        for sent_s, sent_counter, torque in reversed(self.sent[wheel]):
+            if sent_s > t_s:
+                continue
+            if t_s - sent_s > self.max_age_s:
+                break
+            if sent_counter == counter:
+                return torque
+        return math.nan

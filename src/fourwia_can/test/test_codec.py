@@ -267,18 +267,12 @@ def test_status_frames_name_the_executed_command_and_the_encoder_knows_its_torqu
     assert math.isnan(enc.sent_torque(0, 2, 1.2))       # too old to be what ran
     assert math.isnan(enc.sent_torque(0, 7, 1.02))      # never sent
     assert math.isnan(enc.sent_torque(0, None, 1.02))   # the inverter ran no command
-    # 16 frames later counter 2 comes round again (an inverter 80 ms behind): the frame named
-    # is the first with the counter after the one credited last, not the newest
-    enc = CommandEncoder(CODEC)
-    for k in range(19):
-        enc.frames([float(k)] * 4, t_s=1.0 + 0.005 * k)      # counter = k % 16
-    assert enc.sent_torque(1, 1, 1.095) == pytest.approx(1.0, abs=1e-9)   # frame 1
-    assert enc.sent_torque(1, 2, 1.095) == pytest.approx(2.0, abs=1e-9)   # frame 2, not 18
-    assert enc.sent_torque(1, 5, 1.095) == pytest.approx(5.0, abs=1e-9)   # frame 5
-    assert enc.sent_torque(1, 1, 1.095) == pytest.approx(17.0, abs=1e-9)  # frame 17
-    assert enc.sent_torque(1, 2, 1.095) == pytest.approx(18.0, abs=1e-9)  # frame 18
-    # a frame sent after the status frame came cannot have been executed
-    assert math.isnan(enc.sent_torque(2, 3, 1.01))
+    # 16 frames later counter 2 comes round again: a status frame that came before that send
+    # still names the earlier frame, one that came after names the new one
+    for k in range(3, 19):
+        enc.frames([99.0] * 4, t_s=1.0 + 0.005 * k)
+    assert enc.sent_torque(0, 2, 1.05) == pytest.approx(20.0, abs=1e-9)
+    assert enc.sent_torque(0, 2, 1.095) == pytest.approx(99.0, abs=1e-9)
     sup = InputSupervisor(CODEC, 0.005)
     status = {n: {**random_values(n), 'TorqueCmdCounter': 2.0, 'TorqueCmdExecuted': 1.0}
               for n in SAMPLE_FRAMES if n.startswith('MotorStatus')}
