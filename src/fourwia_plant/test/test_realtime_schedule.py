@@ -57,16 +57,18 @@ def test_lockstep_effort_is_the_applied_torque_one_period_late(make):
 def test_catch_up_steps_every_period_the_wall_clock_advanced(make):
     n = make('clock_mode:=realtime', 'catch_up:=true')
     n.start()
-    n.t0_wall_ns = time.time_ns() - 31_000_000     # the first tick comes 31 ms late
+    n.t0_wall_ns = time.time_ns() - 31_000_000     # the first tick comes 31+ ms late
     n.realtime_tick()
     stamps = [m.stamp_to_ns(js.header.stamp) for js in _wheels(n)]
-    assert len(stamps) == 6                        # 6 periods due: each one published
+    due = (time.time_ns() - n.t0_wall_ns) // n.dt_ns
+    assert 6 <= len(stamps) <= due                 # every period due then: each one published
     assert np.all(np.diff(stamps) == n.dt_ns)      # on the schedule, one period apart
-    assert n.sim.t_s == pytest.approx(6 * 0.005)
-    n.realtime_tick()                    # early for the next period: nothing, or one when due
-    stamps = [m.stamp_to_ns(js.header.stamp) for js in _wheels(n)]
-    assert 6 <= len(stamps) <= 7 and np.all(np.diff(stamps) == n.dt_ns)
+    assert n.sim.t_s == pytest.approx(len(stamps) * 0.005)
     assert stamps[-1] <= time.time_ns()
+    n.realtime_tick()                              # the periods due since, if any
+    after = [m.stamp_to_ns(js.header.stamp) for js in _wheels(n)]
+    assert len(after) <= (time.time_ns() - n.t0_wall_ns) // n.dt_ns
+    assert np.all(np.diff(after) == n.dt_ns) and after[-1] <= time.time_ns()
 
 
 def test_stamp_on_cycle_advances_one_period_per_tick(make):
