@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import os
 import time
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -72,16 +73,19 @@ def test_catch_up_steps_every_period_the_wall_clock_advanced(make):
 
 
 def test_stamp_on_cycle_advances_one_period_per_tick(make):
+    """Ticks 6.5 ms apart (late): the stamps one period apart until they would trail the tick
+    by 10 ms, then 10 ms before it (the node's clock replaced: deterministic)."""
     n = make('clock_mode:=realtime', 'stamp_on_cycle:=true')
     n.start()
+    now = [10**18]
+    n.get_clock = lambda: SimpleNamespace(now=lambda: SimpleNamespace(nanoseconds=now[0]))
     ticks = []
-    for _ in range(5):
-        ticks.append(time.time_ns())
+    for _ in range(8):
+        ticks.append(now[0])
         n.realtime_tick()
-        time.sleep(0.006)           # ticks 6+ ms apart (late): stamps one period apart ...
+        now[0] += 6_500_000
     stamps = np.array([m.stamp_to_ns(js.header.stamp) for js in _wheels(n)])
-    assert len(stamps) == 5
-    steps = np.diff(stamps)
-    assert np.all(steps >= n.dt_ns) and np.sum(steps == n.dt_ns) >= 2
-    lag = np.array(ticks) - stamps        # ... until they would trail the ticks by 10 ms
-    assert np.all(lag <= 10_000_000 + 5_000_000) and np.all(lag >= -5_000_000)
+    lag = np.array(ticks) - stamps
+    assert list(lag) == [0, 1_500_000, 3_000_000, 4_500_000, 6_000_000, 7_500_000, 9_000_000,
+                         10_000_000]
+    assert np.all(np.diff(stamps)[:6] == n.dt_ns)
