@@ -393,7 +393,7 @@ def test_malformed_and_extreme_messages_into_a_lockstep_graph(probe, graph):
     change_state(probe, graph, 'plant_node', 'configure')
     # the probe publishes on every input topic and listens to the outputs
     wait_for_endpoints(probe, {'/wheel_states': (2, 2), '/odom': (2, 2), '/imu': (2, 2),
-                               '/driver/reference': (2, 1), '/wheel_torque_cmd': (2, 3),
+                               '/driver/reference': (2, 1), '/wheel_torque_cmd': (2, 2),
                                '/fault_diagnosis': (2, 2)}, 60.0, check=graph.check_alive)
     wait_until(probe, graph, rec.matched, 30.0, 'probe matched')
     change_state(probe, graph, 'plant_node', 'activate')     # the run starts
@@ -490,7 +490,7 @@ def test_realtime_kill_and_restart_controller_and_diagnosis(probe, graph):
     start(graph, CTRL, **common)
     rec = Probe(probe)
     change_state(probe, graph, 'plant_node', 'configure')
-    wait_for_endpoints(probe, {'/wheel_states': (2, 2), '/wheel_torque_cmd': (2, 3),
+    wait_for_endpoints(probe, {'/wheel_states': (2, 2), '/wheel_torque_cmd': (2, 2),
                                '/fault_diagnosis': (2, 2)}, 60.0, check=graph.check_alive)
     wait_until(probe, graph, rec.matched, 30.0, 'probe matched')
     change_state(probe, graph, 'plant_node', 'activate')     # the run starts

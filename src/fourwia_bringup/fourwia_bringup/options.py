@@ -128,6 +128,12 @@ def build_parser() -> argparse.ArgumentParser:
                     help='run the whole graph under this ROS namespace (car1, /fleet/car1): '
                     'every topic and service but /diagnostics is under it; in lockstep the sim '
                     'clock too (NS/clock), so that several graphs can share a domain')
+    ap.add_argument('--plant-param', action='append', default=None, metavar='NAME:=VALUE',
+                    help='extra plant_node parameter (e.g. command_delay_periods:=1, a '
+                    'controller one period late); repeatable')
+    ap.add_argument('--controller-param', action='append', default=None, metavar='NAME:=VALUE',
+                    help='extra controller_node parameter (e.g. path.feedback:=false, as '
+                    '--vehicle can sets it); repeatable')
     ap.add_argument('--quiet', action='store_true', help='no progress lines')
     return ap
 
@@ -167,6 +173,10 @@ def validate(opts: argparse.Namespace) -> None:
                 raise ValueError(f'--can-param {item!r}: use NAME:=VALUE')
     if getattr(opts, 'foxglove', None) is not None and not 1 <= opts.foxglove <= 65535:
         raise ValueError(f'--foxglove {opts.foxglove}: a TCP port in [1, 65535]')
+    for flag in ('plant_param', 'controller_param'):
+        for item in getattr(opts, flag, None) or ():
+            if ':=' not in item:
+                raise ValueError(f'--{flag.replace("_", "-")} {item!r}: use NAME:=VALUE')
     if opts.profile is not None and Path(opts.profile).exists() and \
             not Path(opts.profile).is_dir():
         raise ValueError(f'--profile {opts.profile}: exists and is not a directory')
@@ -229,7 +239,8 @@ def node_commands(opts: argparse.Namespace, scenario: Scenario,
 
     The nodes, their names, namespace, parameter files, parameters and remaps are the launch
     file's for :func:`launch_arguments`; only the ``--can-param`` extras (bench fault injection
-    of ``can_vehicle``, any parameter) are added here, after the file's, as given.
+    of ``can_vehicle``, any parameter), ``--plant-param`` (plant_node or can_vehicle) and
+    ``--controller-param`` are added here, after the file's, as given.
 
     :param opts: options as :func:`build_parser` gives them (validated).
     :param scenario: the scenario ``opts.scenario`` names (load_scenario).
@@ -238,13 +249,16 @@ def node_commands(opts: argparse.Namespace, scenario: Scenario,
     """
     nodes = launchfile.load(launch_file or launch_file_path(),
                             launch_arguments(opts, scenario))
+    extras = {'can_vehicle': list(opts.can_param or ()) + list(
+                  getattr(opts, 'plant_param', None) or ()),
+              'plant_node': list(getattr(opts, 'plant_param', None) or ()),
+              'controller_node': list(getattr(opts, 'controller_param', None) or ())}
     out = []
     for node in nodes:
         args = node.ros_args()
-        if node.executable == 'can_vehicle':
-            for item in opts.can_param or ():
-                key, _, value = item.partition(':=')
-                args += ['-p', f'{key.strip()}:={value.strip()}']
+        for item in extras.get(node.executable, ()):
+            key, _, value = item.partition(':=')
+            args += ['-p', f'{key.strip()}:={value.strip()}']
         out.append((node.name or node.executable, node.package, node.executable, args))
     return out
 

@@ -3,11 +3,17 @@
 Receives the vehicle's frames (fourwia.dbc: inverter status x4, steering angle, IMU, vehicle
 speed, driver input) on a python-can bus and publishes exactly what plant_node publishes in
 realtime, with the same types and QoS: ``wheel_states``, ``odom``, ``imu``,
-``driver/reference`` (one sample per cycle of frames, stamped with the interface's receive time
-of its last frame on the system clock; see fourwia_can.receiver). Odometry's pose is
+``driver/reference`` (one sample per cycle of frames, stamped on the vehicle's cycle: one
+period per cycle its alive counters count, bounded by the interface's receive time of its last
+frame on the system clock; see fourwia_can.receiver.SampleClock). Odometry's pose is
 dead-reckoned from the measured speeds and yaw rate (a car would take it from its
 localisation). Stale or invalid signals are
 published as NaN, which every input gate refuses: the estimators answer "cannot tell".
+``wheel_states`` effort is what each inverter executed over the cycle: the torque of the
+command frame whose counter its status frame names (fourwia_can.command.CommandEncoder
+.sent_torque), NaN when it names none (no command yet, its own timeout ramp) or one the bridge
+did not send lately; the diagnosis answers such a sample "cannot tell" (counted here as
+``applied_none`` / ``applied_unknown``, per wheel and sample).
 
 Encodes ``wheel_torque_cmd`` into the four E2E-protected command frames; applies the command
 timeout and the command authority (fourwia_can.command). Publishes the inverters' telemetry
@@ -93,6 +99,9 @@ class CanBridgeNode(FourwiaNode):
                    read_only=True)
         self.command_source = source if source.startswith('/') else \
             self.get_namespace().rstrip('/') + '/' + source
+        max_lag = p('stamp_max_lag_s', 0.01, 'samples are stamped on the vehicle cycle, at '
+                    'most this long before their receive time, s; < 0: the receive time '
+                    'itself', lo=-1.0, hi=1.0, read_only=True)
         telemetry = p('telemetry_rate_hz', 50.0, 'motor/states rate, Hz', lo=0.1, hi=2000.0,
                       read_only=True)
         vehicle = self.vehicle_params()
@@ -102,7 +111,8 @@ class CanBridgeNode(FourwiaNode):
                                  f'({default_ids})')
         self.period_s = 1.0 / rate
         self.sup = InputSupervisor(self.codec, self.period_s, max_delta=max_delta,
-                                   close_after_s=2.0 * self.period_s)
+                                   close_after_s=2.0 * self.period_s,
+                                   stamp_max_lag_s=None if max_lag < 0 else max_lag)
         self.path = CommandPath(vehicle.k0 * vehicle.u_min, vehicle.k0 * vehicle.u_max,
                                 self.command_timeout_s, ramp, hold)
         self.encoder = CommandEncoder(self.codec)
@@ -137,6 +147,7 @@ class CanBridgeNode(FourwiaNode):
         self.samples_published = 0
         self.all_seen = False
         self.samples_incomplete = 0
+        self.applied_counts = {'applied_none': 0, 'applied_unknown': 0}
         self.commands_forwarded = 0
         self.frames_sent = 0
         self.safe_frames = 0
@@ -181,8 +192,9 @@ class CanBridgeNode(FourwiaNode):
             self.all_seen = len(self.sup.latest) == len(INPUT_FRAMES)
             if not self.all_seen:
                 return
-        # Stamped with when its frames arrived (the interface's receive time), never later
-        # than now, always after the last sample published.
+        # Stamped on the vehicle's cycle (fourwia_can.receiver.SampleClock): one period per
+        # vehicle cycle, within [receive time - max lag, receive time] of the interface's
+        # receive time (never later than now), always after the last sample published.
         now_ns = self.get_clock().now().nanoseconds
         t_ns = min(s.stamp_ns, now_ns) if s.stamp_ns else now_ns
         if self.recent and t_ns <= self.recent[-1]:
@@ -193,15 +205,16 @@ class CanBridgeNode(FourwiaNode):
         self.recent_set.add(t_ns)
         if not s.complete:
             self.samples_incomplete += 1
-        self._dead_reckon(s)
+        self._dead_reckon(s, t_ns * 1e-9)
         if np.all(np.isfinite(s.omega_radps)):
-            dt = 0.0 if self.last_pose_t is None else s.t_s - self.last_pose_t
+            dt = 0.0 if self.last_pose_t is None else t_ns * 1e-9 - self.last_pose_t
             self.wheel_angle = np.mod(self.wheel_angle + s.omega_radps * dt, 2.0 * math.pi)
-        self.last_pose_t = s.t_s
+        self.last_pose_t = t_ns * 1e-9     # the sample stamps: the vehicle's cycle
         sample = SensorSample(t_s=t_ns * 1e-9, omega_radps=s.omega_radps, vx_mps=s.vx_mps,
                               vy_mps=s.vy_mps, yaw_rate_radps=s.yaw_rate_radps,
                               ax_mps2=s.ax_mps2, ay_mps2=s.ay_mps2, delta_rad=s.delta_rad,
-                              x_m=self.pose[0], y_m=self.pose[1], psi_rad=self.pose[2])
+                              x_m=self.pose[0], y_m=self.pose[1], psi_rad=self.pose[2],
+                              applied_torque_nm=self._applied(s))
         new = self.new_message
         frames = self.frames
         wheels, odom, imu = encode_sensors(sample, t_ns, self.wheel_angle, new=new,
@@ -240,10 +253,27 @@ class CanBridgeNode(FourwiaNode):
                 self.motor_levels = levels
                 self._publish_status()
 
-    def _dead_reckon(self, s: CanSample) -> None:
+    def _applied(self, s: CanSample) -> np.ndarray:
+        """Per wheel the torque of the command its inverter says it executed (NaN: unknown)."""
+        # when the cycle's frames came (the interface's receive time, system clock): the age
+        # is the frames', not this thread's
+        now = s.receive_ns * 1e-9 if s.receive_ns else time.time()
+        out = np.full(4, math.nan)
+        for i, counter in enumerate(s.executed_counter):
+            if not math.isfinite(s.omega_radps[i]):
+                continue                     # status frame missing: the sample is refused
+            if counter is None:
+                self.applied_counts['applied_none'] += 1
+                continue
+            out[i] = self.encoder.sent_torque(i, counter, now)
+            if not math.isfinite(out[i]):
+                self.applied_counts['applied_unknown'] += 1
+        return out
+
+    def _dead_reckon(self, s: CanSample, t_s: float) -> None:
         if self.last_pose_t is None:
             return
-        dt = s.t_s - self.last_pose_t
+        dt = t_s - self.last_pose_t
         if not all(math.isfinite(v) for v in (s.vx_mps, s.vy_mps, s.yaw_rate_radps)):
             return
         x, y, psi = self.pose
@@ -294,7 +324,7 @@ class CanBridgeNode(FourwiaNode):
 
     def send(self, torque) -> None:
         self.last_sent = np.asarray(torque, dtype=float)
-        for frame_id, payload in self.encoder.frames(torque):
+        for frame_id, payload in self.encoder.frames(torque, time.time()):
             if self.link.send(frame_id, payload):
                 self.frames_sent += 1
 
@@ -384,7 +414,10 @@ class CanBridgeNode(FourwiaNode):
                   'safe_frames': self.safe_frames, 'authority_alarm': a.alarm,
                   'authority_alarms': a.alarms, 'authority_refused': a.refused,
                   'other_publishers': ','.join(a.others),
-                  'gap_last_s': self.sup.last_gap_s, 'gap_max_s': self.sup.max_gap_s}
+                  'gap_last_s': self.sup.last_gap_s, 'gap_max_s': self.sup.max_gap_s,
+                  'stamp_lag_max_s': self.sup.stamp_lag_max_s,
+                  'stamp_lag_mean_s': self.sup.stamp_lag_sum_s / max(1, self.sup.samples),
+                  **self.applied_counts}
         values.update({f'frames_{k}': v for k, v in sorted(self.sup.counts.items())})
         values.update({f'bus_{k}': v for k, v in sorted(link.counts.items())})
         values.update(refused_values(self.input_errors))
@@ -424,7 +457,10 @@ class CanBridgeNode(FourwiaNode):
             f'can_bridge_node: {self.samples_published} samples published '
             f'({self.samples_incomplete} incomplete), {self.commands_forwarded} commands '
             f'forwarded, frames: {self.sup.counts}, bus: {link.counts}, refused: '
-            f'{self.input_errors}, gap max {self.sup.max_gap_s:.3f} s')
+            f'{self.input_errors}, gap max {self.sup.max_gap_s:.3f} s, applied: '
+            f'{self.applied_counts}, stamp lag mean '
+            f'{self.sup.stamp_lag_sum_s / max(1, self.sup.samples) * 1e3:.2f} ms, max '
+            f'{self.sup.stamp_lag_max_s * 1e3:.2f} ms')
         link.stop()
         self.link = None
 

@@ -11,11 +11,15 @@ Pure code (no rclpy, no python-can).
   authority alarm is up, the bridge itself sends the safe command (fourwia_model.actuators
   .SafeRamp): the last good torques held (for ``hold_s`` after an alarm; the timeout is the
   hold otherwise), then ramped to zero at ``ramp_nm_per_s``, then zero.
-* :class:`CommandEncoder`: torques -> the four E2E-protected frames with their counters.
+* :class:`CommandEncoder`: torques -> the four E2E-protected frames with their counters; it
+  remembers, per wheel and counter, the torque each frame carried (as the inverter decodes it,
+  quantised) and when it was sent, so that a status frame naming the counter of the command its
+  inverter executed tells the bridge what was applied (:meth:`CommandEncoder.sent_torque`).
 """
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, field
 import math
 from typing import Iterable
@@ -154,20 +158,54 @@ class CommandPath:
 
 
 class CommandEncoder:
-    """Four torques -> the four E2E-protected command frames (each its own counter)."""
+    """Four torques -> the four E2E-protected command frames (each its own counter).
 
-    def __init__(self, codec: CanCodec) -> None:
+    :param max_age_s: a counter named by a status frame is looked up among the frames sent
+        within this long before that frame came (s; the same clock for both: the system
+        clock of the interface's receive times): an older frame cannot be what the inverter
+        executed (its own timeout, 0.05 s from its receive, plus its step and the ways there
+        and back). The newest frame with the counter sent before the status frame came is
+        taken: a frame sent later cannot have been executed, and 16 frames after the one
+        executed the counter repeats (80 ms at one frame per 5 ms cycle).
+    """
+
+    HISTORY = 48
+    """Frames remembered per wheel (time, counter, torque)."""
+
+    def __init__(self, codec: CanCodec, max_age_s: float = 0.1) -> None:
         self.codec = codec
         self.ids = [codec.frame_id(n) for n in COMMAND_FRAMES]
         self.counters = [0] * 4
         self.ranges = [codec.signal_range(n, 'TorqueCmd') for n in COMMAND_FRAMES]
+        self.max_age_s = max_age_s
+        # per wheel, newest last: (send time s, counter, torque as the inverter decodes it N m)
+        self.sent: list[deque] = [deque(maxlen=self.HISTORY) for _ in COMMAND_FRAMES]
 
-    def frames(self, torque_nm) -> list[tuple[int, bytes]]:
+    def frames(self, torque_nm, t_s: float = -math.inf) -> list[tuple[int, bytes]]:
+        """The four frames for these torques (N m), remembered as sent at t_s (s)."""
         out = []
         for i, name in enumerate(COMMAND_FRAMES):
             lo, hi = self.ranges[i]
             value = min(max(float(torque_nm[i]), lo), hi)
-            out.append((self.ids[i], self.codec.encode(name, {'TorqueCmd': value},
-                                                       self.counters[i])))
-            self.counters[i] = (self.counters[i] + 1) % 16
+            counter = self.counters[i]
+            payload = self.codec.encode(name, {'TorqueCmd': value}, counter)
+            out.append((self.ids[i], payload))
+            executed = self.codec.decode(self.ids[i], payload).values['TorqueCmd']
+            self.sent[i].append((t_s, counter, executed))
+            self.counters[i] = (counter + 1) % 16
         return out
+
+    def sent_torque(self, wheel: int, counter: int | None, t_s: float) -> float:
+        """The torque (N m) of the newest frame sent to ``wheel`` with ``counter`` before t_s
+        (s, the clock of :meth:`frames`: when the status frame naming it came), NaN when
+        unknown: no counter (the inverter ran no command), or none within max_age_s."""
+        if counter is None:
+            return math.nan
+        for sent_s, sent_counter, torque in reversed(self.sent[wheel]):
+            if sent_s > t_s:
+                continue
+            if t_s - sent_s > self.max_age_s:
+                break
+            if sent_counter == counter:
+                return torque
+        return math.nan

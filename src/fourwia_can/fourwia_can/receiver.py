@@ -13,8 +13,24 @@ frame), or (c) :meth:`InputSupervisor.poll` finds it open for longer than ``clos
 ``stale_factor`` cycles of its own (counted in sample cycles: 5 at 5 ms for a 10 ms frame).
 NaN is refused by every downstream input gate (fourwia_ros.gate, kind non_finite): the
 estimators answer "cannot tell", never a motor fault.
+
+**What was applied.** Each status frame names the torque command its inverter executed over
+the cycle just ended (``TorqueCmdCounter``, valid with ``TorqueCmdExecuted``); the sample keeps
+it per wheel (:attr:`CanSample.executed_counter`, None when the inverter ran no command or the
+frame is missing) for the bridge to look up the torque it sent with that counter.
 More than ``gap_factor`` periods (3) between two samples is a gap, counted with its length
 (``last_gap_s``, ``max_gap_s``).
+
+**Sample time.** The vehicle sampled cycle k at its own period; when its frames reached the
+bridge is that time plus a delay that jitters (bus, interface, the bridge's thread: p99 17 ms
+here on a loaded machine). The estimators integrate over the stamps' differences, so a
+receive-time stamp is a wrong dt in every sample it jitters. Each sample carries how many
+vehicle cycles passed since the previous one (:attr:`CanSample.cycles`, from the frames'
+alive counters) and :class:`SampleClock` stamps it one period per cycle after the previous
+stamp, kept within [receive time - ``stamp_max_lag_s`` (10 ms), receive time]: the stamps
+follow the earliest arrivals (the least delayed) and advance by whole periods as the
+vehicle's cycles do. The lag (receive time - stamp) is counted (``stamp_lag_max_s``, mean):
+it is what the samples' age grows by against receive-time stamps.
 """
 
 from __future__ import annotations
@@ -25,6 +41,7 @@ import math
 import numpy as np
 
 from fourwia_can.codec import (
+    COUNTER_MODULO,
     FAULT_BITS,
     INPUT_FRAMES,
     SAMPLE_FRAMES,
@@ -34,6 +51,15 @@ from fourwia_can.codec import (
     CounterCheck,
     FrameError,
 )
+from fourwia_model.sample_clock import SampleClock
+
+
+def _executed(status: dict | None) -> int | None:
+    """The counter of the command a status frame says its inverter executed, or None."""
+    if status is None or not status['TorqueCmdExecuted'] >= 0.5:
+        return None
+    counter = status['TorqueCmdCounter']
+    return int(counter) if math.isfinite(counter) else None
 
 
 @dataclass
@@ -64,9 +90,12 @@ class CanSample:
     desired_speed_mps: float
     reference_angle_rad: float
     corrective_angle_rad: float
+    executed_counter: tuple = (None,) * 4   # per wheel: counter of the command executed
+    cycles: int = 1             # vehicle cycles since the previous sample (alive counters)
     missing: tuple = ()         # frames whose signals are stale in this sample
     invalid: tuple = ()         # 'Frame.Signal' outside the DBC range in this sample
-    stamp_ns: int | None = None  # newest interface receive time of its frames (system clock)
+    stamp_ns: int | None = None  # its stamp (ns, system clock): on the vehicle cycle
+    receive_ns: int | None = None  # newest interface receive time of its frames
 
     @property
     def complete(self) -> bool:
@@ -82,7 +111,9 @@ class InputSupervisor:
     :param max_delta: largest accepted counter step (max_delta - 1 frames lost).
     :param stale_factor: a slower frame is stale after this many of its cycles.
     :param close_after_s: an open cycle is closed by :meth:`poll` after this long, s.
-    :param gap_factor: more periods than this between two samples is a gap.
+    :param gap_factor: more periods than this between two samples is a gap (measured on
+        the stamps when the frames have receive times: vehicle cycles, not receive jitter).
+    :param stamp_max_lag_s: SampleClock's bound, s; None: stamps are the receive times.
     """
 
     codec: CanCodec
@@ -91,6 +122,7 @@ class InputSupervisor:
     stale_factor: float = 2.5
     close_after_s: float | None = None
     gap_factor: float = 3.0
+    stamp_max_lag_s: float | None = 0.01
     counts: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -113,6 +145,13 @@ class InputSupervisor:
         self.frames_ok = 0
         self.cycles_since_driver = 0
         self.open_stamp_ns: int | None = None
+        self.clock = None if self.stamp_max_lag_s is None else SampleClock(
+            int(round(self.period_s * 1e9)), int(round(self.stamp_max_lag_s * 1e9)))
+        self.last_stamp_ns: int | None = None
+        self.stamp_lag_max_s = 0.0      # receive time - stamp: largest, and summed
+        self.stamp_lag_sum_s = 0.0
+        self.open_counters: dict[str, int] = {}
+        self.last_counters: dict[str, int] = {}
 
     def count(self, kind: str, n: int = 1) -> None:
         self.counts[kind] = self.counts.get(kind, 0) + n
@@ -152,6 +191,7 @@ class InputSupervisor:
             if not self.open:
                 self.open_since = t_s
             self.open[name] = dec.values
+            self.open_counters[name] = dec.counter
             if stamp_ns is not None:
                 self.open_stamp_ns = max(self.open_stamp_ns or 0, stamp_ns)
             self.invalid_open += [f'{name}.{s}' for s in dec.bad]
@@ -205,9 +245,24 @@ class InputSupervisor:
             desired_speed_mps=dv.get('DesiredSpeed', nan),
             reference_angle_rad=dv.get('RoadWheelAngle', nan),
             corrective_angle_rad=dv.get('CorrectiveAngle', nan),
-            missing=missing, invalid=tuple(self.invalid_open), stamp_ns=self.open_stamp_ns)
-        if math.isfinite(self.last_sample_t):
+            executed_counter=tuple(_executed(got.get(n)) for n in STATUS_FRAMES),
+            cycles=self._cycles(t_s),
+            missing=missing, invalid=tuple(self.invalid_open), stamp_ns=self.open_stamp_ns,
+            receive_ns=self.open_stamp_ns)
+        if sample.receive_ns is not None and self.clock is not None:
+            sample.stamp_ns = self.clock.stamp(sample.receive_ns, sample.cycles)
+            lag = (sample.receive_ns - sample.stamp_ns) * 1e-9
+            self.stamp_lag_max_s = max(self.stamp_lag_max_s, lag)
+            self.stamp_lag_sum_s += lag
+        if sample.stamp_ns is not None and self.last_stamp_ns is not None:
+            interval = (sample.stamp_ns - self.last_stamp_ns) * 1e-9
+        elif sample.stamp_ns is None and math.isfinite(self.last_sample_t):
             interval = t_s - self.last_sample_t
+        else:
+            interval = 0.0
+        if sample.stamp_ns is not None:
+            self.last_stamp_ns = sample.stamp_ns
+        if interval:
             if interval > self.gap_factor * self.period_s:
                 self.count('gap')
                 self.last_gap_s = interval
@@ -218,4 +273,25 @@ class InputSupervisor:
         self.invalid_open = []
         self.open_since = math.inf
         self.open_stamp_ns = None
+        self.last_counters = self.open_counters
+        self.open_counters = {}
         return sample
+
+    def _cycles(self, t_s: float) -> int:
+        """Vehicle cycles since the previous sample. Within 12 periods (the 4-bit counters
+        cannot alias): the counter step of a frame in both cycles (the vehicle counts every
+        cycle it sends, frames lost on the wire too). Beyond, or without a common frame: the
+        interval from the previous sample's stamp (on the cycle) to this receive time, in
+        periods (a silent sender counts nothing, and the counters wrap)."""
+        if not math.isfinite(self.last_sample_t):
+            return 1
+        if self.open_stamp_ns is not None and self.last_stamp_ns is not None:
+            elapsed = (self.open_stamp_ns - self.last_stamp_ns) * 1e-9 / self.period_s
+        else:
+            elapsed = (t_s - self.last_sample_t) / self.period_s
+        if elapsed < 12.0:
+            for name, counter in self.open_counters.items():
+                before = self.last_counters.get(name)
+                if before is not None:
+                    return (counter - before) % COUNTER_MODULO or COUNTER_MODULO
+        return max(1, round(elapsed))

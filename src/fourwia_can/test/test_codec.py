@@ -22,6 +22,8 @@ from fourwia_can.receiver import InputSupervisor
 import numpy as np
 import pytest
 
+from fourwia_model.sample_clock import SampleClock
+
 CODEC = CanCodec()
 RNG = np.random.default_rng(12)
 
@@ -46,7 +48,7 @@ def test_the_dbc_has_every_frame_with_units_and_cycles():
         assert msg.cycle_time in (5, 10), name
         for s in msg.signals:
             assert s.minimum is not None and s.maximum is not None, (name, s.name)
-            if s.name not in ('CRC', 'Counter') and s.length > 1:
+            if s.name not in ('CRC', 'Counter', 'TorqueCmdCounter') and s.length > 1:
                 assert s.unit, (name, s.name)
     assert CODEC.cycle_s('MotorTorqueCmd_RR') == 0.005
 
@@ -249,6 +251,92 @@ def test_command_encoder_frames_decode_with_rolling_counters():
             assert checks[i].check(dec.counter, 0.005 * k)[0]
             assert dec.values['TorqueCmd'] == pytest.approx(
                 [min(10.0 * k, 500), -1.0, 500.0, 0.0][i], abs=0.05)
+
+
+def test_status_frames_name_the_executed_command_and_the_encoder_knows_its_torque():
+    """What was applied on CAN: the inverter echoes the counter of the command it executed; the
+    bridge's encoder gives the torque it sent with that counter (quantised as the inverter
+    decodes it), NaN for no command, an unknown counter or one too old to be executed."""
+    enc = CommandEncoder(CODEC)
+    for k in range(3):
+        enc.frames([10.0 * k + 0.04, 20.0, 30.0, 40.0], t_s=1.0 + 0.005 * k)
+    # the third frame of each wheel went out with counter 2 at 1.01 s: 20.04 N m -> 20.0
+    assert enc.sent_torque(0, 2, 1.02) == pytest.approx(20.0, abs=1e-9)
+    assert enc.sent_torque(0, 0, 1.02) == pytest.approx(0.0, abs=1e-9)
+    assert enc.sent_torque(3, 1, 1.02) == pytest.approx(40.0, abs=1e-9)
+    assert math.isnan(enc.sent_torque(0, 2, 1.2))       # too old to be what ran
+    assert math.isnan(enc.sent_torque(0, 7, 1.02))      # never sent
+    assert math.isnan(enc.sent_torque(0, None, 1.02))   # the inverter ran no command
+    # 16 frames later counter 2 comes round again: a status frame that came before that send
+    # still names the earlier frame, one that came after names the new one
+    for k in range(3, 19):
+        enc.frames([99.0] * 4, t_s=1.0 + 0.005 * k)
+    assert enc.sent_torque(0, 2, 1.05) == pytest.approx(20.0, abs=1e-9)
+    assert enc.sent_torque(0, 2, 1.095) == pytest.approx(99.0, abs=1e-9)
+    sup = InputSupervisor(CODEC, 0.005)
+    status = {n: {**random_values(n), 'TorqueCmdCounter': 2.0, 'TorqueCmdExecuted': 1.0}
+              for n in SAMPLE_FRAMES if n.startswith('MotorStatus')}
+    status['MotorStatus_RR']['TorqueCmdExecuted'] = 0.0
+    samples = []
+    for k in range(3):
+        samples += _cycle(sup, k, 0.005 * k, values=status)
+    assert samples[-1].executed_counter == (2, 2, 2, None)
+    samples = _cycle(sup, 3, 0.015, skip=('MotorStatus_FR',), values=status) + sup.poll(0.03)
+    assert samples[-1].executed_counter == (2, None, 2, None)
+
+
+def test_samples_count_the_vehicle_cycles_between_them_lost_and_wrapped_too():
+    sup = InputSupervisor(CODEC, 0.005)
+    got = []
+    for k in list(range(5)) + [7, 8] + [30, 31]:     # 2 cycles lost, then 22 (a wrap)
+        got += _cycle(sup, k, 0.005 * k)
+    assert [s.cycles for s in got] == [1, 1, 1, 1, 1, 3, 1, 22, 1]
+
+
+def test_a_silent_sender_gap_is_measured_on_the_cycle_stamps_not_on_a_late_arrival():
+    """The vehicle silent for 20 cycles (its counters stop), the last cycle before it received
+    9 ms late: the gap between the stamps is the silence (21 periods), where the receive times
+    alone said 96 ms."""
+    sup = InputSupervisor(CODEC, 0.005)
+    got = []
+    t0 = 10**12
+    for k in range(12):
+        late = 9_000_000 if k == 9 else 300_000
+        counter = k if k < 10 else k      # frozen during the silence: 9 then 10
+        cycle_t_ns = t0 + 5_000_000 * (k if k < 10 else k + 20) + late
+        for name in ('DriverInput',) + SAMPLE_FRAMES:
+            got += sup.on_frame(CODEC.frame_id(name), CODEC.encode(
+                name, random_values(name), counter), cycle_t_ns * 1e-9, cycle_t_ns)
+    stamps = [s.stamp_ns for s in got]
+    assert [s.cycles for s in got][-2:] == [21, 1]
+    assert sup.counts.get('gap') == 1
+    assert sup.max_gap_s == pytest.approx(0.105, abs=1e-6)
+    assert (got[-2].receive_ns - got[-3].receive_ns) * 1e-9 == pytest.approx(0.0963, abs=1e-6)
+    assert np.all(np.diff(stamps)[:8] == 5_000_000)
+
+
+def test_sample_clock_advances_one_period_per_cycle_within_the_receive_time():
+    """Receive times jitter by a delay >= 0; the stamps follow the least delayed arrivals and
+    advance by whole periods, so their differences are the vehicle's, not the jitter."""
+    period, rng = 5_000_000, np.random.default_rng(3)
+    clock = SampleClock(period, 15_000_000)
+    true_ns = 10**12 + period * np.arange(400)
+    delay = 200_000 + rng.exponential(1_500_000, 400)
+    delay[100] += 25_000_000                          # one spike beyond max_lag
+    received = [int(t + d) for t, d in zip(true_ns, delay)]
+    stamps = [clock.stamp(r) for r in received]
+    # never after the receive time, unless that is before the previous stamp (after a spike)
+    assert all(s <= max(r, p + 1) for s, r, p in zip(stamps[1:], received[1:], stamps))
+    steps = np.diff(stamps)
+    assert np.all(steps > 0)
+    exact = np.mean(np.abs(steps - period) < 1000)    # within 1 us of the period
+    raw = np.mean(np.abs(np.diff(true_ns + delay) - period) < 1000)
+    print(f'stamp steps within 1 us of the period: cycle clock {exact:.2f}, receive time '
+          f'{raw:.2f}')
+    assert exact > 0.9 and raw < 0.1
+    # lost cycles: the stamp moves by as many periods
+    later = int(true_ns[-1] + 3 * period + 300_000)
+    assert clock.stamp(later, cycles=3) == stamps[-1] + 3 * period
 
 
 def test_bus_link_over_the_virtual_bus_filters_own_frames():

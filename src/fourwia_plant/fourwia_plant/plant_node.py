@@ -50,6 +50,7 @@ from std_msgs.msg import Bool
 from fourwia_model import WHEELS
 from fourwia_model.actuators import SAFE_RAMP_NM_PER_S, SafeRamp, applied_u
 from fourwia_model.params import load_vehicle_params
+from fourwia_model.sample_clock import SampleClock
 from fourwia_msgs.msg import DriverReference, PlantTruth
 from fourwia_msgs.srv import InjectFault
 from fourwia_plant.build import build_plant_sim
@@ -118,6 +119,16 @@ class PlantNode(FourwiaNode):
         self.resend_timeout_s = p('resend_timeout_s', 1.0, 'lockstep: wall time without the '
                                   'answering command before the sample is published again, s',
                                   lo=0.01, hi=60.0)
+        delay = p('command_delay_periods', 0, 'test: each controller command is applied this '
+                  'many periods late (a controller that answers late; the samples report what '
+                  'was applied, wheel_states effort), periods', lo=0, hi=100, read_only=True)
+        stamp_on_cycle = p('stamp_on_cycle', False, 'realtime: stamp the samples one period '
+                           'apart (fourwia_model.sample_clock, at most 10 ms before the tick) '
+                           "as the physics advances, instead of the tick's wall time",
+                           read_only=True)
+        self.catch_up = p('catch_up', False, 'realtime: after a late tick step (and publish) '
+                          'every period the wall clock advanced, samples stamped on that '
+                          'schedule, instead of one period per tick', read_only=True)
         vehicle = self.vehicle_params()
 
         dt = 1.0 / rate
@@ -137,6 +148,7 @@ class PlantNode(FourwiaNode):
         except ValueError as err:
             raise ParameterError(str(err)) from None
         self.dt_ns = s_to_ns(dt)
+        self.sample_clock = SampleClock(self.dt_ns, 10_000_000) if stamp_on_cycle else None
         self.duration_s = duration if duration > 0 else self.sim.scenario.duration_s
         self.k0 = self.sim.params.k0
 
@@ -164,6 +176,7 @@ class PlantNode(FourwiaNode):
         self.last_u = np.zeros(4)            # control signal applied in the last period
         self.last_good_cmd_wall = None       # monotonic s of the newest good command
         self.pending_u = np.zeros(4)         # realtime: newest good command (control signal)
+        self.late_u: deque[np.ndarray] = deque([np.zeros(4)] * delay)   # test: not yet applied
         self.safe_mode = False
         self.commands_applied = 0
         self.commands_refused = 0
@@ -240,7 +253,10 @@ class PlantNode(FourwiaNode):
     def stamp_ns(self) -> int:
         if self.clock_mode == 'lockstep':
             return s_to_ns(self.sim.t_s)
-        return self.get_clock().now().nanoseconds
+        now = self.get_clock().now().nanoseconds
+        if self.catch_up and self.started:      # its time on the wall schedule
+            return min(self.t0_wall_ns + s_to_ns(self.sim.t_s), now)
+        return now if self.sample_clock is None else self.sample_clock.stamp(now)
 
     def publish_sample(self) -> None:
         t_ns = self.stamp_ns()
@@ -300,6 +316,17 @@ class PlantNode(FourwiaNode):
                             self.wheel_angle, self.sample.delta_rad)
         self.publish(self.pub_wheels, wheels)
 
+    def periods_due(self) -> int:
+        """Realtime: control periods to step now: 1, or with ``catch_up`` every period the
+        wall clock has advanced past the physics (0 on a tick before the next one is due; at
+        most 20: a longer stall is not re-run), each one published (a late sampler's samples
+        come late, none is left out)."""
+        if not self.catch_up:
+            return 1
+        behind = (time.time_ns() - self.t0_wall_ns) // self.dt_ns - round(
+            self.sim.t_s * 1e9 / self.dt_ns)
+        return int(min(max(behind, 0), 20))
+
     def advance(self, u: np.ndarray) -> None:
         """Step the plant one control period with control signals u, then publish."""
         self.last_u = u
@@ -347,7 +374,7 @@ class PlantNode(FourwiaNode):
                 return
             self.input_ok()
             self.commands_applied += 1
-            self.advance(u)
+            self.advance(self.delayed(u))
         else:
             if t_ns not in self.recent_set:
                 self.commands_refused += 1
@@ -364,6 +391,14 @@ class PlantNode(FourwiaNode):
             self.commands_applied += 1
             self.pending_u = u
             self.last_good_cmd_wall = time.monotonic()
+
+    def delayed(self, u: np.ndarray) -> np.ndarray:
+        """The command to apply now: u itself, or (``command_delay_periods``) the one given
+        that many periods ago."""
+        if not self.late_u:
+            return u
+        self.late_u.append(u)
+        return self.late_u.popleft()
 
     # ------------------------------------------------------------ lockstep watchdog
     def lockstep_watchdog(self) -> None:
@@ -417,7 +452,7 @@ class PlantNode(FourwiaNode):
             if self.safe_mode:
                 self.log_event('safe_left', 'commands are back: leaving the safe command', 'info')
             self.safe_mode = False
-            u = self.pending_u
+            u = self.delayed(self.pending_u)
         else:
             if not self.safe_mode and self.last_good_cmd_wall is not None:
                 self.safe_entries += 1
@@ -429,7 +464,9 @@ class PlantNode(FourwiaNode):
             if self.safe_mode:
                 self.safe_ticks += 1
             u = SafeRamp(self.safe_ramp).step_u(self.last_u, self.sim.control_dt, self.k0)
-        self.advance(u)
+        for _ in range(self.periods_due()):
+            if not self.done:
+                self.advance(u)
 
     # ------------------------------------------------------------ services, status
     def on_inject_fault(self, request: InjectFault.Request,
