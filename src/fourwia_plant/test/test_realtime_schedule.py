@@ -23,7 +23,7 @@ def make():
     def build(*params: str):
         from fourwia_plant.plant_node import PlantNode
 
-        args = ['--ros-args', '-p', 'autostart:=false', '-p', 'faults:=none']
+        args = ['--ros-args', '-p', 'faults:=none']   # autostart: configured and active
         for p in params:
             args += ['-p', p]
         rclpy.init(args=args, domain_id=1 + (os.getpid() + 29) % 200)
