@@ -1,12 +1,16 @@
 """One run of the node graph, measured from outside: the harness of parts lockstep and realtime.
 
-The three node processes are started with scripts/bringup.py's command lines
-(fourwia_bringup.options.build_parser + node_commands: executor and wire format reach the nodes
-as their ``executor`` / ``wire`` parameters), in a ROS domain of their own. This process runs one
-probe node: optionally bringup's Monitor (the subscriptions of scripts/bringup.py, so the load
-is that of a bringup run, and its log gives the run's summary) and/or raw subscriptions that
-record each sample's and command's header stamp with its receive time (latency figures). CPU
-per process comes from /proc/<pid>/stat, resident memory (max) from /proc/<pid>/status.
+The node processes are started with scripts/bringup.py's command lines
+(fourwia_bringup.options.build_parser + process_commands: executor, wire format and process
+layout reach the nodes as bringup gives them), in a ROS domain of their own; or, with
+``floor=True``, the transport floor of benchmarks.floor in the same layout. ``loaded=True``
+adds one busy-loop process for the whole run (the "one extra busy process" of the targets).
+This process runs one probe node: optionally bringup's Monitor (the subscriptions of
+scripts/bringup.py, so the load is that of a bringup run, and its log gives the run's
+summary) and/or raw subscriptions that record each sample's and command's header stamp with
+its receive time (latency figures). CPU per process comes from /proc/<pid>/stat, resident
+memory (max) from /proc/<pid>/status; each node's deadline report (fourwia_ros.timing) from
+its exit output.
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ from pathlib import Path
 import shutil
 import statistics
 import struct
+import sys
 import tempfile
 import time
 from typing import Any
@@ -69,19 +74,27 @@ class Probe:
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
+        self.subscriptions: dict[str, Any] = {}
         if listen:
             now, stamp = time.time_ns, _stamp_ns_from_cdr
             samples, commands = self.samples, self.commands
-            self.node.create_subscription(
+            self.subscriptions['/wheel_states'] = self.node.create_subscription(
                 JointState, '/wheel_states', lambda d: samples.append((stamp(d), now())), qos,
                 raw=True)
-            self.node.create_subscription(
+            self.subscriptions['/wheel_torque_cmd'] = self.node.create_subscription(
                 JointState, '/wheel_torque_cmd', lambda d: commands.append((stamp(d), now())),
                 qos, raw=True)
+        self._start_pub = self.node.create_publisher(Bool, '/bench/start', LATCHED_QOS)
 
         def on_done(msg):
             self.done = self.done or bool(msg.data)
         self.node.create_subscription(Bool, '/plant/done', on_done, LATCHED_QOS)
+
+    def start_floor(self) -> None:
+        """Let the floor's plant start (benchmarks.floor)."""
+        from std_msgs.msg import Bool
+
+        self._start_pub.publish(Bool(data=True))
 
     def spin_once(self, timeout_s: float) -> None:
         self.executor.spin_once(timeout_sec=timeout_s)
@@ -94,45 +107,110 @@ class Probe:
         rclpy.try_shutdown(context=self.ctx)
 
 
+BUSY_LOOP = ('import signal, sys\n'
+             'signal.signal(signal.SIGINT, lambda *a: sys.exit(0))\n'
+             'while True:\n    pass\n')
+"""The extra busy process of the loaded runs: one core's worth of pure-Python spinning."""
+
+
+def floor_commands(executor: str, process: str, rate_hz: int, duration_s: float,
+                   domain: int, subscribers: int) -> list[tuple[str, list[str]]]:
+    """(name, command) of the floor's processes: one with the three roles (composed), or one
+    per role (split)."""
+    import sys
+
+    from .floor import ROLES
+
+    groups = [','.join(ROLES)] if process == 'composed' else list(ROLES)
+    return [(f'floor_{g.replace(",", "_")}',
+             [sys.executable, '-m', 'benchmarks.floor', str(domain), executor, g, str(rate_hz),
+              f'{duration_s:g}', str(subscribers)]) for g in groups]
+
+
+def timing_reports(graph: Any) -> dict[str, dict[str, Any]]:
+    """node -> the deadline figures it printed at exit (fourwia_ros.timing.TIMING_MARKER)."""
+    import json
+
+    from fourwia_ros.timing import TIMING_MARKER
+
+    out: dict[str, dict[str, Any]] = {}
+    for proc in graph.processes.values():
+        for line in proc.stdout_text().splitlines():
+            if line.startswith(TIMING_MARKER):
+                data = json.loads(line[len(TIMING_MARKER):])
+                out[data.pop('node', proc.name)] = data
+    return out
+
+
 def run_graph(rate_hz: int, clock: str, duration_s: float, listen: bool, monitor: bool = False,
-              executor: str | None = None, wire: str | None = None) -> dict[str, Any]:
-    """Start the three nodes, run j-turn to plant/done, stop; measure.
+              executor: str | None = None, wire: str | None = None,
+              process: str | None = None, loaded: bool = False, floor: bool = False,
+              scenario: str = SCENARIO,
+              node_extra: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
+    """Start the three nodes, run the scenario to plant/done, stop; measure.
 
     :param listen: record raw stamps of /wheel_states and /wheel_torque_cmd (latency figures)
     :param monitor: also run bringup's Monitor in this process (the load of scripts/bringup.py);
         its log gives the run's summary (``summary``)
     :param executor: the nodes' executor ('single' / 'events'; None: bringup's default)
     :param wire: the nodes' wire format ('cdr' / 'rclpy'; None: bringup's default)
+    :param process: 'split' / 'composed' (None: bringup's default)
+    :param loaded: one extra busy-loop process for the whole run
+    :param floor: the transport floor (benchmarks.floor) instead of the nodes (realtime only)
+    :param node_extra: node name -> extra parameters (A/B runs)
     """
     from fourwia_bringup.bringup import GRAPH_ENDPOINTS, Monitor, read_counts
     from fourwia_bringup.graph import ProcessGraph
-    from fourwia_bringup.options import build_parser, node_commands
-    from fourwia_bringup.ready import start_plant, wait_for_endpoints
+    from fourwia_bringup.options import build_parser, process_commands
+    from fourwia_bringup.ready import (
+        let_matches_settle,
+        start_plant,
+        wait_for_endpoints,
+        wait_for_matched,
+    )
     from fourwia_bringup.runlog import score
     from fourwia_plant.scenarios import load_scenario
 
     from .common import bench_domain_id
 
-    argv = ['--scenario', SCENARIO, '--duration', f'{duration_s:g}', '--rate', str(rate_hz),
+    argv = ['--scenario', scenario, '--duration', f'{duration_s:g}', '--rate', str(rate_hz),
             '--clock', clock, '--quiet']
     argv += ['--executor', executor] if executor else []
     argv += ['--wire', wire] if wire else []
+    argv += ['--process', process] if process else []
     opts = build_parser().parse_args(argv)
+    opts.node_extra = node_extra
     scenario = load_scenario(opts.scenario)
     domain = bench_domain_id()
     log_dir = Path(tempfile.mkdtemp(prefix='fourwia-bench-'))
-    graph = ProcessGraph(log_dir, domain_id=domain)
-    probe = Probe(domain, listen, executor='single' if monitor else 'events')
+    here = str(Path(__file__).resolve().parent.parent)
+    graph = ProcessGraph(log_dir, domain_id=domain, env={'PYTHONPATH': os.pathsep.join(
+        [here] + [p for p in os.environ.get('PYTHONPATH', '').split(os.pathsep) if p])})
+    # the probe (and monitor) spin on the nodes' executor, as scripts/bringup.py's monitor does
+    probe = Probe(domain, listen, executor=opts.executor)
     mon = Monitor(probe.node) if monitor else None
     res: dict[str, Any] = {'rate_hz': rate_hz, 'clock': clock, 'duration_s': duration_s,
-                           'executor': opts.executor, 'wire': opts.wire, 'monitor': monitor}
+                           'node_extra': node_extra or {},
+                           'executor': opts.executor, 'wire': opts.wire, 'monitor': monitor,
+                           'process': opts.process, 'loaded': loaded, 'floor': floor,
+                           'load_avg_start': list(os.getloadavg())}
     rss: dict[str, int] = {}
     ok = False
     try:
         t0 = time.monotonic()
-        for name, pkg, exe, args in node_commands(opts, scenario):
-            graph.start_node(name, pkg, exe, args)
-        expected = dict(GRAPH_ENDPOINTS)
+        if loaded:
+            graph.start('busy_loop', [sys.executable, '-c', BUSY_LOOP])
+        if floor:
+            subs = 2 + (1 if listen else 0)
+            for name, cmd in floor_commands(opts.executor, opts.process, rate_hz, duration_s,
+                                            domain, subs):
+                graph.start(name, cmd)
+            expected = {'/wheel_states': (1, subs), '/wheel_torque_cmd': (1, 2 if listen else 1),
+                        '/fault_diagnosis': (1, 1)}
+        else:
+            for name, pkg, exe, args in process_commands(opts, scenario, log_dir):
+                graph.start_node(name, pkg, exe, args)
+            expected = dict(GRAPH_ENDPOINTS)
         extra: dict[str, int] = {}
         if listen:
             extra.update({'/wheel_states': 1, '/wheel_torque_cmd': 1})
@@ -140,15 +218,25 @@ def run_graph(rate_hz: int, clock: str, duration_s: float, listen: bool, monitor
             for topic in ('/truth/plant', '/wheel_torque_cmd', '/fault_diagnosis',
                           '/driver/reference'):
                 extra[topic] = extra.get(topic, 0) + 1
-        for topic, n in extra.items():
+        for topic, n in ({} if floor else extra).items():
             pubs, subs = expected.get(topic, (1, 0))
             expected[topic] = (pubs, subs + n)
         wait_for_endpoints(probe.node, expected, timeout_s=60.0, check=graph.check_alive)
+        if floor:
+            wait_for_matched(probe.node, probe.subscriptions, timeout_s=30.0,
+                             check=graph.check_alive)
+            probe.start_floor()             # the floor's plant settles by itself
+        elif clock == 'realtime':
+            wait_for_matched(probe.node, probe.subscriptions, timeout_s=30.0,
+                             check=graph.check_alive)
+            let_matches_settle(probe.spin_once, graph.check_alive)
         res['ready_s'] = time.monotonic() - t0
-        pids = {name: proc.popen.pid for name, proc in graph.processes.items()}
+        pids = {name: proc.popen.pid for name, proc in graph.processes.items()
+                if name != 'busy_loop'}
         cpu0 = {name: cpu_s(pid) for name, pid in pids.items()}
         cpu0_self = time.process_time()
-        res['start_retries'] = start_plant(probe.node, probe.spin_once, graph.check_alive)
+        res['start_retries'] = 0 if floor else start_plant(probe.node, probe.spin_once,
+                                                           graph.check_alive)
         t_run = time.monotonic()
         next_rss = t_run + 0.5
         limit = t_run + 30.0 + 20.0 * duration_s
@@ -184,7 +272,9 @@ def run_graph(rate_hz: int, clock: str, duration_s: float, listen: bool, monitor
         res['cpu_us_per_step'] = {k: 1e6 * v / steps for k, v in cpu.items()}
         res['cpu_share_of_wall'] = {k: v / res['wall_s'] for k, v in cpu.items()}
         codes = graph.stop()
+        res['load_avg_end'] = list(os.getloadavg())
         res['exit_codes'] = codes
+        res['node_timing'] = timing_reports(graph)
         res['tracebacks'] = sorted(graph.tracebacks())
         res['warnings'] = {name: [ln for ln in p.stderr_text().splitlines()
                                   if ln.startswith(('[WARN]', '[ERROR]'))
@@ -265,7 +355,9 @@ def latency_figures(samples: list, commands: list, period_s: float) -> dict[str,
     gaps = [(b - a) * 1e-6 for a, b in zip(stamps, stamps[1:])]
     period = stats_ms(gaps)
     period['nominal'] = period_s * 1e3
+    span_s = (stamps[-1] - stamps[0]) * 1e-9 if len(stamps) > 1 else math.nan
     return {
+        'rate_fraction': (len(stamps) - 1) * period_s / span_s if span_s > 0 else math.nan,
         'samples': len(stamps), 'commands': len(cmd),
         'latency_ms': stats_ms((r - s) * 1e-6 for s, r in cmd.items()),
         'sample_to_probe_ms': {'p50': pct(hop, 50), 'p99': pct(hop, 99),

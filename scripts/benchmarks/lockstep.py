@@ -4,7 +4,11 @@ At 100, 200, 500 and 1000 Hz (1 s simulated with --quick, else 3 s; at 200 Hz as
 inprocess part's run, whose summary it is compared with: detections, tracking figures), beside
 the in-process loop; CPU per step of each process. Then A/B at 200 Hz, interleaved rounds: the
 nodes' executor (single / events) x wire format (rclpy / cdr), chosen by bringup's
-``--executor`` / ``--wire`` options.
+``--executor`` / ``--wire`` options; the process layout (split / composed, ``--process``); and
+what the streams beside the loop cost per step (no monitor, so the plant's truth can be off):
+every stream / ``truth/plant`` off (plant ``publish_truth:=false``) / ``controller/status``
+for every 10th cycle (controller ``status_every:=10``) / ``/clock`` every 10th step (plant
+``clock_every:=10``) / all three.
 """
 
 from __future__ import annotations
@@ -19,6 +23,16 @@ from .graph import default_executor, run_graph
 
 RATES = (100, 200, 500, 1000)
 AB_COMBOS = (('single', 'rclpy'), ('events', 'rclpy'), ('single', 'cdr'), ('events', 'cdr'))
+PROCESSES = ('split', 'composed')
+STREAM_AB = {
+    'all': {},
+    'no_truth': {'plant_node': {'publish_truth': False}},
+    'status_every_10': {'controller_node': {'status_every': 10}},
+    'clock_every_10': {'plant_node': {'clock_every': 10}},
+    'lean': {'plant_node': {'publish_truth': False, 'clock_every': 10},
+             'controller_node': {'status_every': 10}},
+}
+"""Variant -> extra node parameters of the streams A/B."""
 _KEEP = ('rate_hz', 'duration_s', 'executor', 'wire', 'wall_s', 'ready_s', 'realtime_factor',
          'cpu_us_per_step', 'cpu_share_of_wall', 'vmrss_max_kb', 'warnings', 'exit_codes',
          'tracebacks', 'messages', 'monitor_lost')
@@ -78,6 +92,34 @@ def run(quick: bool, results: dict[str, Any]) -> dict[str, Any]:
             ab[key].append(_entry(g))
             say(f'   {g["realtime_factor"]:.2f}x real time, CPU us/step '
                 f'{sum(g["cpu_us_per_step"].values()):.0f}')
+    for r in range(rounds):
+        for proc in PROCESSES:
+            say(f'lockstep: process round {r + 1}, 200 Hz {short:g} s, {proc}')
+            g = run_graph(200, 'lockstep', short, listen=False, monitor=True, process=proc)
+            out.setdefault('process_200hz', {}).setdefault(proc, []).append(_entry(g))
+            say(f'   {g["realtime_factor"]:.2f}x real time, CPU us/step '
+                f'{sum(g["cpu_us_per_step"].values()):.0f}')
+    out['process_200hz'] = {
+        k: {'realtime_factor_median': statistics.median(e['realtime_factor'] for e in v),
+            'cpu_us_per_step_total_median': statistics.median(
+                sum(e['cpu_us_per_step'].values()) for e in v), 'runs': v}
+        for k, v in out['process_200hz'].items()}
+    streams: dict[str, list] = {k: [] for k in STREAM_AB}
+    for r in range(rounds):
+        for key, extra in STREAM_AB.items():
+            say(f'lockstep: streams round {r + 1}, 200 Hz {short:g} s split, {key}')
+            g = run_graph(200, 'lockstep', short, listen=False, node_extra=extra)
+            streams[key].append(_entry(g))
+            say(f'   {g["realtime_factor"]:.2f}x real time, CPU us/step '
+                f'{sum(g["cpu_us_per_step"].values()):.0f}')
+    out['streams_200hz'] = {
+        k: {'realtime_factor_median': statistics.median(e['realtime_factor'] for e in v),
+            'cpu_us_per_step_median': {
+                name: statistics.median(e['cpu_us_per_step'][name] for e in v)
+                for name in v[0]['cpu_us_per_step']},
+            'cpu_us_per_step_total_median': statistics.median(
+                sum(e['cpu_us_per_step'].values()) for e in v),
+            'runs': v} for k, v in streams.items()}
     out['ab_200hz'] = {
         k: {'realtime_factor': [e['realtime_factor'] for e in v],
             'realtime_factor_median': statistics.median(e['realtime_factor'] for e in v),
@@ -98,6 +140,12 @@ def headline(fig: dict[str, Any]) -> dict[str, Any]:
     for key, val in fig.get('ab_200hz', {}).items():
         out[f'lockstep_realtime_factor_200hz_{key.replace("+", "_")}'] = val[
             'realtime_factor_median']
+    for proc in PROCESSES:
+        out[f'lockstep_realtime_factor_200hz_{proc}'] = dig(
+            fig, 'process_200hz', proc, 'realtime_factor_median')
+    for key in STREAM_AB:
+        out[f'lockstep_200hz_cpu_us_per_step_{key}'] = dig(
+            fig, 'streams_200hz', key, 'cpu_us_per_step_total_median')
     return out
 
 
@@ -122,6 +170,20 @@ def rows(fig: dict[str, Any], results: dict[str, Any]) -> list[tuple]:
                         f'{eq["detected_graph"]}; {eq["tracking_max_abs_diff"]:.1e}',
                         f'in-process {eq["detected_inprocess"]}',
                         'equal' if eq['equivalent'] else 'DIFFERENT'))
+    for proc, v in fig.get('process_200hz', {}).items():
+        out.append((f'  lockstep 200 Hz {proc} (bringup --process, monitor as bringup), x real '
+                    f'time (median of {len(v["runs"])}); CPU us/step all processes',
+                    f'{v["realtime_factor_median"]:.2f}x; {v["cpu_us_per_step_total_median"]:.0f}',
+                    'target composed >= 5x, split >= 3x', ''))
+    streams = fig.get('streams_200hz', {})
+    if streams:
+        base = streams['all']['cpu_us_per_step_total_median']
+        for k, v in streams.items():
+            tot = v['cpu_us_per_step_total_median']
+            out.append((f'  streams A/B lockstep 200 Hz split, no monitor, {k}: CPU us/step '
+                        f'(median of {len(v["runs"])}); x real time',
+                        f'{tot:.0f}; {v["realtime_factor_median"]:.2f}x', f'all {base:.0f}',
+                        f'{tot - base:+.0f} us'))
     ab = fig.get('ab_200hz', {})
     if ab:
         base_k, base_v = next(iter(ab.items()))

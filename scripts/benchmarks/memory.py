@@ -1,7 +1,7 @@
 """Part memory (derived, no runs of its own): resident memory and start-up of the graph runs.
 
-Resident memory (VmRSS, max over the lockstep runs at each rate and the realtime runs) of each
-node process, beside the bare rclpy ping-pong child (part pingpong); start-up of the graph to
+Resident memory (VmRSS, max over the lockstep runs at each rate and the realtime graph runs) of
+each node process, beside the bare rclpy ping-pong child (part pingpong); start-up of the graph to
 ready (processes started to every endpoint matched), median and max over those runs.
 """
 
@@ -16,7 +16,7 @@ from .common import dig
 
 def collect(results: dict[str, Any]) -> dict[str, Any]:
     """Memory and start-up figures from the graph runs in results (lockstep, realtime)."""
-    graphs = list(dig(results, 'realtime', 'rates', default={}).values())
+    graphs = list(dig(results, 'realtime', 'graph', default={}).values())
     graphs += list(dig(results, 'realtime', 'other_executor', default={}).values())
     graphs += list(dig(results, 'lockstep', 'rates', default={}).values())
     mem: dict[str, Any] = {'vmrss_max_kb': {}, 'ready_s': []}

@@ -32,6 +32,7 @@ setup(
     entry_points={
         'console_scripts': [
             'recorder = fourwia_bringup.recorder:main',
+            'composed = fourwia_bringup.composed:main',
         ],
     },
 )

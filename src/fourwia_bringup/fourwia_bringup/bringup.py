@@ -28,7 +28,6 @@ from typing import Any, Sequence
 
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
@@ -38,17 +37,25 @@ from fourwia_bringup.options import (
     CAN_PORT_BASE,
     RUN_INFO_KEY,
     build_parser,
-    node_commands,
+    process_commands,
     run_info_from_opts,
     validate,
 )
-from fourwia_bringup.ready import spin_once, start_plant, wait_for_endpoints, wait_for_matched
+from fourwia_bringup.ready import (
+    let_matches_settle,
+    spin_once,
+    start_plant,
+    wait_for_endpoints,
+    wait_for_matched,
+)
 from fourwia_bringup.runlog import RunRecords, score
 from fourwia_eval.plots import plot_log
 from fourwia_msgs.msg import ControllerStatus, DriverReference, FaultDiagnosis, PlantTruth
 from fourwia_plant.scenarios import load_scenario
+from fourwia_ros import cdr
 from fourwia_ros.base_node import COUNTS_MARKER
 from fourwia_ros.qos import DIAGNOSIS_QOS, LATCHED_QOS, RECORD_QOS
+from fourwia_ros.run import make_executor
 
 # topic -> (publishers, subscribers) of the three nodes; the monitor (and recorder) add one
 # subscriber to the topics they listen to.
@@ -65,6 +72,12 @@ class Monitor:
 
     The messages of :data:`fourwia_bringup.runlog.LOG_TOPICS` go into ``records`` (a
     RunRecords, as the bag report collects them); ``/plant/done`` sets ``done``.
+
+    Subscriptions are raw, each message decoded once by fourwia_ros.cdr into a view with the
+    message's field names (what the nodes do: a fraction of rclpy's conversion cost), with
+    RECORD_QOS's deep reliable queues: the monitor keeps up with the graph on either executor
+    (the graph tests run it on the nodes' executor). ``lost`` counts the messages whose bytes
+    did not decode (none expected).
     """
 
     def __init__(self, node: Any) -> None:
@@ -74,6 +87,19 @@ class Monitor:
         self.received: dict[str, int] = {}
         self.last_sim_time = 0.0
         self.subscriptions: dict[str, Any] = {}
+        self.lost = 0
+
+        def subscribe(msg_type: Any, topic: str, callback: Any, qos: Any) -> Any:
+            decode = cdr.codec_for(msg_type).decode
+
+            def on_bytes(data: bytes) -> None:
+                try:
+                    msg = decode(data)
+                except cdr.CdrError:
+                    self.lost += 1
+                    return
+                callback(msg)
+            return node.create_subscription(msg_type, topic, on_bytes, qos, raw=True)
 
         def keep(topic: str):
             def cb(msg):
@@ -87,18 +113,18 @@ class Monitor:
             keep_truth(msg)
             self.last_sim_time = msg.sim_time
 
-        self.subscriptions['/truth/plant'] = node.create_subscription(
+        self.subscriptions['/truth/plant'] = subscribe(
             PlantTruth, '/truth/plant', on_truth, RECORD_QOS)
         dq = type(DIAGNOSIS_QOS)(history=DIAGNOSIS_QOS.history, depth=1000,
                                  reliability=DIAGNOSIS_QOS.reliability,
                                  durability=DIAGNOSIS_QOS.durability)
-        self.subscriptions['/fault_diagnosis'] = node.create_subscription(
+        self.subscriptions['/fault_diagnosis'] = subscribe(
             FaultDiagnosis, '/fault_diagnosis', keep('/fault_diagnosis'), dq)
-        self.subscriptions['/wheel_torque_cmd'] = node.create_subscription(
+        self.subscriptions['/wheel_torque_cmd'] = subscribe(
             JointState, '/wheel_torque_cmd', keep('/wheel_torque_cmd'), RECORD_QOS)
-        self.subscriptions['/controller/status'] = node.create_subscription(
+        self.subscriptions['/controller/status'] = subscribe(
             ControllerStatus, '/controller/status', keep('/controller/status'), RECORD_QOS)
-        self.subscriptions['/driver/reference'] = node.create_subscription(
+        self.subscriptions['/driver/reference'] = subscribe(
             DriverReference, '/driver/reference', keep('/driver/reference'), RECORD_QOS)
 
         def on_done(msg):
@@ -148,7 +174,7 @@ def start_recorder(graph: ProcessGraph, node: Any, opts: argparse.Namespace) -> 
     """
     info = json.dumps(run_info_from_opts(opts), sort_keys=True)
     graph.start_node('recorder', 'fourwia_bringup', 'recorder',
-                     ['--all', '--output', str(opts.record),
+                     ['--all', '--output', str(opts.record), '--executor', opts.executor,
                       '--custom-data', f'{RUN_INFO_KEY}={info}'])
 
 
@@ -207,7 +233,7 @@ def run(opts: argparse.Namespace, progress: Any = None,
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain)
     node = Node('bringup_monitor', context=ctx)
-    executor = SingleThreadedExecutor(context=ctx)
+    executor = make_executor(opts.executor, ctx)
     executor.add_node(node)
     graph = ProcessGraph(log_dir, domain_id=domain)
     t_start = time.monotonic()
@@ -221,7 +247,7 @@ def run(opts: argparse.Namespace, progress: Any = None,
             monitor.align_lag_ns = int(4e9 / opts.rate)   # 4 periods
         if can and opts.can_port is None:
             opts.can_port = CAN_PORT_BASE + domain     # one bus per domain: no crosstalk
-        for name, pkg, exe, args in node_commands(opts, scenario):
+        for name, pkg, exe, args in process_commands(opts, scenario, log_dir):
             graph.start_node(name, pkg, exe, args)
         expected = dict(GRAPH_ENDPOINTS)
         for topic in ('/truth/plant', '/wheel_torque_cmd', '/fault_diagnosis',
@@ -236,6 +262,8 @@ def run(opts: argparse.Namespace, progress: Any = None,
         say(f'graph: domain {domain}, logs in {log_dir}; waiting for endpoints to match')
         wait_for_endpoints(node, expected, timeout_s=60.0, check=graph.check_alive)
         wait_for_matched(node, monitor.subscriptions, timeout_s=30.0, check=graph.check_alive)
+        if opts.clock == 'realtime':
+            let_matches_settle(lambda t: spin_once(node, t), graph.check_alive)
         t_ready = time.monotonic() - t_start
         start_plant(node, lambda t: spin_once(node, t), graph.check_alive,
                     started=lambda: bool(monitor.records.truth), say=say,

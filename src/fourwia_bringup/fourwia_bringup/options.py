@@ -39,8 +39,13 @@ DEFAULT_PROFILE_CLOCK = 'cpu'
 RUN_INFO_KEY = 'fourwia_run'
 RUN_INFO_FIELDS = ('scenario', 'mu', 'fault', 'controller', 'driver_lag', 'duration', 'clock',
                    'rate', 'seed', 'executor', 'wire', 'plant_tire', 'sensor_fault',
-                   'vehicle')
+                   'vehicle', 'process')
 
+
+PROCESSES = ('split', 'composed')
+DEFAULT_PROCESS = 'split'
+"""How the nodes are laid out in processes unless --process says otherwise (scripts/bench.py
+measures both; see the README's bench table)."""
 
 CAN_CHANNEL = '239.74.163.2'
 CAN_PORT_BASE = 43200
@@ -66,6 +71,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help='sensor and control rate (default 200)')
     ap.add_argument('--executor', default=DEFAULT_EXECUTOR, choices=EXECUTORS,
                     help=f'executor the nodes spin on (default {DEFAULT_EXECUTOR})')
+    ap.add_argument('--process', default=DEFAULT_PROCESS, choices=PROCESSES,
+                    help='split: each node its own process (a crash stays in its process); '
+                    'composed: the three nodes in one process on one executor (fourwia_bringup '
+                    f'composed; --vehicle sim only) (default {DEFAULT_PROCESS})')
     ap.add_argument('--wire', default=DEFAULT_WIRE, choices=WIRES,
                     help='how the nodes encode and decode messages: their own CDR codecs or '
                     f"rclpy's generated classes (default {DEFAULT_WIRE})")
@@ -135,6 +144,9 @@ def validate(opts: argparse.Namespace) -> None:
         raise ValueError(f'--record {opts.record}: exists (the bag directory is created by the '
                          'recorder; bags are never overwritten)')
     if getattr(opts, 'vehicle', 'sim') == 'can':
+        if getattr(opts, 'process', 'split') == 'composed':
+            raise ValueError('--process composed composes the sim plant: use it with '
+                             '--vehicle sim')
         opts.clock = 'realtime'        # the CAN vehicle steps on the wall clock only
         for item in opts.can_param or ():
             if ':=' not in item:
@@ -167,11 +179,38 @@ def node_base_params(opts: argparse.Namespace) -> dict[str, Any]:
 
 def node_commands(opts: argparse.Namespace,
                   scenario: Scenario) -> list[tuple[str, str, str, list[str]]]:
-    """(name, package, executable, args) of each node for these options.
+    """(name, package, executable, args) of each node for these options, one process each.
 
     :param opts: options as :func:`build_parser` gives them (validated).
     :param scenario: the scenario ``opts.scenario`` names (load_scenario).
     """
+    return [(name, pkg, exe, ros_args(params=params))
+            for name, pkg, exe, params in node_params(opts, scenario)]
+
+
+def process_commands(opts: argparse.Namespace, scenario: Scenario,
+                     params_dir: str | Path) -> list[tuple[str, str, str, list[str]]]:
+    """(name, package, executable, args) of each process for these options: the nodes of
+    :func:`node_commands` (``--process split``), or one ``fourwia_bringup composed`` process
+    whose parameter file (written to ``params_dir/composed.yaml``, one section per node name)
+    gives each node the parameters it has split.
+    """
+    if getattr(opts, 'process', DEFAULT_PROCESS) != 'composed':
+        return node_commands(opts, scenario)
+    import yaml
+
+    path = Path(params_dir) / 'composed.yaml'
+    path.parent.mkdir(parents=True, exist_ok=True)
+    sections = {f'/{name}': {'ros__parameters': params}
+                for name, _, _, params in node_params(opts, scenario)}
+    path.write_text(yaml.safe_dump(sections, sort_keys=True))
+    return [('composed', 'fourwia_bringup', 'composed',
+             ['--ros-args', '--params-file', str(path)])]
+
+
+def node_params(opts: argparse.Namespace,
+                scenario: Scenario) -> list[tuple[str, str, str, dict[str, Any]]]:
+    """(name, package, executable, parameters) of each node for these options."""
     lockstep = opts.clock == 'lockstep'
     faults = 'scenario' if not opts.fault else ','.join(opts.fault)
     base = node_base_params(opts)
@@ -196,21 +235,23 @@ def node_commands(opts: argparse.Namespace,
         diag['friction.mu_known'] = float(opts.mu if opts.mu is not None else scenario.mu)
     if scenario.constant_torque_nm is not None:
         ctrl['constant_torque_nm'] = float(scenario.constant_torque_nm)
-    vehicle = [('plant_node', 'fourwia_plant', 'plant_node', ros_args(params={**plant, **base}))]
+    vehicle = [('plant_node', 'fourwia_plant', 'plant_node', {**plant, **base})]
     if getattr(opts, 'vehicle', 'sim') == 'can':
         vehicle = can_commands(opts, plant, base, scenario)
         # no frame of this CAN carries a position: the bridge's pose is dead-reckoned, so the
         # controller's path feedback (which needs a GPS/INS pose) is off
         ctrl['path.feedback'] = False
-    return vehicle + [
-            ('diagnosis_node', 'fourwia_diagnosis', 'diagnosis_node',
-             ros_args(params={**diag, **base})),
-            ('controller_node', 'fourwia_ftc', 'controller_node',
-             ros_args(params={**ctrl, **base}))]
+    nodes = vehicle + [
+        ('diagnosis_node', 'fourwia_diagnosis', 'diagnosis_node', {**diag, **base}),
+        ('controller_node', 'fourwia_ftc', 'controller_node', {**ctrl, **base})]
+    # not on the command line: extra parameters per node name (scripts/benchmarks' A/B runs)
+    extra = getattr(opts, 'node_extra', None) or {}
+    return [(name, pkg, exe, {**params, **extra.get(name, {})})
+            for name, pkg, exe, params in nodes]
 
 
 def can_commands(opts: argparse.Namespace, plant: dict, base: dict,
-                 scenario: Scenario) -> list[tuple[str, str, str, list[str]]]:
+                 scenario: Scenario) -> list[tuple[str, str, str, dict[str, Any]]]:
     """--vehicle can: the simulated vehicle ECU (the plant's parameters) and the bridge, on the
     bus of --can-interface / --can-channel / --can-port (set by bringup from the domain id)."""
     bus = {'interface': opts.can_interface, 'channel': opts.can_channel,
@@ -222,10 +263,8 @@ def can_commands(opts: argparse.Namespace, plant: dict, base: dict,
     bridge = {**bus, 'rate_hz': opts.rate}
     if scenario.k0_override is not None:
         bridge['vehicle.k0'] = float(scenario.k0_override)
-    return [('can_vehicle', 'fourwia_plant', 'can_vehicle',
-             ros_args(params={**plant, **bus, **extra, **base})),
-            ('can_bridge_node', 'fourwia_can', 'can_bridge_node',
-             ros_args(params={**bridge, **base}))]
+    return [('can_vehicle', 'fourwia_plant', 'can_vehicle', {**plant, **bus, **extra, **base}),
+            ('can_bridge_node', 'fourwia_can', 'can_bridge_node', {**bridge, **base})]
 
 
 # ------------------------------------------------------------------ run description in a bag

@@ -79,6 +79,27 @@ def wait_for_matched(node: Node, subscriptions: Mapping[str, object], timeout_s:
         spin_once(node, poll_s)
 
 
+MATCH_SETTLE_S = 0.5
+"""Realtime runs wait this long after the graph shows every endpoint before the plant starts.
+
+DDS matches the two ends of a writer/reader pair separately: a writer that has matched a reader
+sends it data that the reader drops while it has not matched the writer yet, and the reliable
+protocol repairs it only once the reader side matches. Measured with the transport floor
+(scripts/benchmarks/floor.py, split, started as soon as the plant's writers saw their readers):
+the first 37 commands arrived 168-187 ms late, all at once, which the controller of the graph
+refuses as stale (the 346 ms old sample of issue 15). No endpoint count shows the other half of
+a match, so the start waits; the same runs settled 0.5 s showed no such burst."""
+
+
+def let_matches_settle(spin: Callable[[float], None], check: Callable[[], None],
+                       seconds: float = MATCH_SETTLE_S) -> None:
+    """Spin for ``seconds`` (see :data:`MATCH_SETTLE_S`), checking the graph is alive."""
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        spin(0.02)
+        check()
+
+
 def start_plant(node: Node, spin: Callable[[float], None], check: Callable[[], None],
                 started: Callable[[], bool] = lambda: False,
                 say: Callable[[str], None] | None = None, timeout_s: float = 30.0,

@@ -22,13 +22,15 @@ from typing import Any
 
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
 from fourwia_bringup.bag import BagWriter, full_type_name
 from fourwia_bringup.rosutil import adapt_request_to_offers, message_class, qos_to_dict
+from fourwia_ros.base_node import DEFAULT_EXECUTOR, EXECUTORS
+from fourwia_ros.run import make_executor
 
 DEFAULT_QOS_DEPTH = 1000
 
@@ -195,7 +197,7 @@ class Recorder(Node):
         """Messages received over all topics."""
         return sum(self._received.values())
 
-    def drain(self, executor: SingleThreadedExecutor, idle_s: float = 0.3,
+    def drain(self, executor: Any, idle_s: float = 0.3,
               max_s: float = 10.0) -> None:
         """Take what the middleware holds: spin until no message came for idle_s.
 
@@ -258,6 +260,9 @@ def build_arg_parser() -> argparse.ArgumentParser:
                         help='topic discovery period')
     parser.add_argument('--custom-data', nargs='+', default=[], metavar='KEY=VALUE',
                         help='strings stored in metadata.yaml custom_data (as rosbag2 does)')
+    parser.add_argument('--executor', choices=EXECUTORS, default=DEFAULT_EXECUTOR,
+                        help='executor the recorder spins on: single (SingleThreadedExecutor) '
+                        f'or events (EventsExecutor) (default {DEFAULT_EXECUTOR})')
     parser.add_argument('--summary-json', default=None, metavar='FILE',
                         help='write {"bag":..., "counts": {...}} to FILE at exit')
     return parser
@@ -307,7 +312,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f'error: {err}', file=sys.stderr)
         rclpy.try_shutdown()
         return 2
-    executor = SingleThreadedExecutor()
+    executor = make_executor(args.executor)
     executor.add_node(recorder)
     code = 0
     try:

@@ -45,7 +45,12 @@ from fourwia_model.actuators import applied_u
 from fourwia_model.tire import load_tire_model
 from fourwia_msgs.msg import FaultDiagnosis
 from fourwia_ros.base_node import FourwiaNode
-from fourwia_ros.diagnostics import diagnostic_array, diagnostic_status, refused_values
+from fourwia_ros.diagnostics import (
+    diagnostic_array,
+    diagnostic_status,
+    refused_values,
+    timing_values,
+)
 from fourwia_ros.gate import InvalidInputError, SampleGate
 from fourwia_ros.messages import (
     decode_command,
@@ -57,6 +62,7 @@ from fourwia_ros.params import ParameterError
 from fourwia_ros.qos import DIAGNOSIS_QOS, DIAGNOSTICS_QOS, OUTPUT_QOS, SENSOR_QOS
 from fourwia_ros.run import run_node
 from fourwia_ros.sync import StampSync
+from fourwia_ros.timing import PeriodWatch
 
 
 class DiagnosisNode(FourwiaNode):
@@ -128,6 +134,7 @@ class DiagnosisNode(FourwiaNode):
         self.last_sample_wall: float | None = None
         self.stale = False
         self.stale_entries = 0
+        self.watch = PeriodWatch(1.0 / rate)   # complete samples: periods, late answers
         self.create_timer(0.05, self.watchdog, clock=self.wall)
         self.create_timer(1.0, self.publish_input_status, clock=self.wall)
         self.get_logger().info(f'diagnosis_node: {rate:g} Hz, k0 {self.k0:g}, known_mu '
@@ -167,6 +174,7 @@ class DiagnosisNode(FourwiaNode):
             return
         self.gate.take(t_ns)
         self.last_sample_wall = self.wall_s()
+        self.watch.tick(self.last_sample_wall)
         sample = None
         if self.sync.invalid_parts:
             reason = 'invalid ' + ', '.join(self.sync.invalid_parts)
@@ -192,6 +200,9 @@ class DiagnosisNode(FourwiaNode):
         except InvalidInputError as err:
             self.input_error(err.kind, f'wheel_torque_cmd: {err.detail}')
             return
+        pending = self.pairing.pending
+        if pending and next(iter(pending.values())).prev_ns == t_ns:
+            self.watch.late += 1     # a sample was here before the command it needs
         # What the plant applies: the command clipped to the motor-driver input range.
         self.pairing.add_command(t_ns, applied_u(torque, self.k0, self.u_min, self.u_max))
         self.drain()
@@ -227,6 +238,11 @@ class DiagnosisNode(FourwiaNode):
         self.last_out = out
         msg = encode_diagnosis(t_ns, self.k0, out, new=self.new_message)
         self.publish(self.pub, msg)
+        if not self.lockstep:
+            age = (self.now_ns() - t_ns) * 1e-9
+            self.watch.age(age)
+            if age > self.watch.period_s:
+                self.watch.missed += 1    # the controller's next cycle is due before this
         for i, w in enumerate(WHEELS):
             if out.faulty[i] and not self.announced[i]:
                 self.announced[i] = True
@@ -329,8 +345,14 @@ class DiagnosisNode(FourwiaNode):
              'command_wait_max_s': self.command_wait_max_s, 'stale_entries': self.stale_entries,
              'cannot_tell_samples': self.cannot_tell,
              'sync_dropped': self.sync.dropped, 'sync_duplicates': self.sync.duplicates,
-             **refused_values(self.input_errors)})
+             **refused_values(self.input_errors), **timing_values(self.timing_values())})
         self.publish(self.pub_diag, diagnostic_array(self.get_clock().now().to_msg(), [status]))
+
+    def timing_values(self) -> dict:
+        """Deadline figures (fourwia_ros.timing): periods between complete samples,
+        diagnoses published more than one period after their sample's stamp (missed), samples
+        that waited for their command (late commands), worst sample age (realtime)."""
+        return self.watch.values()
 
 
 def main(args=None) -> int:

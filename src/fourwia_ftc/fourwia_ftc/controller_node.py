@@ -65,7 +65,12 @@ from fourwia_model.actuators import (
 from fourwia_model.tire import load_tire_model
 from fourwia_msgs.msg import ControllerStatus, DriverReference, FaultDiagnosis
 from fourwia_ros.base_node import FourwiaNode
-from fourwia_ros.diagnostics import diagnostic_array, diagnostic_status, refused_values
+from fourwia_ros.diagnostics import (
+    diagnostic_array,
+    diagnostic_status,
+    refused_values,
+    timing_values,
+)
 from fourwia_ros.gate import InvalidInputError, SampleGate
 from fourwia_ros.messages import (
     decode_diagnosis,
@@ -78,6 +83,7 @@ from fourwia_ros.params import ParameterError
 from fourwia_ros.qos import DIAGNOSIS_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, OUTPUT_QOS, SENSOR_QOS
 from fourwia_ros.run import run_node
 from fourwia_ros.sync import StampSync
+from fourwia_ros.timing import PeriodWatch
 
 
 class ControllerNode(FourwiaNode):
@@ -109,6 +115,9 @@ class ControllerNode(FourwiaNode):
                                  'torque on every wheel instead of controlling (the diag-* '
                                  'scenarios), N m; 0 = control', lo=0.0, hi=1000.0,
                                  read_only=True)
+        self.status_every = p('status_every', 1, 'publish controller/status for every Nth '
+                              'cycle (and for every cycle with a fallback or the safe command); '
+                              '1 = every cycle', lo=1, hi=10000, read_only=True)
         defaults = load_controller_config()
         values = {}
         for name in type(defaults).__dataclass_fields__:
@@ -170,6 +179,7 @@ class ControllerNode(FourwiaNode):
         self.cycles = 0
         self.diag_stale_entries = 0
         self.resends_answered = 0
+        self.watch = PeriodWatch(self.dt)   # complete samples: periods, answers after T
         self.wall_clock = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.05, self.watchdog, clock=self.wall_clock)
         self.create_timer(1.0, self.publish_health, clock=self.wall_clock)
@@ -232,6 +242,7 @@ class ControllerNode(FourwiaNode):
         done = self.sync.add(part, t_ns, value, valid)
         if done is None:
             return
+        self.watch.tick(self.wall_s())
         self.gate.take(t_ns)
         reason = ''
         sample = None
@@ -294,6 +305,8 @@ class ControllerNode(FourwiaNode):
             return
         now_s = self.get_clock().now().nanoseconds * 1e-9
         state_age = max(0.0, now_s - t_ns * 1e-9)
+        if not self.lockstep:
+            self.watch.age(state_age)
         diag_age = math.inf if diag is None else max(0.0, sample.t_s - diag.t_s)
         if self.constant_torque > 0:
             # Same torque on every wheel, no control: what the diag-* scenarios drive with.
@@ -302,6 +315,7 @@ class ControllerNode(FourwiaNode):
             out.torque_cmd_nm = np.full(4, self.constant_torque)
             out.fallback, out.status, out.mode, out.safe_mode = None, 'constant', 'constant', False
         elif not self.lockstep and state_age > self.state_timeout_s:
+            self.watch.late += 1
             self.input_error('stale_state', f'sample at {sample.t_s:.3f} s arrived '
                                             f'{state_age * 1e3:.0f} ms old')
             out = self.safe_command(sample.t_s, f'state {state_age * 1e3:.0f} ms old')
@@ -345,10 +359,19 @@ class ControllerNode(FourwiaNode):
         cmd = encode_command(torque, t_ns, new=self.new_message)
         self.publish(self.pub_cmd, cmd)
         self.last_cmd = (t_ns, cmd)
+        if not self.lockstep and self.now_ns() - t_ns > self.watch.period_s * 1e9:
+            self.watch.missed += 1      # the plant's next sample is out before this answer
         self.cycles += 1
         if out.fallback:
             self.fallbacks += 1
-        self.publish(self.pub_status, self.status_msg(cmd.header.stamp, out, diag_age))
+        if out.fallback or out.safe_mode or self.cycles % self.status_every == 0:
+            self.publish(self.pub_status, self.status_msg(cmd.header.stamp, out, diag_age))
+
+    def timing_values(self) -> dict:
+        """Deadline figures (fourwia_ros.timing): periods between complete samples, answers
+        published more than one period after their sample's stamp (missed), samples too old
+        on arrival (late: answered with the safe command), worst sample age (realtime)."""
+        return self.watch.values()
 
     def status_msg(self, stamp, out, diag_age: float) -> ControllerStatus:
         msg = self.new_message(ControllerStatus)
@@ -406,7 +429,7 @@ class ControllerNode(FourwiaNode):
              'safe_entries': self.safe.entries, 'diagnosis_stale_entries': self.diag_stale_entries,
              'fallbacks': self.fallbacks, 'resends_answered': self.resends_answered,
              'sync_dropped': self.sync.dropped, 'sync_duplicates': self.sync.duplicates,
-             **refused_values(self.input_errors)})
+             **refused_values(self.input_errors), **timing_values(self.timing_values())})
         self.publish(self.pub_diag, diagnostic_array(self.get_clock().now().to_msg(), [status]))
 
 

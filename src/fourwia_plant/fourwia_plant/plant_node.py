@@ -51,12 +51,18 @@ from fourwia_plant.mismatch import parse_plant_tire, parse_sensor_faults
 from fourwia_plant.motors import Fault, parse_faults
 from fourwia_plant.scenarios import list_scenarios, load_scenario
 from fourwia_ros.base_node import FourwiaNode
-from fourwia_ros.diagnostics import diagnostic_array, diagnostic_status, refused_values
+from fourwia_ros.diagnostics import (
+    diagnostic_array,
+    diagnostic_status,
+    refused_values,
+    timing_values,
+)
 from fourwia_ros.gate import InvalidInputError
 from fourwia_ros.messages import decode_command, encode_sensors, ns_to_stamp, s_to_ns
 from fourwia_ros.params import ParameterError, check_by
 from fourwia_ros.qos import CLOCK_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, OUTPUT_QOS, SENSOR_QOS
 from fourwia_ros.run import run_node
+from fourwia_ros.timing import PeriodWatch
 
 
 def _parse_faults(spec: str) -> None:
@@ -110,6 +116,11 @@ class PlantNode(FourwiaNode):
                                   lo=0.01, hi=60.0)
         self.autostart = p('autostart', True, 'start once a command publisher and sensor '
                            'subscribers are matched (else wait for ~/start)')
+        self.clock_every = p('clock_every', 1, 'lockstep: publish /clock every Nth step (the '
+                             "nodes' sim clock then lags up to N - 1 steps); 1 = every step",
+                             lo=1, hi=1000, read_only=True)
+        self.publish_truth = p('publish_truth', True, 'publish truth/plant (scoring and '
+                               'recording only; a car has no truth)', read_only=True)
         vehicle = self.vehicle_params()
 
         dt = 1.0 / rate
@@ -138,7 +149,8 @@ class PlantNode(FourwiaNode):
             self.pub_odom = self.create_publisher(Odometry, 'odom', OUTPUT_QOS)
             self.pub_imu = self.create_publisher(Imu, 'imu', OUTPUT_QOS)
             self.pub_ref = self.create_publisher(DriverReference, 'driver/reference', OUTPUT_QOS)
-        self.pub_truth = self.create_publisher(PlantTruth, 'truth/plant', OUTPUT_QOS)
+        self.pub_truth = (self.create_publisher(PlantTruth, 'truth/plant', OUTPUT_QOS)
+                          if self.publish_truth else None)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
         self.pub_done = self.create_publisher(Bool, 'plant/done', LATCHED_QOS)
         if self.SENSORS_ON_ROS:
@@ -170,6 +182,7 @@ class PlantNode(FourwiaNode):
         self.safe_ticks = 0
         self.safe_entry_age_s = math.nan     # command age (wall) when the safe command began
         self.cmd_latency_max_s = 0.0         # realtime: arrival - stamp, largest since status
+        self.watch = PeriodWatch(dt)         # realtime: tick periods, missed deadlines
         self.sample = self.sim.reset()
         self.sent_wall = 0.0
         if self.clock_mode == 'lockstep':
@@ -221,6 +234,10 @@ class PlantNode(FourwiaNode):
         new = self.new_message         # cdr views: cheap to build, published as bytes
         truth = self.sim.truth()
         self.publish_sensors(t_ns, truth)
+        self.sent_wall = time.monotonic()
+        self.refused_current = False
+        if self.pub_truth is None:
+            return
         msg = new(PlantTruth)
         msg.sim_time = float(truth['t_s'])
         msg.mu = float(truth['mu'])
@@ -238,14 +255,12 @@ class PlantNode(FourwiaNode):
         msg.omega = [float(v) for v in state.omega_radps]
         msg.road_wheel_angle = float(truth['delta_rad'])
         self.publish(self.pub_truth, msg)
-        self.sent_wall = time.monotonic()
-        self.refused_current = False
 
     def publish_sensors(self, t_ns: int, truth: dict) -> None:
         """Publish /clock (lockstep) and the sensor sample and driver reference of t_ns."""
         stamp = ns_to_stamp(t_ns)
         new = self.new_message
-        if self.clock_mode == 'lockstep':
+        if self.clock_mode == 'lockstep' and (t_ns // self.dt_ns) % self.clock_every == 0:
             clock = new(ClockMsg)
             clock.clock = stamp
             self.publish(self.pub_clock, clock)
@@ -314,6 +329,8 @@ class PlantNode(FourwiaNode):
                 self.input_error('unknown_stamp', f'wheel_torque_cmd stamped {t_ns * 1e-9:.3f} '
                                  's answers no sample published lately')
                 return
+            if t_ns < self.current_ns:
+                self.watch.late += 1        # the next sample was out before it came
             if self.applied_ns is not None and t_ns <= self.applied_ns:
                 self.late_commands += 1     # older than one applied already: out of order
                 return
@@ -361,8 +378,12 @@ class PlantNode(FourwiaNode):
 
     def realtime_tick(self) -> None:
         if not self.stepping():
+            self.watch.pause()
             return
         now = time.monotonic()
+        self.watch.tick(now)
+        if self.current_ns and self.applied_ns != self.current_ns:
+            self.watch.missed += 1          # sample k+1 goes out with no command for k
         fresh = (self.last_good_cmd_wall is not None
                  and now - self.last_good_cmd_wall <= self.command_timeout_s)
         if fresh:
@@ -414,6 +435,11 @@ class PlantNode(FourwiaNode):
         self.get_logger().info(f'fault injected: {fault.to_string()}')
         return response
 
+    def timing_values(self) -> dict:
+        """Deadline figures (fourwia_ros.timing; realtime: tick periods, samples published
+        without a command for the previous one, commands that came after the next sample)."""
+        return self.watch.values()
+
     def publish_status(self) -> None:
         level = DiagnosticStatus.WARN if self.safe_mode or self.input_errors else \
             DiagnosticStatus.OK
@@ -428,7 +454,8 @@ class PlantNode(FourwiaNode):
              'safe_entry_command_age_s': self.safe_entry_age_s,
              'command_timeout_s': self.command_timeout_s,
              'command_latency_max_s': self.cmd_latency_max_s,
-             'faults': self.sim.faults.to_string(), **refused_values(self.input_errors)})
+             'faults': self.sim.faults.to_string(), **refused_values(self.input_errors),
+             **timing_values(self.timing_values())})
         self.cmd_latency_max_s = 0.0
         self.publish(self.pub_diag, diagnostic_array(self.get_clock().now().to_msg(), [status]))
 

@@ -36,3 +36,13 @@ def refused_values(input_errors: dict[str, int]) -> dict[str, int]:
     """The node's refused-input counts as /diagnostics key-values: ``refused_<kind>`` per kind
     (kinds sorted; see fourwia_ros.gate for what each kind means)."""
     return {f'refused_{k}': v for k, v in sorted(input_errors.items())}
+
+
+def timing_values(values: dict[str, Any]) -> dict[str, Any]:
+    """A node's deadline figures (its :class:`fourwia_ros.timing.PeriodWatch` values: worst
+    period, stalls, missed deadlines, late commands, worst input age) with this process's
+    garbage-collector pauses (:func:`fourwia_ros.timing.gc_watch`), as /diagnostics
+    key-values."""
+    from fourwia_ros.timing import gc_watch
+
+    return {**values, **gc_watch().values()}

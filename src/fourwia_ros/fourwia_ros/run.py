@@ -9,6 +9,7 @@ and a launch file set them like any other parameter.
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import sys
@@ -23,6 +24,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from fourwia_ros.base_node import EXECUTORS, FourwiaNode
 from fourwia_ros.params import ParameterError
+from fourwia_ros.timing import TIMING_MARKER, gc_watch, nan_to_none, settle_gc
 
 
 def make_executor(kind: str, context: Any = None) -> Any:
@@ -93,13 +95,36 @@ def flush_publishers(node: Any, timeout_s: float = 1.0) -> None:
 
 
 def run_node(make_node: Callable[[], FourwiaNode], args: Sequence[str] | None = None) -> int:
-    """Create a node, spin it until SIGINT/SIGTERM, and shut down cleanly.
-
-    The node is created first; its ``executor`` parameter then picks the executor, and a
-    non-empty ``profile_dir`` profiles the spinning (see :func:`start_profiler`).
+    """Create a node, spin it until SIGINT/SIGTERM, and shut down cleanly (one node per process:
+    :func:`run_nodes` with one factory).
 
     :param make_node: builds the node (after rclpy.init).
     :param args: command-line arguments (default: sys.argv).
+    :return: process exit code: 0 on a clean shutdown, 2 on refused parameters.
+    """
+    return run_nodes([make_node], args)
+
+
+def run_nodes(factories: Sequence[Callable[[], Any]], args: Sequence[str] | None = None,
+              name: str | None = None) -> int:
+    """Create several nodes in this process, spin them on one executor until SIGINT/SIGTERM,
+    and shut down cleanly: the rclpy analogue of an rclcpp component container.
+
+    The nodes are created in order (after rclpy.init); the first node's ``executor`` parameter
+    picks the executor (every node must name the same one) and a non-empty ``profile_dir``
+    profiles the spinning thread (:func:`start_profiler`; the file is named after ``name``, or
+    the node when there is one). After set-up the garbage collector is settled
+    (:func:`fourwia_ros.timing.settle_gc`). Nothing here knows what the nodes are: whoever
+    manages their states (lifecycle transitions) does so through their own services.
+
+    At exit each node prints its publish counts (:data:`fourwia_ros.base_node.COUNTS_MARKER`)
+    and, when it keeps them, its deadline figures (:data:`fourwia_ros.timing.TIMING_MARKER`,
+    from its ``timing_values()``) with the process's garbage-collector pauses.
+
+    :param factories: each builds one node.
+    :param args: command-line arguments (default: sys.argv); ``--ros-args`` apply to every
+        node (a ``--params-file`` keyed by node name gives each its own).
+    :param name: the process's name for the profile file.
     :return: process exit code: 0 on a clean shutdown, 2 on refused parameters.
     """
     # SIGINT/SIGTERM only set a flag, checked between callbacks: a signal never lands in the
@@ -117,18 +142,26 @@ def run_node(make_node: Callable[[], FourwiaNode], args: Sequence[str] | None = 
 
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, on_signal)
-    node = None
+    gcw = gc_watch()
+    nodes: list[Any] = []
     executor = None
     profiler = None
     profile_dir = ''
     code = 0
     try:
-        node = make_node()
-        executor = make_executor(node.get_parameter('executor').value)
-        executor.add_node(node)
-        profile_dir = node.get_parameter('profile_dir').value
+        for make in factories:
+            nodes.append(make())
+        kinds = {n.get_parameter('executor').value for n in nodes}
+        if len(kinds) > 1:
+            raise ParameterError(f'executor: the nodes of one process must share one, got '
+                                 f'{sorted(kinds)}')
+        executor = make_executor(kinds.pop())
+        for node in nodes:
+            executor.add_node(node)
+        profile_dir = nodes[0].get_parameter('profile_dir').value
+        settle_gc()
         if profile_dir:
-            profiler = start_profiler(node.get_parameter('profile_clock').value)
+            profiler = start_profiler(nodes[0].get_parameter('profile_clock').value)
         # spin_once in a loop, not spin(): the EventsExecutor's spin() was seen here to never
         # fire timers; spin_once serves both executors the same way.
         while rclpy.ok() and not stop.is_set():
@@ -140,8 +173,10 @@ def run_node(make_node: Callable[[], FourwiaNode], args: Sequence[str] | None = 
         code = 2
     finally:
         if profiler is not None:
-            stop_profiler(profiler, profile_dir, node.get_name())
-        if node is not None:
+            stop_profiler(profiler, profile_dir,
+                          name or (nodes[0].get_name() if len(nodes) == 1 else 'composed'))
+        for node in nodes:
+            report_timing(node, gcw)
             node.report_counts()
             flush_publishers(node)
             if executor is not None:
@@ -151,3 +186,15 @@ def run_node(make_node: Callable[[], FourwiaNode], args: Sequence[str] | None = 
             executor.shutdown()
         rclpy.try_shutdown()
     return code
+
+
+def report_timing(node: Any, gcw: Any) -> None:
+    """Print the node's deadline figures and the process's GC pauses as one JSON line."""
+    values = getattr(node, 'timing_values', None)
+    if values is None:
+        return
+    try:
+        data = {'node': node.get_name(), **values(), **gcw.values()}
+    except Exception as err:  # noqa: BLE001  (a report must never hide the shutdown)
+        data = {'node': node.get_name(), 'error': repr(err)}
+    print(f'{TIMING_MARKER} {json.dumps(nan_to_none(data))}', flush=True)
