@@ -200,7 +200,7 @@ def _children(pid: int) -> dict[int, str]:
 def test_killed_node_fails_bringup_loudly(tmp, victim):
     domain = pick_domain_id(_BASE)
     cmd = [sys.executable, str(ROOT / 'scripts' / 'bringup.py'), '--scenario', 'j-turn',
-           '--duration', '30', '--domain-id', str(domain), '--log-dir',
+           '--process', 'split', '--duration', '30', '--domain-id', str(domain), '--log-dir',
            str(tmp / f'kill-{victim}')]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:

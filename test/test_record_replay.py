@@ -44,6 +44,7 @@ def recorded(tmp_path_factory):
     bag_dir = base / 'jturn'
     opts = build_parser().parse_args([
         '--scenario', 'j-turn', '--duration', '4', '--record', str(bag_dir),
+        '--process', 'split',   # per-node logs and counts below
         '--log-dir', str(base / 'logs'), '--domain-id', str(pick_domain_id()), '--quiet'])
     validate(opts)
     summary = run(opts)

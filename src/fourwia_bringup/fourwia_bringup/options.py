@@ -43,9 +43,26 @@ RUN_INFO_FIELDS = ('scenario', 'mu', 'fault', 'controller', 'driver_lag', 'durat
 
 
 PROCESSES = ('split', 'composed')
-DEFAULT_PROCESS = 'split'
-"""How the nodes are laid out in processes unless --process says otherwise (scripts/bench.py
-measures both; see the README's bench table)."""
+DEFAULT_PROCESS = 'composed'
+"""How the nodes are laid out in processes unless --process says otherwise (--vehicle sim;
+the CAN vehicle is always split). Composed because it holds the rate better on this machine:
+scripts/bench.py measures both, side by side with the transport floor (README, Speed)."""
+
+
+def resolve_process(opts: Any) -> str:
+    """The process layout of these options (``opts.process``, set here when not given).
+
+    :raises ValueError: composed with --vehicle can (the ECU and the bridge are split).
+    """
+    can = getattr(opts, 'vehicle', 'sim') == 'can'
+    process = getattr(opts, 'process', None)
+    if process is None:
+        process = 'split' if can else DEFAULT_PROCESS
+    if can and process == 'composed':
+        raise ValueError('--process composed composes the sim plant: use it with '
+                         '--vehicle sim')
+    opts.process = process
+    return process
 
 CAN_CHANNEL = '239.74.163.2'
 CAN_PORT_BASE = 43200
@@ -71,10 +88,11 @@ def build_parser() -> argparse.ArgumentParser:
                     help='sensor and control rate (default 200)')
     ap.add_argument('--executor', default=DEFAULT_EXECUTOR, choices=EXECUTORS,
                     help=f'executor the nodes spin on (default {DEFAULT_EXECUTOR})')
-    ap.add_argument('--process', default=DEFAULT_PROCESS, choices=PROCESSES,
+    ap.add_argument('--process', default=None, choices=PROCESSES,
                     help='split: each node its own process (a crash stays in its process); '
                     'composed: the three nodes in one process on one executor (fourwia_bringup '
-                    f'composed; --vehicle sim only) (default {DEFAULT_PROCESS})')
+                    f'composed; --vehicle sim only) (default {DEFAULT_PROCESS} with --vehicle '
+                    'sim, split with --vehicle can)')
     ap.add_argument('--wire', default=DEFAULT_WIRE, choices=WIRES,
                     help='how the nodes encode and decode messages: their own CDR codecs or '
                     f"rclpy's generated classes (default {DEFAULT_WIRE})")
@@ -143,10 +161,8 @@ def validate(opts: argparse.Namespace) -> None:
     if opts.record is not None and Path(opts.record).exists():
         raise ValueError(f'--record {opts.record}: exists (the bag directory is created by the '
                          'recorder; bags are never overwritten)')
+    resolve_process(opts)
     if getattr(opts, 'vehicle', 'sim') == 'can':
-        if getattr(opts, 'process', 'split') == 'composed':
-            raise ValueError('--process composed composes the sim plant: use it with '
-                             '--vehicle sim')
         opts.clock = 'realtime'        # the CAN vehicle steps on the wall clock only
         for item in opts.can_param or ():
             if ':=' not in item:
@@ -195,7 +211,7 @@ def process_commands(opts: argparse.Namespace, scenario: Scenario,
     whose parameter file (written to ``params_dir/composed.yaml``, one section per node name)
     gives each node the parameters it has split.
     """
-    if getattr(opts, 'process', DEFAULT_PROCESS) != 'composed':
+    if resolve_process(opts) != 'composed':
         return node_commands(opts, scenario)
     import yaml
 

@@ -56,6 +56,11 @@ class Recorder(Node):
     :param custom_data: strings for metadata.yaml custom_data.
     :param node_name: the node's name.
     :param context: rclpy context (None: the default one).
+    :param message_info: take each message with its middleware info (the source timestamp,
+        the publish time of a message without a header stamp). False for rclpy's
+        EventsExecutor, which in Jazzy cannot call a callback that takes message info
+        (SystemError 'null argument to internal routine'): such messages then get their
+        receive time as publish time.
     :raises ValueError: if neither topics nor record_all nor topic_types are given.
     :raises FileExistsError: if the output exists.
     """
@@ -66,7 +71,8 @@ class Recorder(Node):
                  qos_depth: int = DEFAULT_QOS_DEPTH, discovery_period_s: float = 0.1,
                  compression: str = 'zstd', flush_interval_s: float = 1.0,
                  custom_data: dict[str, str] | None = None,
-                 node_name: str = 'recorder', context: Context | None = None) -> None:
+                 node_name: str = 'recorder', context: Context | None = None,
+                 message_info: bool = True) -> None:
         if not topics and not record_all and not topic_types:
             raise ValueError('nothing to record: give topics, topic_types or record_all')
         if qos_depth < 1:
@@ -85,6 +91,7 @@ class Recorder(Node):
         self._received: dict[str, int] = {}
         self._matched: dict[str, int] = {}      # publishers each subscription has matched
         self._closed = False
+        self._message_info = message_info
         for topic, type_name in (topic_types or {}).items():
             name = self.resolve_topic_name(topic)
             self._subscribe(name, full_type_name(type_name), [])
@@ -159,9 +166,14 @@ class Recorder(Node):
         else:
             self._pending_channel[topic] = type_name
         self._received[topic] = 0
-        self._topic_subs[topic] = self.create_subscription(
-            msg_type, topic, lambda data, info, t=topic: self._on_message(t, data, info),
-            qos, raw=True)
+        if self._message_info:
+            def callback(data, info, t=topic):
+                self._on_message(t, data, info)
+        else:
+            def callback(data, t=topic):
+                self._on_message(t, data, None)
+        self._topic_subs[topic] = self.create_subscription(msg_type, topic, callback, qos,
+                                                           raw=True)
         self.get_logger().info(
             f'Subscribed to {topic} [{type_name}] reliability={qos.reliability.name} '
             f'durability={qos.durability.name} depth={qos.depth}')
@@ -307,7 +319,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                             include_hidden=args.include_hidden_topics, exclude=args.exclude,
                             qos_depth=args.qos_depth, discovery_period_s=args.polling_interval,
                             compression=args.compression, flush_interval_s=args.flush_interval,
-                            custom_data=custom_data)
+                            custom_data=custom_data, message_info=args.executor != 'events')
     except (ValueError, FileExistsError, OSError) as err:
         print(f'error: {err}', file=sys.stderr)
         rclpy.try_shutdown()

@@ -46,9 +46,9 @@ COUNTS_MARKER = 'FOURWIA_PUBLISHED'
 """Prefix of the stdout line in which each node reports its per-topic publish counts at exit."""
 
 EXECUTORS = ('single', 'events')
-DEFAULT_EXECUTOR = 'single'
+DEFAULT_EXECUTOR = 'events'
 """What the nodes spin on unless their ``executor`` parameter says otherwise (scripts/bench.py
-measures both; see :func:`fourwia_ros.run.make_executor` for why 'single')."""
+measures both; see :func:`fourwia_ros.run.make_executor` for why 'events')."""
 WIRES = ('cdr', 'rclpy')
 PROFILE_CLOCKS = ('cpu', 'wall')
 

@@ -6,24 +6,29 @@
   every message published. The publisher's depth is what a slow reliable reader can fall behind
   before it loses samples (0.5 s at 200 Hz); the control nodes never act on a backlog: they pair
   by stamp and drop what is older than the newest complete sample.
-* :data:`OUTPUT_QOS`: what the nodes *publish* those streams with: as SENSOR_QOS but
-  TRANSIENT_LOCAL. The control nodes subscribe VOLATILE (SENSOR_QOS) and so never get history
-  (a restarted node does not act on old samples); a recorder or monitor subscribes
-  TRANSIENT_LOCAL (:data:`RECORD_QOS`) and gets the samples published in the moment between its
-  reader matching the writer and the writer matching the reader (DDS discovery is two one-way
-  matches): without it the first messages of a run were seen lost to the monitor.
+* :data:`OUTPUT_QOS`: what the nodes *publish* those streams with: TRANSIENT_LOCAL, KEEP_LAST
+  1000. A reliable KEEP_LAST writer overwrites what a reader has not acknowledged yet once its
+  depth is full, so the writer's depth is the slack of every slow reliable reader: with 100, a
+  monitor descheduled for ~0.1 s in a 5x-real-time lockstep run (about 1000 messages a second
+  per topic) lost a message on several topics at once (measured with one extra busy process
+  per core); with 1000 none was lost. The control nodes subscribe VOLATILE (SENSOR_QOS) and so
+  never get history (a restarted node does not act on old samples); a recorder or monitor
+  subscribes TRANSIENT_LOCAL (:data:`RECORD_QOS`) and gets the samples published in the moment
+  between its reader matching the writer and the writer matching the reader (DDS discovery is
+  two one-way matches): without it the first messages of a run were seen lost to the monitor.
 * :data:`RECORD_QOS`: what recorders and monitors subscribe with: RELIABLE, TRANSIENT_LOCAL,
   KEEP_LAST 1000.
-* :data:`DIAGNOSIS_QOS` for fault_diagnosis: RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 100: every
-  estimate reaches the controller (which pairs it by stamp: depth 1 would let a newer estimate
-  overwrite one not yet delivered), and a late-joining controller gets the newest at once.
+* :data:`DIAGNOSIS_QOS` for fault_diagnosis: RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 1000 (the
+  writer's slack, as OUTPUT_QOS): every estimate reaches the controller (which pairs it by
+  stamp: depth 1 would let a newer estimate overwrite one not yet delivered), and a
+  late-joining controller gets the newest at once.
 * :data:`LATCHED_QOS` for plant/done: RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 1 (as nav2 latches
   poses).
 * :data:`DIAGNOSTICS_QOS` for ``/diagnostics``: RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 10. The
   standard aggregators subscribe volatile, which matches; a recorder subscribing transient local
   also gets the 1 Hz reports a node sent before discovery matched it (seen: 1.4-2.4 s with
   LOCALHOST discovery).
-* :data:`CLOCK_QOS` for ``/clock``: RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 100, as OUTPUT_QOS:
+* :data:`CLOCK_QOS` for ``/clock``: RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 1000, as OUTPUT_QOS:
   rclpy's time source subscribes best effort, volatile, depth 1 (matches, takes the newest); a
   recorder subscribes reliable transient local and gets every tick (with depth 1 a recorder lost
   17 of 801 ticks).
@@ -40,9 +45,9 @@ def _reliable(depth: int, durability: DurabilityPolicy) -> QoSProfile:
 
 
 SENSOR_QOS = _reliable(100, DurabilityPolicy.VOLATILE)
-OUTPUT_QOS = _reliable(100, DurabilityPolicy.TRANSIENT_LOCAL)
+OUTPUT_QOS = _reliable(1000, DurabilityPolicy.TRANSIENT_LOCAL)
 RECORD_QOS = _reliable(1000, DurabilityPolicy.TRANSIENT_LOCAL)
-DIAGNOSIS_QOS = _reliable(100, DurabilityPolicy.TRANSIENT_LOCAL)
+DIAGNOSIS_QOS = _reliable(1000, DurabilityPolicy.TRANSIENT_LOCAL)
 LATCHED_QOS = _reliable(1, DurabilityPolicy.TRANSIENT_LOCAL)
 DIAGNOSTICS_QOS = _reliable(10, DurabilityPolicy.TRANSIENT_LOCAL)
-CLOCK_QOS = _reliable(100, DurabilityPolicy.TRANSIENT_LOCAL)
+CLOCK_QOS = _reliable(1000, DurabilityPolicy.TRANSIENT_LOCAL)

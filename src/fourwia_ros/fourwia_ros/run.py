@@ -31,16 +31,16 @@ def make_executor(kind: str, context: Any = None) -> Any:
     """The executor a node spins on: 'single' or 'events' (see :data:`EXECUTORS`).
 
     'single' is rclpy's SingleThreadedExecutor, which rebuilds a wait set in Python for every
-    callback. 'events' is rclpy's EventsExecutor (rclpy.experimental): rmw's listeners queue
-    events and the executor dispatches them from C++, one callback per event, timers from a C++
-    timer thread (spin_once serves it as it serves 'single'). Measured side by side by
-    scripts/bench.py (lockstep 200 Hz, same run): 'events' costs ~40 % less CPU per step over
-    the three nodes and the graph runs correspondingly faster, with identical results (the
-    nodes pair by stamp, never by arrival order). It is not the default yet because the
-    graph's consumers in fourwia_bringup (the bringup monitor, the recorder) spin on
-    SingleThreadedExecutor with KEEP_LAST readers: against the faster graph they fell more
-    than their depth behind on a loaded machine and lost messages (graph tests failed that
-    pass with 'single'); they need the same executor (and decoded raw subscriptions) first.
+    callback. 'events' (the default) is rclpy's EventsExecutor (rclpy.experimental): rmw's
+    listeners queue events and the executor dispatches them from C++, one callback per event,
+    timers from a C++ timer thread (spin_once serves it as it serves 'single'). Measured side
+    by side by scripts/bench.py (lockstep 200 Hz, same run): 'events' costs ~40 % less CPU per
+    step over the three nodes and the graph runs correspondingly faster, with identical results
+    (the nodes pair by stamp, never by arrival order). It used to lose messages in the graph's
+    consumers (the bringup monitor and the recorder kept SingleThreadedExecutor and rclpy's
+    message conversion and fell more than their depth behind); they now spin on the same
+    executor with raw subscriptions (the monitor decodes with fourwia_ros.cdr) and deep
+    reliable queues, and the record/replay tests count every message on either executor.
 
     Callback groups: each node keeps rclpy's default (one mutually exclusive group) and a
     single thread. Every callback touches the node's state (the stamp pairing, the estimator,
