@@ -28,6 +28,7 @@ from typing import Any, Sequence
 
 import rclpy
 from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
@@ -137,6 +138,32 @@ class Monitor:
     def log(self) -> dict[str, Any]:
         """Arrays in the layout of fourwia_eval.closed_loop's log (rows: truth samples)."""
         return self.records.log(self.align_lag_ns)
+
+
+def drain_with_wait_set(node: Any, executor: Any, context: Any, count: Any,
+                        idle_s: float = 0.3, max_s: float = 5.0) -> None:
+    """Take what the node's readers still hold with a wait set (SingleThreadedExecutor), then
+    put the node back on ``executor``.
+
+    A wait set sees every reader that holds data, whatever events were or were not signalled;
+    after the run this makes sure that nothing an events executor might have left untaken is
+    lost to the scoring (``count()`` rising = messages taken; spun until it has been still for
+    ``idle_s``, at most ``max_s``).
+    """
+    executor.remove_node(node)
+    single = SingleThreadedExecutor(context=context)
+    single.add_node(node)
+    try:
+        start = last_change = time.monotonic()
+        last = count()
+        while time.monotonic() - last_change < idle_s and time.monotonic() - start < max_s:
+            single.spin_once(timeout_sec=0.02)
+            if count() != last:
+                last, last_change = count(), time.monotonic()
+    finally:
+        single.remove_node(node)
+        single.shutdown()
+        executor.add_node(node)
 
 
 def read_counts(graph: ProcessGraph) -> dict[str, int]:
@@ -303,6 +330,11 @@ def run(opts: argparse.Namespace, progress: Any = None,
                 quiet_since, last_total = time.monotonic(), total
             elif time.monotonic() - quiet_since > 1.0:
                 break
+        before = sum(monitor.received.values())
+        drain_with_wait_set(node, executor, ctx, lambda: sum(monitor.received.values()))
+        late = sum(monitor.received.values()) - before
+        if late and not isinstance(executor, SingleThreadedExecutor):
+            say(f'the final wait-set drain took {late} messages the events executor had left')
         codes = stop_graph(graph)
         bad = {n: c for n, c in codes.items() if c != 0}
         if bad:

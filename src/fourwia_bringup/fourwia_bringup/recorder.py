@@ -22,7 +22,7 @@ from typing import Any
 
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
@@ -331,6 +331,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         while stop['signal'] is None and rclpy.ok():
             executor.spin_once(timeout_sec=0.05)
         recorder.drain(executor)
+        if args.executor != 'single':
+            # a wait set sees every reader still holding data, whatever events were signalled
+            executor.remove_node(recorder)
+            single = SingleThreadedExecutor()
+            single.add_node(recorder)
+            recorder.drain(single)
+            single.remove_node(recorder)
+            single.shutdown()
+            executor.add_node(recorder)
     except ExternalShutdownException:
         pass
     except Exception as err:  # noqa: BLE001 - still close the bag, then report

@@ -91,6 +91,7 @@ class GcWatch:
         self.count = [0, 0, 0]
         self.max_s = [0.0, 0.0, 0.0]
         self.total_s = 0.0
+        self.frozen = 0          # objects moved to the permanent generation by settle_gc
         self._t0 = 0.0
         gc.callbacks.append(self._callback)
 
@@ -114,7 +115,7 @@ class GcWatch:
     def values(self) -> dict[str, Any]:
         return {'gc_collections': sum(self.count), 'gc_full_collections': self.count[2],
                 'gc_pause_max_s': max(self.max_s), 'gc_pause_total_s': self.total_s,
-                'gc_frozen_objects': gc.get_freeze_count()}
+                'gc_frozen_objects': self.frozen}
 
 
 _GC_WATCH: GcWatch | None = None
@@ -140,6 +141,9 @@ def settle_gc(threshold0: int = 10_000) -> None:
     gc.set_threshold(max(threshold0, 1), t1, t2)
     if _GC_WATCH is not None:
         _GC_WATCH.reset()
+        # counted once here: gc.get_freeze_count() walks the permanent generation (measured
+        # 5.6 ms per call in a composed graph: not for a 1 Hz status in the loop)
+        _GC_WATCH.frozen = gc.get_freeze_count()
 
 
 def nan_to_none(values: dict[str, Any]) -> dict[str, Any]:
