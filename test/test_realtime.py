@@ -182,3 +182,24 @@ def test_realtime_straight_line_with_one_extra_busy_process(tmp_path):
           f'load {os.getloadavg()[0]:.1f}')
     assert [d['wheel'] for d in det] == ['rr'] and 2.0 < det[0]['time_s'] < 3.0, det
     assert summary['tracking']['lateral_error_max_m'] <= 0.2
+
+
+def test_lockstep_first_sample_never_takes_its_own_diagnosis():
+    """Composed, the diagnosis of the run's first sample can reach the controller before the
+    sample's last part: the controller still answers it without a diagnosis (as in-process),
+    so a composed lockstep run is repeatable."""
+    from types import SimpleNamespace as Ns
+
+    from fourwia_ftc.pairing import DiagnosisPairing
+
+    pairing = DiagnosisPairing(lockstep=True)
+    pairing.add_diagnosis(0, Ns(t_s=0.0))
+    pairing.queue(0, Ns(t_s=0.0), (0.0, 0.0), 0.0)
+    assert pairing.ready()
+    assert pairing.diagnosis_for(pairing.pop()) is None
+    pairing.queue(5_000_000, Ns(t_s=0.005), (0.0, 0.0), 0.0)   # the next: paired by stamp
+    assert pairing.diagnosis_for(pairing.pop()).t_s == 0.0
+    realtime = DiagnosisPairing(lockstep=False)          # realtime: the newest, always
+    realtime.add_diagnosis(0, Ns(t_s=0.0))
+    realtime.queue(0, Ns(t_s=0.0), (0.0, 0.0), 0.0)
+    assert realtime.diagnosis_for(realtime.pop()).t_s == 0.0

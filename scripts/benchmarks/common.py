@@ -141,3 +141,19 @@ def finite_json(obj: Any) -> Any:
     except (TypeError, ValueError):
         return str(obj)
     return val if math.isfinite(val) else None
+
+
+def spin_until_sigint(ctx: Any, executor: Any) -> None:
+    """A bench child's loop: spin ``executor`` until SIGINT (or the context shuts down)."""
+    import signal
+
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    stop: list[int] = []
+    signal.signal(signal.SIGINT, lambda *a: stop.append(1))
+    try:
+        while not stop and rclpy.ok(context=ctx):
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass

@@ -23,7 +23,6 @@ QoS as the graph's (fourwia_ros.qos). The nodes of one process share one executo
 
 from __future__ import annotations
 
-import signal
 import struct
 import sys
 import time
@@ -158,27 +157,23 @@ def serve(domain_id: int, executor: str, roles: list[str], rate_hz: float, durat
     """A floor process: these roles' nodes on one executor until SIGINT."""
     import rclpy
     from rclpy.context import Context
-    from rclpy.executors import ExternalShutdownException
 
+    from fourwia_bringup.ready import MATCH_SETTLE_S
     from fourwia_ros.run import make_executor
     from fourwia_ros.timing import settle_gc
 
+    from .common import spin_until_sigint
+
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain_id)
-    from fourwia_bringup.ready import MATCH_SETTLE_S
 
     nodes = make_nodes(ctx, roles, rate_hz, duration_s, subscribers, MATCH_SETTLE_S)
     ex = make_executor(executor, ctx)
     for n in nodes:
         ex.add_node(n)
     settle_gc()
-    stop: list[int] = []
-    signal.signal(signal.SIGINT, lambda *a: stop.append(1))
     try:
-        while not stop and rclpy.ok(context=ctx):
-            ex.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        spin_until_sigint(ctx, ex)
     finally:
         ex.shutdown()
         for n in nodes:

@@ -17,7 +17,7 @@ import sys
 import time
 from typing import Any
 
-from .common import bench_domain_id, dig, say, stats_ms, vmrss_kb
+from .common import bench_domain_id, dig, say, spin_until_sigint, stats_ms, vmrss_kb
 
 ROUNDS = 2000
 WARMUP = 50
@@ -48,20 +48,13 @@ def _close(ctx: Any, node: Any, ex: Any) -> None:
 
 def serve(domain_id: int, kind: str) -> int:
     """The child: echo /bench/ping to /bench/pong until SIGINT."""
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
     from std_msgs.msg import Float64MultiArray
 
     ctx, node, ex = _context(domain_id, 'bench_pong', kind)
     pub = node.create_publisher(Float64MultiArray, '/bench/pong', 10)
     node.create_subscription(Float64MultiArray, '/bench/ping', pub.publish, 10)
-    stop: list[int] = []
-    signal.signal(signal.SIGINT, lambda *a: stop.append(1))
     try:
-        while not stop and rclpy.ok(context=ctx):
-            ex.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        spin_until_sigint(ctx, ex)
     finally:
         _close(ctx, node, ex)
     return 0

@@ -97,4 +97,11 @@ class DiagnosisPairing:
             diag = self.diagnoses.get(p.prev_ns)
             if diag is not None:
                 return diag
+        if self.lockstep and self.latest is not None and p.sample is not None \
+                and self.latest.t_s >= p.sample.t_s:
+            # the diagnosis of this very sample (or a later one) came first: not one the
+            # controller could have had before it (the run's first sample with the three nodes
+            # in one process); the newest one before it, if any
+            older = [d for ts, d in self.diagnoses.items() if ts < p.t_ns]
+            return older[-1] if older else None
         return self.latest
