@@ -15,14 +15,19 @@ Parts (modules of scripts/benchmarks/, each figure beside its baseline from the 
   allocation  ControlAllocator.allocate (OSQP, onboard) against the exact oracle
               fourwia_eval.active_set on the closed-loop problems and 10,000 random ones
   lockstep    the graph in lockstep at 100-1000 Hz with bringup's monitor load, CPU per process,
-              graph = in-process check, executor x wire A/B (bringup --executor / --wire)
+              graph = in-process check, executor x wire A/B (bringup --executor / --wire),
+              split / composed (--process), what truth/plant, controller/status and /clock
+              cost per step (streams A/B)
   pingpong    bare rclpy round trip between two processes, per executor
-  realtime    the graph on the wall clock at 200 / 500 / 1000 Hz: stamp-to-command latency,
-              missed deadlines
+  realtime    the graph on the wall clock at 200 / 500 / 1000 Hz, split and composed, quiet and
+              with one extra busy process, each run beside the transport floor of the same
+              layout (benchmarks/floor.py): stamp-to-command latency, missed deadlines, rate
+              fraction, CPU per step, worst sample age at the controller, stalls
   campaign    the fault-campaign engine: runs/s of a serial loop vs 1 and 2 Dask workers
   (memory and start-up come from the lockstep and realtime runs)
 
-Full run about 4 minutes on an idle machine, --quick about 2. Progress goes to stderr, the table
+Full run about 15 minutes on an idle machine (the 200 Hz split realtime runs are 60 s each,
+floor and graph, quiet and loaded), --quick about 4. Progress goes to stderr, the table
 (markdown) to stdout; --json FILE writes every figure, with the headline keys at the top level.
 Node processes can be profiled with scripts/bringup.py --profile DIR.
 """
