@@ -107,7 +107,7 @@ def run(quick: bool, results: dict[str, Any]) -> dict[str, Any]:
     streams: dict[str, list] = {k: [] for k in STREAM_AB}
     for r in range(rounds):
         for key, extra in STREAM_AB.items():
-            say(f'lockstep: streams round {r + 1}, 200 Hz {short:g} s split, {key}')
+            say(f'lockstep: streams round {r + 1}, 200 Hz {short:g} s, {key}')
             g = run_graph(200, 'lockstep', short, listen=False, node_extra=extra)
             streams[key].append(_entry(g))
             say(f'   {g["realtime_factor"]:.2f}x real time, CPU us/step '
@@ -180,7 +180,7 @@ def rows(fig: dict[str, Any], results: dict[str, Any]) -> list[tuple]:
         base = streams['all']['cpu_us_per_step_total_median']
         for k, v in streams.items():
             tot = v['cpu_us_per_step_total_median']
-            out.append((f'  streams A/B lockstep 200 Hz split, no monitor, {k}: CPU us/step '
+            out.append((f'  streams A/B lockstep 200 Hz, no monitor, {k}: CPU us/step '
                         f'(median of {len(v["runs"])}); x real time',
                         f'{tot:.0f}; {v["realtime_factor_median"]:.2f}x', f'all {base:.0f}',
                         f'{tot - base:+.0f} us'))
