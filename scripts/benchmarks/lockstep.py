@@ -61,6 +61,19 @@ def equivalence(graph: dict[str, Any], inproc: dict[str, Any]) -> dict[str, Any]
     return out
 
 
+def _medians(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """Median figures of repeated runs of one variant (x real time, CPU per step per process
+    and in all), with the runs."""
+    return {'realtime_factor': [e['realtime_factor'] for e in runs],
+            'realtime_factor_median': statistics.median(e['realtime_factor'] for e in runs),
+            'cpu_us_per_step_median': {
+                name: statistics.median(e['cpu_us_per_step'][name] for e in runs)
+                for name in runs[0]['cpu_us_per_step']},
+            'cpu_us_per_step_total_median': statistics.median(
+                sum(e['cpu_us_per_step'].values()) for e in runs),
+            'runs': runs}
+
+
 def run(quick: bool, results: dict[str, Any]) -> dict[str, Any]:
     short = 1.0 if quick else 3.0
     reference = results.get('inprocess')
@@ -99,11 +112,7 @@ def run(quick: bool, results: dict[str, Any]) -> dict[str, Any]:
             out.setdefault('process_200hz', {}).setdefault(proc, []).append(_entry(g))
             say(f'   {g["realtime_factor"]:.2f}x real time, CPU us/step '
                 f'{sum(g["cpu_us_per_step"].values()):.0f}')
-    out['process_200hz'] = {
-        k: {'realtime_factor_median': statistics.median(e['realtime_factor'] for e in v),
-            'cpu_us_per_step_total_median': statistics.median(
-                sum(e['cpu_us_per_step'].values()) for e in v), 'runs': v}
-        for k, v in out['process_200hz'].items()}
+    out['process_200hz'] = {k: _medians(v) for k, v in out['process_200hz'].items()}
     streams: dict[str, list] = {k: [] for k in STREAM_AB}
     for r in range(rounds):
         for key, extra in STREAM_AB.items():
@@ -112,23 +121,8 @@ def run(quick: bool, results: dict[str, Any]) -> dict[str, Any]:
             streams[key].append(_entry(g))
             say(f'   {g["realtime_factor"]:.2f}x real time, CPU us/step '
                 f'{sum(g["cpu_us_per_step"].values()):.0f}')
-    out['streams_200hz'] = {
-        k: {'realtime_factor_median': statistics.median(e['realtime_factor'] for e in v),
-            'cpu_us_per_step_median': {
-                name: statistics.median(e['cpu_us_per_step'][name] for e in v)
-                for name in v[0]['cpu_us_per_step']},
-            'cpu_us_per_step_total_median': statistics.median(
-                sum(e['cpu_us_per_step'].values()) for e in v),
-            'runs': v} for k, v in streams.items()}
-    out['ab_200hz'] = {
-        k: {'realtime_factor': [e['realtime_factor'] for e in v],
-            'realtime_factor_median': statistics.median(e['realtime_factor'] for e in v),
-            'cpu_us_per_step_median': {
-                name: statistics.median(e['cpu_us_per_step'][name] for e in v)
-                for name in v[0]['cpu_us_per_step']},
-            'cpu_us_per_step_total_median': statistics.median(
-                sum(e['cpu_us_per_step'].values()) for e in v),
-            'runs': v} for k, v in ab.items()}
+    out['streams_200hz'] = {k: _medians(v) for k, v in streams.items()}
+    out['ab_200hz'] = {k: _medians(v) for k, v in ab.items()}
     return out
 
 
