@@ -36,6 +36,7 @@ setup(
             'recorder = fourwia_bringup.recorder:main',
             'liveview = fourwia_bringup.liveview:main',
             'lifecycle_manager = fourwia_bringup.lifecycle_manager:main',
+            'composed = fourwia_bringup.composed:main',
         ],
     },
 )

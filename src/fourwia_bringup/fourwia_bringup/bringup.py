@@ -48,12 +48,13 @@ from fourwia_bringup.options import (
     CAN_PORT_BASE,
     RUN_INFO_KEY,
     build_parser,
-    node_commands,
+    process_commands,
     run_info_from_opts,
     validate,
 )
 from fourwia_bringup.ready import (
     MANAGED_ORDER,
+    let_matches_settle,
     spin_once,
     wait_for_endpoints,
     wait_for_matched,
@@ -62,8 +63,10 @@ from fourwia_bringup.runlog import RunRecords, score
 from fourwia_eval.plots import plot_log
 from fourwia_msgs.msg import ControllerStatus, DriverReference, FaultDiagnosis, PlantTruth
 from fourwia_plant.scenarios import load_scenario
+from fourwia_ros import cdr
 from fourwia_ros.base_node import COUNTS_MARKER
 from fourwia_ros.qos import DIAGNOSIS_QOS, LATCHED_QOS, RECORD_QOS
+from fourwia_ros.run import make_executor
 
 # topic -> (publishers, subscribers) of the three nodes; the monitor (and recorder) add one
 # subscriber to the topics they listen to. wheel_torque_cmd: the plant (or the CAN bridge) only;
@@ -88,6 +91,12 @@ class Monitor:
     RunRecords, as the bag report collects them); ``/plant/done`` sets ``done``. It subscribes
     the relative names, so a monitor node in a namespace watches the graph of that namespace;
     ``received`` and ``subscriptions`` are keyed by the fully qualified topic names.
+
+    Subscriptions are raw, each message decoded once by fourwia_ros.cdr into a view with the
+    message's field names (what the nodes do: a fraction of rclpy's conversion cost), with
+    RECORD_QOS's deep reliable queues: the monitor keeps up with the graph on either executor
+    (the graph tests run it on the nodes' executor). ``lost`` counts the messages whose bytes
+    did not decode (none expected).
     """
 
     def __init__(self, node: Any) -> None:
@@ -98,6 +107,19 @@ class Monitor:
         self.received: dict[str, int] = {}
         self.last_sim_time = 0.0
         self.subscriptions: dict[str, Any] = {}
+        self.lost = 0
+
+        def subscribe(msg_type: Any, topic: str, callback: Any, qos: Any) -> Any:
+            decode = cdr.codec_for(msg_type).decode
+
+            def on_bytes(data: bytes) -> None:
+                try:
+                    msg = decode(data)
+                except cdr.CdrError:
+                    self.lost += 1
+                    return
+                callback(msg)
+            return node.create_subscription(msg_type, topic, on_bytes, qos, raw=True)
 
         def full(topic: str) -> str:
             return qualify(topic.lstrip('/'), ns)
@@ -116,7 +138,7 @@ class Monitor:
             keep_truth(msg)
             self.last_sim_time = msg.sim_time
 
-        self.subscriptions[full('truth/plant')] = node.create_subscription(
+        self.subscriptions[full('truth/plant')] = subscribe(
             PlantTruth, 'truth/plant', on_truth, RECORD_QOS)
         dq = type(DIAGNOSIS_QOS)(history=DIAGNOSIS_QOS.history, depth=1000,
                                  reliability=DIAGNOSIS_QOS.reliability,
@@ -125,7 +147,7 @@ class Monitor:
                                      ('/wheel_torque_cmd', JointState, RECORD_QOS),
                                      ('/controller/status', ControllerStatus, RECORD_QOS),
                                      ('/driver/reference', DriverReference, RECORD_QOS)):
-            self.subscriptions[full(topic)] = node.create_subscription(
+            self.subscriptions[full(topic)] = subscribe(
                 msg_type, topic.lstrip('/'), keep(topic), qos)
 
         def on_done(msg):
@@ -138,6 +160,32 @@ class Monitor:
     def log(self) -> dict[str, Any]:
         """Arrays in the layout of fourwia_eval.closed_loop's log (rows: truth samples)."""
         return self.records.log(self.align_lag_ns)
+
+
+def drain_with_wait_set(node: Any, executor: Any, context: Any, count: Any,
+                        idle_s: float = 0.3, max_s: float = 5.0) -> None:
+    """Take what the node's readers still hold with a wait set (SingleThreadedExecutor), then
+    put the node back on ``executor``.
+
+    A wait set sees every reader that holds data, whatever events were or were not signalled;
+    after the run this makes sure that nothing an events executor might have left untaken is
+    lost to the scoring (``count()`` rising = messages taken; spun until it has been still for
+    ``idle_s``, at most ``max_s``).
+    """
+    executor.remove_node(node)
+    single = SingleThreadedExecutor(context=context)
+    single.add_node(node)
+    try:
+        start = last_change = time.monotonic()
+        last = count()
+        while time.monotonic() - last_change < idle_s and time.monotonic() - start < max_s:
+            single.spin_once(timeout_sec=0.02)
+            if count() != last:
+                last, last_change = count(), time.monotonic()
+    finally:
+        single.remove_node(node)
+        single.shutdown()
+        executor.add_node(node)
 
 
 def read_counts(graph: ProcessGraph) -> dict[str, int]:
@@ -185,7 +233,7 @@ def start_recorder(graph: ProcessGraph, node: Any, opts: argparse.Namespace) -> 
         # ones it publishes on (its /tf frames carry the namespace as their prefix)
         only = ['--regex', f'^({re.escape(ns)}/.*|/diagnostics|/tf|/tf_static)$']
     graph.start_node('recorder', 'fourwia_bringup', 'recorder',
-                     ['--all', *only, '--output', str(opts.record),
+                     ['--all', *only, '--output', str(opts.record), '--executor', opts.executor,
                       '--custom-data', f'{RUN_INFO_KEY}={info}'])
 
 
@@ -288,7 +336,7 @@ def run(opts: argparse.Namespace, progress: Any = None,
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain)
     node = Node('bringup_monitor', namespace=ns, context=ctx)
-    executor = SingleThreadedExecutor(context=ctx)
+    executor = make_executor(opts.executor, ctx)
     executor.add_node(node)
     graph = ProcessGraph(log_dir, domain_id=domain)
     t_start = time.monotonic()
@@ -306,7 +354,7 @@ def run(opts: argparse.Namespace, progress: Any = None,
             monitor.align_lag_ns = int(4e9 / opts.rate)   # 4 periods
         if can and opts.can_port is None:
             opts.can_port = CAN_PORT_BASE + domain     # one bus per domain: no crosstalk
-        for name, pkg, exe, args in node_commands(opts, scenario):
+        for name, pkg, exe, args in process_commands(opts, scenario, log_dir):
             graph.start_node(name, pkg, exe, args)
         expected = graph_endpoints(ns)
         for topic in ('truth/plant', 'wheel_torque_cmd', 'fault_diagnosis',
@@ -328,6 +376,8 @@ def run(opts: argparse.Namespace, progress: Any = None,
             wait_for_endpoints(node, expected, timeout_s=60.0, check=graph.check_alive)
             wait_for_matched(node, monitor.subscriptions, timeout_s=30.0,
                              check=graph.check_alive)
+            if opts.clock == 'realtime':
+                let_matches_settle(lambda t: spin_once(node, t), graph.check_alive)
             t_ready = time.monotonic() - t_start
 
         manager = LifecycleManager(node, MANAGED_ORDER['can' if can else 'sim'],
@@ -375,6 +425,11 @@ def run(opts: argparse.Namespace, progress: Any = None,
                 quiet_since, last_total = time.monotonic(), total
             elif time.monotonic() - quiet_since > 1.0:
                 break
+        before = sum(monitor.received.values())
+        drain_with_wait_set(node, executor, ctx, lambda: sum(monitor.received.values()))
+        late = sum(monitor.received.values()) - before
+        if late and not isinstance(executor, SingleThreadedExecutor):
+            say(f'the final wait-set drain took {late} messages the events executor had left')
         problems = manager.take_down()
         if problems:
             raise GraphError(f'graph did not go down cleanly: {problems}')

@@ -26,6 +26,7 @@ from typing import Any
 from fourwia_bringup import launchfile
 from fourwia_bringup.bag import read_metadata_yaml
 from fourwia_bringup.launchfile import normalize_namespace, package_launch_file, qualify
+from fourwia_model.params import read_param_file
 from fourwia_model.tire import load_tire_model
 from fourwia_plant.mismatch import parse_sensor_faults, plant_tires
 from fourwia_plant.motors import parse_faults
@@ -42,7 +43,7 @@ DEFAULT_PROFILE_CLOCK = 'cpu'
 RUN_INFO_KEY = 'fourwia_run'
 RUN_INFO_FIELDS = ('scenario', 'mu', 'fault', 'controller', 'driver_lag', 'duration', 'clock',
                    'rate', 'seed', 'executor', 'wire', 'plant_tire', 'sensor_fault',
-                   'vehicle', 'namespace')
+                   'vehicle', 'namespace', 'process')
 
 # The launch file bringup builds its graph from (installed in share/fourwia_bringup/launch).
 LAUNCH_PACKAGE = 'fourwia_bringup'
@@ -51,6 +52,30 @@ LAUNCH_FILE = 'fourwia.launch.yaml'
 
 FOXGLOVE_PORT = 8765
 FOXGLOVE_HOST = '127.0.0.1'
+
+
+PROCESSES = ('split', 'composed')
+DEFAULT_PROCESS = 'composed'
+"""How the nodes are laid out in processes unless --process says otherwise (--vehicle sim;
+the CAN vehicle is always split). Composed because it holds the rate better on this machine:
+scripts/bench.py measures both, side by side with the transport floor (README, Speed)."""
+
+
+def resolve_process(opts: Any) -> str:
+    """The process layout of these options (``opts.process``, set here when not given).
+
+    :raises ValueError: composed with --vehicle can (the ECU and the bridge are split).
+    """
+    can = getattr(opts, 'vehicle', 'sim') == 'can'
+    process = getattr(opts, 'process', None)
+    if process is None:
+        process = 'split' if can else DEFAULT_PROCESS
+    if can and process == 'composed':
+        raise ValueError('--process composed composes the sim plant: use it with '
+                         '--vehicle sim')
+    opts.process = process
+    return process
+
 CAN_CHANNEL = '239.74.163.2'
 CAN_PORT_BASE = 43200
 
@@ -75,6 +100,11 @@ def build_parser() -> argparse.ArgumentParser:
                     help='sensor and control rate (default 200)')
     ap.add_argument('--executor', default=DEFAULT_EXECUTOR, choices=EXECUTORS,
                     help=f'executor the nodes spin on (default {DEFAULT_EXECUTOR})')
+    ap.add_argument('--process', default=None, choices=PROCESSES,
+                    help='split: each node its own process (a crash stays in its process); '
+                    'composed: the three nodes in one process on one executor (fourwia_bringup '
+                    f'composed; --vehicle sim only) (default {DEFAULT_PROCESS} with --vehicle '
+                    'sim, split with --vehicle can)')
     ap.add_argument('--wire', default=DEFAULT_WIRE, choices=WIRES,
                     help='how the nodes encode and decode messages: their own CDR codecs or '
                     f"rclpy's generated classes (default {DEFAULT_WIRE})")
@@ -166,6 +196,7 @@ def validate(opts: argparse.Namespace) -> None:
         except ValueError as err:
             raise ValueError(f'--namespace: {err}') from None
         opts.namespace = None if ns == '/' else ns
+    resolve_process(opts)
     if getattr(opts, 'vehicle', 'sim') == 'can':
         opts.clock = 'realtime'        # the CAN vehicle steps on the wall clock only
         for item in opts.can_param or ():
@@ -249,18 +280,85 @@ def node_commands(opts: argparse.Namespace, scenario: Scenario,
     """
     nodes = launchfile.load(launch_file or launch_file_path(),
                             launch_arguments(opts, scenario))
-    extras = {'can_vehicle': list(opts.can_param or ()) + list(
-                  getattr(opts, 'plant_param', None) or ()),
-              'plant_node': list(getattr(opts, 'plant_param', None) or ()),
-              'controller_node': list(getattr(opts, 'controller_param', None) or ())}
     out = []
-    for node in nodes:
+    for node, extra in launch_nodes(opts, scenario, launch_file):
         args = node.ros_args()
-        for item in extras.get(node.executable, ()):
-            key, _, value = item.partition(':=')
-            args += ['-p', f'{key.strip()}:={value.strip()}']
+        for key, value in extra.items():
+            args += ['-p', f'{key}:={value}']
         out.append((node.name or node.executable, node.package, node.executable, args))
     return out
+
+
+def launch_nodes(opts: argparse.Namespace, scenario: Scenario, launch_file: str | None = None
+                 ) -> list[tuple[launchfile.LaunchNode, dict[str, str]]]:
+    """The launch file's nodes for these options, each with the extra parameters (name ->
+    command-line text) bringup adds after the file's: ``--can-param`` and ``--plant-param``
+    (the vehicle side), ``--controller-param``, and the per-node-name ``node_extra`` the
+    benchmarks' A/B runs set (not an option)."""
+    nodes = launchfile.load(launch_file or launch_file_path(),
+                            launch_arguments(opts, scenario))
+    plant = list(getattr(opts, 'plant_param', None) or ())
+    items = {'can_vehicle': list(opts.can_param or ()) + plant, 'plant_node': plant,
+             'controller_node': list(getattr(opts, 'controller_param', None) or ())}
+    node_extra = getattr(opts, 'node_extra', None) or {}
+    out = []
+    for node in nodes:
+        extra: dict[str, str] = {}
+        for item in items.get(node.executable, ()):
+            key, _, value = item.partition(':=')
+            extra[key.strip()] = value.strip()
+        for key, value in node_extra.get(node.name or node.executable, {}).items():
+            extra[key] = ros_value_text(value)
+        out.append((node, extra))
+    return out
+
+
+def ros_value_text(value: Any) -> str:
+    """A parameter value as ``-p name:=text`` takes it (YAML: true, 1.5, [1, 2], 'text')."""
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, (list, tuple)):
+        return '[' + ','.join(str(v) for v in value) + ']'
+    return str(value)
+
+
+def process_commands(opts: argparse.Namespace, scenario: Scenario,
+                     params_dir: str | Path) -> list[tuple[str, str, str, list[str]]]:
+    """(name, package, executable, args) of each process for these options: the nodes of
+    :func:`node_commands` (``--process split``), or one ``fourwia_bringup composed`` process.
+
+    Composed, each node gets exactly the parameters it has split, through one parameter file
+    (``params_dir/composed.yaml``) with one section per fully qualified node name: its
+    parameter files' values (flattened), then the file's inline values, then the extras. The
+    parameter files are never given to the process as a whole (two of them define the same
+    key with different values, e.g. ``friction.mu_min``). The remaps every node shares (the
+    namespace, the lockstep clock topic) go on the process's command line.
+    """
+    if resolve_process(opts) != 'composed':
+        return node_commands(opts, scenario)
+    import yaml
+
+    sections: dict[str, Any] = {}
+    remaps: dict[str, str] = {}
+    for node, extra in launch_nodes(opts, scenario):
+        values: dict[str, Any] = {}
+        for kind, *rest in node.parameters:
+            if kind == 'file':
+                values.update(read_param_file(rest[0]))
+            else:
+                values[rest[0]] = rest[1]
+        values.update({k: yaml.safe_load(v) for k, v in extra.items()})
+        sections[node.fully_qualified_name] = {'ros__parameters': values}
+        for src, dst in node.remaps:
+            if src != '__node':
+                remaps[src] = dst
+    path = Path(params_dir) / 'composed.yaml'
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(yaml.safe_dump(sections, sort_keys=True))
+    args = ['--ros-args', '--params-file', str(path)]
+    for src, dst in remaps.items():
+        args += ['-r', f'{src}:={dst}']
+    return [('composed', 'fourwia_bringup', 'composed', args)]
 
 
 # ------------------------------------------------------------------ run description in a bag

@@ -35,6 +35,8 @@ from fourwia_bringup.rosutil import (
     message_class,
     qos_to_dict,
 )
+from fourwia_ros.base_node import DEFAULT_EXECUTOR, EXECUTORS
+from fourwia_ros.run import make_executor
 
 DEFAULT_QOS_DEPTH = 1000
 
@@ -59,6 +61,11 @@ class Recorder(Node):
     :param custom_data: strings for metadata.yaml custom_data.
     :param node_name: the node's name.
     :param context: rclpy context (None: the default one).
+    :param message_info: take each message with its middleware info (the source timestamp,
+        the publish time of a message without a header stamp). False for rclpy's
+        EventsExecutor, which in Jazzy cannot call a callback that takes message info
+        (SystemError 'null argument to internal routine'): such messages then get their
+        receive time as publish time.
     :raises ValueError: if neither topics nor record_all nor topic_types are given.
     :raises FileExistsError: if the output exists.
     """
@@ -70,7 +77,8 @@ class Recorder(Node):
                  qos_depth: int = DEFAULT_QOS_DEPTH, discovery_period_s: float = 0.1,
                  compression: str = 'zstd', flush_interval_s: float = 1.0,
                  custom_data: dict[str, str] | None = None,
-                 node_name: str = 'recorder', context: Context | None = None) -> None:
+                 node_name: str = 'recorder', context: Context | None = None,
+                 message_info: bool = True) -> None:
         if not topics and not record_all and not topic_types and not regex:
             raise ValueError('nothing to record: give topics, topic_types, a regex or '
                              'record_all')
@@ -94,6 +102,7 @@ class Recorder(Node):
         self._received: dict[str, int] = {}
         self._matched: dict[str, int] = {}      # publishers each subscription has matched
         self._closed = False
+        self._message_info = message_info
         for topic, type_name in (topic_types or {}).items():
             name = self.resolve_topic_name(topic)
             self._subscribe(name, full_type_name(type_name), [])
@@ -172,9 +181,14 @@ class Recorder(Node):
         else:
             self._pending_channel[topic] = type_name
         self._received[topic] = 0
-        self._topic_subs[topic] = self.create_subscription(
-            msg_type, topic, lambda data, info, t=topic: self._on_message(t, data, info),
-            qos, raw=True)
+        if self._message_info:
+            def callback(data, info, t=topic):
+                self._on_message(t, data, info)
+        else:
+            def callback(data, t=topic):
+                self._on_message(t, data, None)
+        self._topic_subs[topic] = self.create_subscription(msg_type, topic, callback, qos,
+                                                           raw=True)
         self.get_logger().info(
             f'Subscribed to {topic} [{type_name}] reliability={qos.reliability.name} '
             f'durability={qos.durability.name} depth={qos.depth}')
@@ -210,7 +224,7 @@ class Recorder(Node):
         """Messages received over all topics."""
         return sum(self._received.values())
 
-    def drain(self, executor: SingleThreadedExecutor, idle_s: float = 0.3,
+    def drain(self, executor: Any, idle_s: float = 0.3,
               max_s: float = 10.0) -> None:
         """Take what the middleware holds: spin until no message came for idle_s.
 
@@ -276,6 +290,9 @@ def build_arg_parser() -> argparse.ArgumentParser:
                         help='topic discovery period')
     parser.add_argument('--custom-data', nargs='+', default=[], metavar='KEY=VALUE',
                         help='strings stored in metadata.yaml custom_data (as rosbag2 does)')
+    parser.add_argument('--executor', choices=EXECUTORS, default=DEFAULT_EXECUTOR,
+                        help='executor the recorder spins on: single (SingleThreadedExecutor) '
+                        f'or events (EventsExecutor) (default {DEFAULT_EXECUTOR})')
     parser.add_argument('--summary-json', default=None, metavar='FILE',
                         help='write {"bag":..., "counts": {...}} to FILE at exit')
     return parser
@@ -320,18 +337,27 @@ def main(argv: Sequence[str] | None = None) -> int:
                             include_hidden=args.include_hidden_topics, exclude=args.exclude,
                             qos_depth=args.qos_depth, discovery_period_s=args.polling_interval,
                             compression=args.compression, flush_interval_s=args.flush_interval,
-                            custom_data=custom_data)
+                            custom_data=custom_data, message_info=args.executor != 'events')
     except (ValueError, FileExistsError, OSError) as err:
         print(f'error: {err}', file=sys.stderr)
         rclpy.try_shutdown()
         return 2
-    executor = SingleThreadedExecutor()
+    executor = make_executor(args.executor)
     executor.add_node(recorder)
     code = 0
     try:
         while stop['signal'] is None and rclpy.ok():
             executor.spin_once(timeout_sec=0.05)
         recorder.drain(executor)
+        if args.executor != 'single':
+            # a wait set sees every reader still holding data, whatever events were signalled
+            executor.remove_node(recorder)
+            single = SingleThreadedExecutor()
+            single.add_node(recorder)
+            recorder.drain(single)
+            single.remove_node(recorder)
+            single.shutdown()
+            executor.add_node(recorder)
     except ExternalShutdownException:
         pass
     except Exception as err:  # noqa: BLE001 - still close the bag, then report

@@ -40,7 +40,7 @@ launch:
 - arg: {name: can_interface, default: udp_multicast, description: 'python-can interface (socketcan on a car)'}
 - arg: {name: can_channel, default: 239.74.163.2, description: "python-can channel ('can0' on a car)"}
 - arg: {name: can_port, default: '0', description: 'udp_multicast port; 0: the interface default'}
-- arg: {name: executor, default: single, description: 'executor the nodes spin on: single or events'}
+- arg: {name: executor, default: events, description: 'executor the nodes spin on: events (EventsExecutor) or single'}
 - arg: {name: wire, default: cdr, description: 'message encoding in the nodes: cdr or rclpy'}
 - arg: {name: profile_dir, default: '', description: 'folder for a cProfile of each node; empty: none'}
 - arg: {name: profile_clock, default: cpu, description: 'profile clock: cpu or wall'}
