@@ -29,9 +29,9 @@ from fourwia_bringup import bringup
 from fourwia_bringup.graph import pick_domain_id
 from fourwia_bringup.options import build_parser, node_commands, process_commands
 from fourwia_bringup.ready import (
+    bring_up,
     let_matches_settle,
     spin_once,
-    start_plant,
     wait_for_endpoints,
 )
 from fourwia_plant.scenarios import load_scenario
@@ -53,26 +53,43 @@ def _opts(tmp: Path, *argv: str) -> argparse.Namespace:
 
 
 def test_composed_writes_each_node_its_own_parameters(tmp_path):
+    """Composed, each node's section holds exactly what the node gets split: its parameter
+    files' values, then the launch file's inline values and the extras (which win); the
+    remaps the nodes share go on the process's command line, the per-node name remap not."""
     import yaml
 
+    from fourwia_model.params import read_param_file
+
     opts = _opts(tmp_path, '--scenario', 'straight-line', '--process', 'composed',
-                 '--clock', 'realtime', '--executor', 'single')
+                 '--clock', 'lockstep', '--executor', 'single', '--namespace', 'car7',
+                 '--controller-param', 'status_every:=2')
     scenario = load_scenario(opts.scenario)
     [(name, pkg, exe, args)] = process_commands(opts, scenario, tmp_path)
     assert (name, pkg, exe) == ('composed', 'fourwia_bringup', 'composed')
     assert args[:2] == ['--ros-args', '--params-file']
     sections = yaml.safe_load(Path(args[2]).read_text())
+    remaps = [args[i + 1] for i in range(3, len(args), 2) if args[i] == '-r']
+    assert sorted(remaps) == ['/clock:=/car7/clock', '__ns:=/car7']
     opts.process = 'split'
     split = {n: a for n, _, _, a in node_commands(opts, scenario)}
-    assert sorted(sections) == sorted(f'/{n}' for n in split)
+    assert sorted(sections) == sorted(f'/car7/{n}' for n in split)
     for node, ros_args in split.items():
-        params = sections[f'/{node}']['ros__parameters']
-        given = dict(item.split(':=', 1) for item in ros_args[2::2])
-        assert {k: str(v).lower() if isinstance(v, bool) else str(v)
-                for k, v in params.items()} == given
-    assert sections['/plant_node']['ros__parameters']['clock_mode'] == 'realtime'
-    assert sections['/controller_node']['ros__parameters']['use_sim_time'] is False
-    assert sections['/diagnosis_node']['ros__parameters']['executor'] == 'single'
+        params = sections[f'/car7/{node}']['ros__parameters']
+        want: dict = {}
+        for flag, value in zip(ros_args[1::2], ros_args[2::2]):
+            if flag == '--params-file':
+                want.update(read_param_file(value))
+            elif flag == '-p':
+                key, _, text = value.partition(':=')
+                want[key] = yaml.safe_load(text)
+        assert params == want, node
+    assert sections['/car7/plant_node']['ros__parameters']['clock_mode'] == 'lockstep'
+    assert sections['/car7/controller_node']['ros__parameters']['use_sim_time'] is True
+    assert sections['/car7/controller_node']['ros__parameters']['status_every'] == 2
+    assert sections['/car7/diagnosis_node']['ros__parameters']['executor'] == 'single'
+    # the two nodes' own values of a key both parameter files define stay apart
+    assert sections['/car7/diagnosis_node']['ros__parameters']['friction.mu_min'] != \
+        sections['/car7/controller_node']['ros__parameters']['friction.mu_min']
     with pytest.raises(ValueError, match='composed'):
         _opts(tmp_path, '--process', 'composed', '--vehicle', 'can')
 
@@ -109,10 +126,12 @@ def test_split_a_crashed_node_leaves_the_others_running(probe, graph, tmp_path):
         probe.create_subscription(JointState, topic,
                                   lambda d, got=got: got.append(time.monotonic()), RECORD_QOS,
                                   raw=True)
-    wait_for_endpoints(probe, {**bringup.GRAPH_ENDPOINTS, '/wheel_states': (1, 3),
-                               '/wheel_torque_cmd': (1, 3)}, 60.0, graph.check_alive)
-    let_matches_settle(lambda t: spin_once(probe, t), graph.check_alive)
-    start_plant(probe, lambda t: spin_once(probe, t), graph.check_alive)
+    def ready() -> None:     # every node configured; the plant activates last (the run)
+        wait_for_endpoints(probe, {**bringup.GRAPH_ENDPOINTS, '/wheel_states': (1, 3),
+                                   '/wheel_torque_cmd': (1, 2)}, 60.0, graph.check_alive)
+        let_matches_settle(lambda t: spin_once(probe, t), graph.check_alive)
+
+    bring_up(probe, lambda t: spin_once(probe, t), graph.check_alive, between=ready)
 
     def spin_for(seconds: float) -> None:
         end = time.monotonic() + seconds
@@ -136,7 +155,7 @@ def test_split_a_crashed_node_leaves_the_others_running(probe, graph, tmp_path):
 def test_plant_counts_missed_deadlines_and_late_commands():
     from fourwia_plant.plant_node import PlantNode
 
-    rclpy.init(args=['--ros-args', '-p', 'autostart:=false', '-p', 'faults:=none',
+    rclpy.init(args=['--ros-args', '-p', 'faults:=none',      # autostart: configured, active
                      '-p', 'clock_mode:=realtime'], domain_id=1 + (os.getpid() + 29) % 200)
     n = PlantNode()
     try:

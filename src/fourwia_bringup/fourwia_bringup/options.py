@@ -278,8 +278,6 @@ def node_commands(opts: argparse.Namespace, scenario: Scenario,
     :param launch_file: another launch file of the same arguments (default: the package's).
     :raises LaunchFileError: the file is outside the subset or its arguments do not fit.
     """
-    nodes = launchfile.load(launch_file or launch_file_path(),
-                            launch_arguments(opts, scenario))
     out = []
     for node, extra in launch_nodes(opts, scenario, launch_file):
         args = node.ros_args()
@@ -349,6 +347,8 @@ def process_commands(opts: argparse.Namespace, scenario: Scenario,
                 values[rest[0]] = rest[1]
         values.update({k: yaml.safe_load(v) for k, v in extra.items()})
         sections[node.fully_qualified_name] = {'ros__parameters': values}
+        if normalize_namespace(node.namespace) != '/':
+            remaps['__ns'] = normalize_namespace(node.namespace)
         for src, dst in node.remaps:
             if src != '__node':
                 remaps[src] = dst
