@@ -34,6 +34,10 @@ _BASE = int(os.environ.get('FOURWIA_TEST_DOMAIN_BASE', os.getpid())) + 151
 GRAPH_TOPICS = ('clock', 'wheel_states', 'odom', 'imu', 'driver/reference', 'wheel_torque_cmd',
                 'fault_diagnosis', 'controller/status', 'truth/plant', 'plant/done')
 CARS = {'car1': 'rr', 'car2': 'fl'}
+OTHER_NODE_TOPICS = {'robot_description'} | {
+    f'{node}/transition_event' for node in ('plant_node', 'diagnosis_node', 'controller_node')}
+"""Relative topics of a graph besides the streams: the URDF, the managed nodes' lifecycle
+events."""
 
 
 @pytest.fixture(scope='module')
@@ -92,7 +96,12 @@ def test_two_vehicles_in_one_domain_never_see_each_other(two_cars):
                for car in CARS}
     for car in CARS:
         assert set(GRAPH_TOPICS) <= per_car[car], (car, sorted(per_car[car]))
-    assert per_car['car1'] == per_car['car2']
+    # the same names under both (a graph view taken while they run: a latched topic's
+    # discovery can come late on a loaded machine, so the streams are compared, and every name
+    # is one the graph defines)
+    assert per_car['car1'] & set(GRAPH_TOPICS) == per_car['car2'] & set(GRAPH_TOPICS)
+    for car in CARS:
+        assert per_car[car] <= set(GRAPH_TOPICS) | OTHER_NODE_TOPICS, (car, per_car[car])
     root = {t for t in topics if not t.startswith(('/car1/', '/car2/'))}
     assert root <= {'/diagnostics', '/tf', '/tf_static', '/rosout', '/parameter_events'}, root
     assert '/clock' not in topics

@@ -51,6 +51,9 @@ from rclpy.signals import SignalHandlerOptions
 from fourwia_bringup.graph import GraphError
 from fourwia_ros.qos import DIAGNOSTICS_QOS
 
+GET_STATE_RESEND_S = 1.5
+"""A get_state without an answer for this long is asked again (until answer_timeout_s)."""
+
 LIFECYCLE_STATUS_PREFIX = 'fourwia/lifecycle'
 """/diagnostics status name of a node's lifecycle status: this + the node's full name."""
 
@@ -77,7 +80,7 @@ class ManagedNode:
     expected: str = 'unconfigured'             # the state the manager brought it to
     status: dict[str, str] = field(default_factory=dict)   # its last lifecycle status
     status_wall: float | None = None           # when that came (monotonic s)
-    pending: Any = None                        # (future, sent at) of a get_state poll
+    pending: Any = None          # (future, sent at, first sent at) of a get_state poll
     failed: str = ''                           # why it failed ('' while fine)
 
 
@@ -176,12 +179,21 @@ class LifecycleManager:
         :raises LifecycleError: no answer within answer_timeout_s
         """
         managed = self.nodes[full_name(name, self.node.get_namespace())]
-        try:
-            result = self._wait(managed.get.call_async(GetState.Request()),
-                                f'{managed.name}/get_state', self.answer_timeout_s)
-        except TimeoutError as err:
-            raise LifecycleError(managed.name, str(err)) from None
-        return result.current_state.label
+        # rmw can drop the answer to a client it has just matched (seen once in a loaded test
+        # suite): the request is sent again every GET_STATE_RESEND_S within the timeout (a
+        # query changes nothing, so asking twice is harmless)
+        deadline = time.monotonic() + self.answer_timeout_s
+        while True:
+            left = deadline - time.monotonic()
+            try:
+                result = self._wait(managed.get.call_async(GetState.Request()),
+                                    f'{managed.name}/get_state',
+                                    max(0.05, min(GET_STATE_RESEND_S, left)))
+                return result.current_state.label
+            except TimeoutError:
+                if time.monotonic() >= deadline:
+                    raise LifecycleError(managed.name, f'no answer to {managed.name}/get_state '
+                                         f'within {self.answer_timeout_s:g} s') from None
 
     def _state_or_none(self, managed: ManagedNode) -> str | None:
         try:
@@ -255,14 +267,16 @@ class LifecycleManager:
             if managed.failed:
                 continue
             if managed.pending is not None:
-                future, sent = managed.pending
+                future, sent, first = managed.pending
                 if future.done():
                     managed.pending = None
                     label = future.result().current_state.label
                     if label != managed.expected:
                         self._fail(managed, f'is {label}, expected {managed.expected}')
-                elif now - sent > self.answer_timeout_s:
-                    self._fail(managed, f'no answer to get_state for {now - sent:.1f} s')
+                elif now - first > self.answer_timeout_s:
+                    self._fail(managed, f'no answer to get_state for {now - first:.1f} s')
+                elif now - sent > GET_STATE_RESEND_S:     # the answer may have been lost
+                    managed.pending = (managed.get.call_async(GetState.Request()), now, first)
             if managed.status_wall is not None and \
                     now - managed.status_wall > self.diagnostics_timeout_s:
                 age = now - managed.status_wall
@@ -271,7 +285,7 @@ class LifecycleManager:
             self.next_check = now + self.check_period_s
             for managed in self.nodes.values():
                 if managed.pending is None and not managed.failed:
-                    managed.pending = (managed.get.call_async(GetState.Request()), now)
+                    managed.pending = (managed.get.call_async(GetState.Request()), now, now)
 
     def mark_failed(self, name: str, why: str) -> None:
         """Say a node has failed (e.g. its process died): take_down leaves it alone."""
