@@ -99,9 +99,10 @@ class CanBridgeNode(FourwiaNode):
                    read_only=True)
         self.command_source = source if source.startswith('/') else \
             self.get_namespace().rstrip('/') + '/' + source
-        max_lag = p('stamp_max_lag_s', 0.01, 'samples are stamped on the vehicle cycle, at '
-                    'most this long before their receive time, s; < 0: the receive time '
-                    'itself', lo=-1.0, hi=1.0, read_only=True)
+        max_lag = p('stamp_max_lag_s', 0.1, 'samples are stamped on the vehicle cycle, at '
+                    'most this long before their receive time (the late cycles a vehicle '
+                    'sends in a burst after a stall keep their periods within it), s; < 0: '
+                    'the receive time itself', lo=-1.0, hi=1.0, read_only=True)
         telemetry = p('telemetry_rate_hz', 50.0, 'motor/states rate, Hz', lo=0.1, hi=2000.0,
                       read_only=True)
         vehicle = self.vehicle_params()
@@ -136,7 +137,8 @@ class CanBridgeNode(FourwiaNode):
         own = [self.codec.frame_id(n) for n in COMMAND_FRAMES]
         self.link = BusLink(bus_factory(interface, channel, bitrate, receive_ids, port),
                             self.on_frame, own_ids=own,
-                            log=lambda text: self.log_event('bus', text))
+                            log=lambda text: self.log_event('bus', text),
+                            on_idle=self.on_idle, idle_s=2.0 * self.period_s)
         self.recent: deque[int] = deque(maxlen=400)
         self.recent_set: set[int] = set()
         self.forwarded_ns: int | None = None
@@ -174,6 +176,14 @@ class CanBridgeNode(FourwiaNode):
             for sample in self.sup.on_frame(frame_id, payload, t_s, stamp_ns):
                 self.publish_sample(sample)
             self._periodic(time.monotonic())
+
+    def on_idle(self) -> None:
+        """Receive thread, no frame for 2 periods (or the bus down): every frame received has
+        been taken, so a cycle still open has lost its missing frames: closed here (c), never
+        while its frames may still wait in the interface (a receive thread that ran late)."""
+        with self.lock:
+            for sample in self.sup.poll(time.monotonic()):
+                self.publish_sample(sample)
 
     def backup_tick(self) -> None:
         """Executor timer: the periodic checks while the bus is silent."""
@@ -329,10 +339,7 @@ class CanBridgeNode(FourwiaNode):
                 self.frames_sent += 1
 
     def tick(self, now: float) -> None:
-        """Close a cycle left open; the safe command while no good command comes; the
-        deactivation ramp."""
-        for sample in self.sup.poll(now):
-            self.publish_sample(sample)
+        """The safe command while no good command comes; the deactivation ramp."""
         if self.stop_from is not None:
             t0, torque = self.stop_from
             torque = self.safe_ramp.torque_after(torque, now - t0)

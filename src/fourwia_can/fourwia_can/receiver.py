@@ -27,10 +27,15 @@ here on a loaded machine). The estimators integrate over the stamps' differences
 receive-time stamp is a wrong dt in every sample it jitters. Each sample carries how many
 vehicle cycles passed since the previous one (:attr:`CanSample.cycles`, from the frames'
 alive counters) and :class:`SampleClock` stamps it one period per cycle after the previous
-stamp, kept within [receive time - ``stamp_max_lag_s`` (10 ms), receive time]: the stamps
+stamp, kept within [receive time - ``stamp_max_lag_s`` (100 ms), receive time]: the stamps
 follow the earliest arrivals (the least delayed) and advance by whole periods as the
-vehicle's cycles do. The lag (receive time - stamp) is counted (``stamp_lag_max_s``, mean):
-it is what the samples' age grows by against receive-time stamps.
+vehicle's cycles do. The bound is wide because a vehicle that fell behind its schedule and
+catches up (the simulated ECU after a stall of its process) sends its late cycles in a burst:
+their ages are real and their steps are still one period each; a 10 ms bound squeezed the
+stamps of such a burst to the frames' spacing (0.3 ms for 5 ms of physics, the wheel
+accelerations the estimators saw 16 times too large). The lag (receive time - stamp) is
+counted (``stamp_lag_max_s``, mean): it is what the samples' age grows by against
+receive-time stamps.
 """
 
 from __future__ import annotations
@@ -122,7 +127,7 @@ class InputSupervisor:
     stale_factor: float = 2.5
     close_after_s: float | None = None
     gap_factor: float = 3.0
-    stamp_max_lag_s: float | None = 0.01
+    stamp_max_lag_s: float | None = 0.1
     counts: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -148,6 +153,7 @@ class InputSupervisor:
         self.clock = None if self.stamp_max_lag_s is None else SampleClock(
             int(round(self.period_s * 1e9)), int(round(self.stamp_max_lag_s * 1e9)))
         self.last_stamp_ns: int | None = None
+        self.last_receive_ns: int | None = None
         self.stamp_lag_max_s = 0.0      # receive time - stamp: largest, and summed
         self.stamp_lag_sum_s = 0.0
         self.open_counters: dict[str, int] = {}
@@ -262,6 +268,7 @@ class InputSupervisor:
             interval = 0.0
         if sample.stamp_ns is not None:
             self.last_stamp_ns = sample.stamp_ns
+            self.last_receive_ns = sample.receive_ns
         if interval:
             if interval > self.gap_factor * self.period_s:
                 self.count('gap')
@@ -278,18 +285,23 @@ class InputSupervisor:
         return sample
 
     def _cycles(self, t_s: float) -> int:
-        """Vehicle cycles since the previous sample. Within 12 periods (the 4-bit counters
-        cannot alias): the counter step of a frame in both cycles (the vehicle counts every
-        cycle it sends, frames lost on the wire too). Beyond, or without a common frame: the
-        interval from the previous sample's stamp (on the cycle) to this receive time, in
-        periods (a silent sender counts nothing, and the counters wrap)."""
+        """Vehicle cycles since the previous sample. Frames arriving within 12 periods of the
+        previous sample's (the 4-bit counters cannot alias): the counter step of a frame in
+        both cycles (the vehicle counts every cycle it sends, frames lost on the wire too).
+        Beyond, or without a common frame: the interval from the previous sample's stamp (on
+        the cycle) to this receive time, in periods (a silent sender counts nothing, and the
+        counters wrap). Receive to receive decides, not stamp to receive: a vehicle catching
+        up after a stall sends its late cycles in a burst, their stamps up to
+        ``stamp_max_lag_s`` behind their receive times, one cycle apart all the same."""
         if not math.isfinite(self.last_sample_t):
             return 1
         if self.open_stamp_ns is not None and self.last_stamp_ns is not None:
+            arrivals = (self.open_stamp_ns - (self.last_receive_ns or self.last_stamp_ns)) \
+                * 1e-9 / self.period_s
             elapsed = (self.open_stamp_ns - self.last_stamp_ns) * 1e-9 / self.period_s
         else:
-            elapsed = (t_s - self.last_sample_t) / self.period_s
-        if elapsed < 12.0:
+            arrivals = elapsed = (t_s - self.last_sample_t) / self.period_s
+        if arrivals < 12.0:
             for name, counter in self.open_counters.items():
                 before = self.last_counters.get(name)
                 if before is not None:

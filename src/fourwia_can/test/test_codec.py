@@ -4,6 +4,7 @@ out-of-order frames (each counted by kind), staleness and gaps, on python-can's 
 from __future__ import annotations
 
 import math
+import os
 import time
 
 import can
@@ -430,3 +431,119 @@ def test_inverter_fault_bits_and_derating_reach_the_motor_report():
     assert fl.derating and fl.faults == ()
     assert rr.faults == ('FaultOverTemp', 'FaultDcLink') and not rr.derating
     assert rr.temperature_c == pytest.approx(160.0, abs=0.5)
+
+
+def _burst_stamps(max_lag_s):
+    """A vehicle that keeps its 5 ms schedule (catch-up) stalls for 40 ms and then sends its
+    eight late cycles in one burst, 0.3 ms apart: the stamps of the bridge's samples."""
+    sup = InputSupervisor(CODEC, 0.005, stamp_max_lag_s=max_lag_s)
+    got = []
+    t0, period = 10**12, 5_000_000
+    sent = [t0 + period * k + 300_000 for k in range(6)]              # on time
+    sent += [sent[-1] + 40_000_000 + 300_000 * j for j in range(8)]   # cycles 6..13: burst
+    sent += [t0 + period * k + 300_000 for k in range(14, 20)]        # on time again
+    for k, t_ns in enumerate(sent):
+        for name in ('DriverInput',) + SAMPLE_FRAMES:
+            got += sup.on_frame(CODEC.frame_id(name), CODEC.encode(name, random_values(name), k),
+                                t_ns * 1e-9, t_ns)
+    return got
+
+
+def test_a_catch_up_burst_is_stamped_one_period_per_cycle_within_the_max_lag():
+    """The stamps' steps are the vehicle's periods through the burst (the estimators integrate
+    over them), and its samples' cycles are counted from the counters although their stamps
+    lag their receive times; with a 10 ms bound the burst's stamps were squeezed to 0.3 ms."""
+    got = _burst_stamps(0.1)
+    assert [s.cycles for s in got] == [1] * len(got)
+    assert np.all(np.diff([s.stamp_ns for s in got]) == 5_000_000)
+    lag = [(s.receive_ns - s.stamp_ns) * 1e-9 for s in got]
+    assert max(lag) == pytest.approx(0.035, abs=1e-6)     # the first of the burst: its true age
+    squeezed = np.diff([s.stamp_ns for s in _burst_stamps(0.01)]) * 1e-6
+    assert min(squeezed) < 0.5 and max(squeezed) > 25.0
+
+
+def test_bus_link_polled_takes_every_frame_the_interface_holds_in_the_callers_thread():
+    got = []
+    channel = f'fourwia-poll-{time.monotonic_ns()}'
+    opened = []
+
+    def open_bus():
+        opened.append(time.monotonic())
+        if len(opened) == 1:
+            raise OSError('interface down')
+        return can.Bus(interface='virtual', channel=channel)
+    link = BusLink(open_bus, lambda fid, data, t, stamp: got.append(fid), own_ids=[0x100],
+                   backoff_min_s=0.05)
+    b = can.Bus(interface='virtual', channel=channel)
+    try:
+        assert link.poll() == 0 and not link.up and link.counts['open_failed'] == 1
+        assert link.poll() == 0 and len(opened) == 1          # back-off: no attempt yet
+        time.sleep(0.06)
+        assert link.poll() == 0 and link.up                   # reopened, nothing there yet
+        for k in range(20):
+            b.send(can.Message(arbitration_id=0x101 if k % 5 else 0x100, data=bytes([k]),
+                               is_extended_id=False))
+        assert link.poll() == 20                              # all of them, at once
+        assert got == [0x101] * 16 and link.counts['own_frame'] == 4
+        assert link.poll() == 0 and link._thread is None
+    finally:
+        link.stop()
+        b.shutdown()
+
+
+def test_bus_link_thread_calls_on_idle_only_when_no_frame_came_for_idle_s():
+    channel = f'fourwia-idle-{time.monotonic_ns()}'
+    events = []
+    link = BusLink(lambda: can.Bus(interface='virtual', channel=channel),
+                   lambda fid, data, t, stamp: events.append('frame'),
+                   on_idle=lambda: events.append('idle'), idle_s=0.2)
+    b = can.Bus(interface='virtual', channel=channel)
+    link.start()
+    try:
+        deadline = time.monotonic() + 5
+        while not link.up and time.monotonic() < deadline:
+            time.sleep(0.01)
+        time.sleep(0.3)
+        events.clear()
+        for _ in range(10):                   # a frame every 10 ms: never idle for 0.2 s
+            b.send(can.Message(arbitration_id=0x130, data=bytes(8), is_extended_id=False))
+            time.sleep(0.01)
+        busy = list(events)
+        time.sleep(0.3)
+        assert busy.count('frame') == 10 and 'idle' not in busy[1:-1], busy
+        assert 'idle' in events[len(busy):]
+    finally:
+        link.stop()
+        b.shutdown()
+
+
+def test_bus_link_polled_over_udp_multicast_takes_frames_behind_filtered_ones():
+    """python-can's software receive filter makes recv(timeout=0) return None for a frame it
+    dropped (here the link's own frames echoed back, and an id outside the filter): poll goes
+    on while the socket holds more, so no command frame is left behind them."""
+    from fourwia_can.link import bus_factory
+    port = 47000 + os.getpid() % 1000
+    got = []
+    link = BusLink(bus_factory('udp_multicast', '239.74.163.2', 500000, [0x100, 0x101], port),
+                   lambda fid, data, t, stamp: got.append((fid, stamp)))
+    try:
+        link.poll()
+        if not link.up:
+            pytest.skip(f'no udp_multicast here: {link.counts}')
+        other = can.Bus(interface='udp_multicast', channel='239.74.163.2', port=port)
+    except (OSError, can.CanError) as err:
+        link.stop()
+        pytest.skip(f'no udp_multicast here: {err}')
+    try:
+        for k in range(30):
+            link.send(0x110, bytes(8))                       # echoed back, filtered out
+            other.send(can.Message(arbitration_id=0x100 + k % 2, data=bytes(4),
+                                   is_extended_id=False))
+            other.send(can.Message(arbitration_id=0x130, data=bytes(4), is_extended_id=False))
+        time.sleep(0.1)
+        before = time.time()
+        assert link.poll() == 30 and len(got) == 30
+        assert all(0 < stamp * 1e-9 <= before for _, stamp in got)   # kernel receive times
+    finally:
+        link.stop()
+        other.shutdown()

@@ -10,8 +10,11 @@ the bus, activate starts the run, deactivate ramps every inverter's torque to ze
 sends no frame, cleanup closes the bus).
 
 Each inverter checks its command frames itself (CRC, alive counter: fourwia_can.codec) and has
-its own timeout: no good frame for ``command_timeout_s`` and its torque ramps to zero at
-``safe_ramp_nm_per_s`` (reported on /diagnostics, like plant_node's realtime safe command).
+its own timeout: no good frame for ``command_timeout_s`` (from the interface's receive time of
+the frame) and its torque ramps to zero at ``safe_ramp_nm_per_s`` (reported on /diagnostics,
+like plant_node's realtime safe command). The bus is polled at each step, in the step's own
+thread (fourwia_can.link.BusLink.poll): every command frame received before the step is
+executed by it.
 Its status frame names the command it executed over the step just ended
 (``TorqueCmdCounter``, ``TorqueCmdExecuted`` 0 while it runs none: before the first command,
 its own ramp), so the bridge can say what was applied.
@@ -77,6 +80,11 @@ class CanVehicleNode(PlantNode):
         super().__init__('can_vehicle')
 
     def configure(self) -> None:
+        # a vehicle ECU keeps its cycle (a hardware timer): after a late step every period due
+        # is stepped and sent (plant_node's catch_up, on by default here)
+        self.param('catch_up', True, 'after a late step, step (and send) every period the '
+                   'wall clock advanced, as an ECU on its hardware timer does; false: one '
+                   'period per step', read_only=True)
         super().configure()
         if self.clock_mode != 'realtime':
             raise ParameterError('can_vehicle runs on the wall clock only: clock_mode must be '
@@ -115,10 +123,13 @@ class CanVehicleNode(PlantNode):
         self.wheel_safe = [False] * 4
         self.frames: deque = deque()
         own = [self.codec.frame_id(n) for n in self.codec.by_name if n not in COMMAND_FRAMES]
+        # polled at each step, no receive thread (fourwia_can.link: a thread starved by the
+        # step's own work left command frames received in time untaken at the step, and the
+        # inverters timed out on them)
         self.link = BusLink(bus_factory(interface, channel, bitrate, list(self.cmd_ids), port),
                             self.on_frame, own_ids=own,
                             log=lambda text: self.log_event('bus', text))
-        self.link.start()
+        self.link.poll()
         self.get_logger().info(f'can_vehicle on {interface} {channel}'
                                + (f':{port}' if port else ''))
 
@@ -127,8 +138,8 @@ class CanVehicleNode(PlantNode):
 
     # ------------------------------------------------------------ commands from CAN
     def on_frame(self, frame_id: int, payload: bytes, t_s: float, stamp_ns: int = 0) -> None:
-        # taken at the next step (drain); the inverter's timeout runs from the interface's
-        # receive time (system clock), not from when this thread got to the frame
+        # taken at the step (link.poll, then drain); the inverter's timeout runs from the
+        # interface's receive time (system clock), not from when the step got to the frame
         self.frames.append((frame_id, payload, stamp_ns * 1e-9 if stamp_ns else time.time()))
 
     def drain(self) -> None:
@@ -163,7 +174,10 @@ class CanVehicleNode(PlantNode):
             self.last_good_cmd_wall = t_s
 
     def realtime_tick(self) -> None:
+        if self.link is not None:   # every frame the interface holds now (reopens it if down)
+            self.link.poll()
         if not self.stepping():
+            self.frames.clear()      # not stepping: no command is executed
             return
         self.drain()        # the command frames received since the last step
         now = time.time()   # the clock of the frames' receive times
