@@ -9,8 +9,12 @@ arrived, (b) a sample frame arrives a second time (the next cycle began: the one
 frame), or (c) :meth:`InputSupervisor.poll` finds it open for longer than ``close_after_s``.
 
 **Staleness.** A sample frame missing from its cycle makes its signals NaN in the sample
-(counted ``stale_<frame>``); the driver input (a slower frame) is stale when it has missed
-``stale_factor`` cycles of its own (counted in sample cycles: 5 at 5 ms for a 10 ms frame).
+(counted ``stale_<frame>``); the driver input (not part of the sample: its last value is held)
+is stale when it has missed ``stale_factor`` cycles of its own (counted in sample cycles: 2.5
+for its 5 ms, 5 for a 10 ms frame). It comes every 5 ms, not at a slower HMI rate, because the
+controller differentiates the desired speed from one sample to the next (its reference model's
+feedforward): a 10 ms frame held for two 5 ms samples made that derivative 0 and 2a in turn,
+and the torque commands alternated (15 / 95 N m on a 55 N m mean, measured on the j-turn).
 NaN is refused by every downstream input gate (fourwia_ros.gate, kind non_finite): the
 estimators answer "cannot tell", never a motor fault.
 

@@ -415,7 +415,8 @@ def test_driver_input_goes_stale_after_missing_its_cycles_not_wall_time():
         skip = ('DriverInput',) if k % 2 or k > 2 else ()
         out += _cycle(sup, k, 1.0 * k, skip=skip)   # one cycle per second: late, not stale
     fresh = ['DriverInput' not in s.missing for s in out]
-    assert fresh[:7] == [True] * 7 and not any(fresh[8:])   # 5 cycles of 5 ms = 2.5 x 10 ms
+    # stale after missing 2.5 of its own 5 ms cycles, counted in sample cycles
+    assert fresh[:5] == [True] * 5 and not any(fresh[5:])
     assert math.isnan(out[-1].desired_speed_mps) and not math.isnan(out[3].desired_speed_mps)
 
 

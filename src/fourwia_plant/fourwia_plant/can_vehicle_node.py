@@ -2,8 +2,8 @@
 
 The plant simulation of plant_node (realtime only), but its sensors leave on CAN frames of
 fourwia_can's DBC and its torque commands come in on CAN: inverter status x4 (wheel speed,
-torque estimate, phase current, temperature, fault bits), steering angle, IMU and vehicle speed
-every control period, driver input every second one (10 ms; sent first in its burst). What the
+torque estimate, phase current, temperature, fault bits), steering angle, IMU, vehicle speed and
+driver input every control period (driver input sent first in its burst). What the
 plant publishes for evaluation stays on ROS as plant_node has it: ``truth/plant``,
 ``plant/done``, ``/diagnostics``, ``~/inject_fault``. Managed as plant_node is (configure opens
 the bus, activate starts the run, deactivate ramps every inverter's torque to zero and then
@@ -122,6 +122,7 @@ class CanVehicleNode(PlantNode):
         self.temperature = np.full(4, 25.0)
         self.wheel_safe = [False] * 4
         self.frames: deque = deque()
+        self.steps_per_tick = [0, 0, 0, 0]   # ticks that stepped 0, 1, 2, 3+ periods
         own = [self.codec.frame_id(n) for n in self.codec.by_name if n not in COMMAND_FRAMES]
         # polled at each step, no receive thread (fourwia_can.link: a thread starved by the
         # step's own work left command frames received in time untaken at the step, and the
@@ -208,7 +209,9 @@ class CanVehicleNode(PlantNode):
         self.safe_mode = any(self.wheel_safe)
         if self.safe_mode:
             self.safe_ticks += 1
-        for _ in range(self.periods_due()):
+        due = self.periods_due()
+        self.steps_per_tick[min(due, 3)] += 1
+        for _ in range(due):
             if not self.done:
                 self.advance(u)
 
@@ -231,10 +234,9 @@ class CanVehicleNode(PlantNode):
 
     def publish_sensors(self, t_ns: int, truth: dict) -> None:
         s = self.sample
-        if self.cycle % 2 == 0:
-            v_des, delta = self.sim.driver_reference()
-            self._send('DriverInput', {'DesiredSpeed': v_des, 'RoadWheelAngle': delta,
-                                       'CorrectiveAngle': truth['delta_correction_rad']})
+        v_des, delta = self.sim.driver_reference()
+        self._send('DriverInput', {'DesiredSpeed': v_des, 'RoadWheelAngle': delta,
+                                   'CorrectiveAngle': truth['delta_correction_rad']})
         self.cycle += 1
         torque = np.asarray(truth['state'].torque_nm, dtype=float)
         current = torque / self.kt
@@ -274,6 +276,8 @@ class CanVehicleNode(PlantNode):
     def release(self) -> None:
         link = getattr(self, 'link', None)
         if link is not None:
+            self.get_logger().info(f'can_vehicle: ticks that stepped 0 / 1 / 2 / 3+ periods: '
+                                   f'{self.steps_per_tick}')
             link.stop()
             self.link = None
 
