@@ -128,32 +128,33 @@ def _figures(summary: dict, log: dict) -> dict:
 
 
 @pytest.mark.slow   # 2 x 10 s realtime
-@pytest.mark.xfail(strict=False, reason='issue 12 still open (measured at load 3.4): the sim '
-                   'plant with catch_up matches the in-process run (rr at 2.475 s vs 2.47, '
-                   'stiffness 1.122 vs 1.113) but through CAN rr is found at 3.075 s, 19 % of '
-                   'the samples are "cannot tell" (applied torque unknown, stale frames) and a '
-                   'healthy wheel is flagged; the inverters time out on their own at this load')
 def test_j_turn_through_can_within_10_percent_of_the_sim_plant(tmp_path):
     """Detection and tracking of j-turn rr:0.3@2.3 through CAN within 10 % of the same run with
     the sim plant, both realtime and both with the controller's path feedback off (the CAN
     carries no position: the bridge's pose is dead-reckoned, so --vehicle can turns it off;
-    the sim run is given the same controller). What still differs: the DBC's quantisation, one
-    more hop each way. Both vehicles keep their physics on the wall schedule after a late tick
-    (``catch_up``: every period due is stepped and published, stamped on the schedule), so the
-    stamps' steps are the physics' periods in both (the bridge stamps on the vehicle cycle).
-    Realtime needs a machine that keeps 200 Hz: when the sim plant's own run is
-    off the in-process run (detection more than 50 % later, or the stiffness factor more than
-    10 % off: its tick stamps jitter on a loaded machine, and the estimators integrate over
-    the stamps), the machine, not the bridge, would be measured, and the test is skipped
-    saying so."""
+    the sim run is given the same controller). Compared: the detection delay, the stiffness
+    factor and the healthy wheels' k_hat at the end, and the tracking errors. Both vehicles
+    keep their physics on the wall schedule after a late tick (``catch_up``, can_vehicle's
+    default), and the bridge stamps on the vehicle cycle, so the stamps' steps are the
+    physics' periods in both. What still differs: the DBC's quantisation, one more hop each
+    way, two more processes. Realtime needs a machine that keeps 200 Hz: when the sim plant's
+    own run is off the in-process run (detection more than 50 % later, or the stiffness
+    factor more than 10 % off), or when either run's controller refused samples older than
+    its state timeout (a vehicle process stalled: its safe command then shapes the tracking),
+    the machine, not the bridge, would be measured, and the test skips that part saying
+    so."""
     common = ['--scenario', 'j-turn', '--fault', 'rr:0.3@2.3', '--clock', 'realtime']
+    sim_opts = _opts(tmp_path, *common, '--controller-param', 'path.feedback:=false',
+                     '--plant-param', 'catch_up:=true')
+    can_opts = _opts(tmp_path, *common, '--vehicle', 'can', '--can-param', 'catch_up:=true')
+    sim_opts.log_dir += '-sim'             # one log folder per run: their logs are read
+    can_opts.log_dir += '-can'
     ctrl = load_controller_config()
     ref_log, ref = run_scenario('j-turn', faults='rr:0.3@2.3', controller_config=replace(
         ctrl, path_feedback=False))
     f_ref = _figures(ref, ref_log)
     sim_log: dict = {}
-    sim = bringup.run(_opts(tmp_path, *common, '--controller-param', 'path.feedback:=false',
-                            '--plant-param', 'catch_up:=true'), log_out=sim_log)
+    sim = bringup.run(sim_opts, log_out=sim_log)
     f_sim = _figures(sim, sim_log)
     print(f'load {os.getloadavg()[0]:.1f}; in-process {f_ref}; sim {f_sim}')
     if (f_sim['detected_s'] is None or f_sim['detected_s'] - 2.3 > 1.5 * (
@@ -162,8 +163,7 @@ def test_j_turn_through_can_within_10_percent_of_the_sim_plant(tmp_path):
         pytest.skip(f'sim plant realtime {f_sim} against in-process {f_ref}: machine too '
                     'loaded for a realtime comparison')
     can_log: dict = {}
-    can = bringup.run(_opts(tmp_path, *common, '--vehicle', 'can', '--can-param',
-                            'catch_up:=true'), log_out=can_log)
+    can = bringup.run(can_opts, log_out=can_log)
     f_can = _figures(can, can_log)
     print(f'load {os.getloadavg()[0]:.1f}; CAN {f_can}')
     assert f_can['wheels'] == f_sim['wheels'] == ['rr']
@@ -171,9 +171,26 @@ def test_j_turn_through_can_within_10_percent_of_the_sim_plant(tmp_path):
     delay_sim, delay_can = f_sim['detected_s'] - 2.3, f_can['detected_s'] - 2.3
     assert abs(delay_can - delay_sim) <= 0.1 * delay_sim + 0.01, (delay_sim, delay_can)
     assert abs(f_can['stiffness_end'] / f_sim['stiffness_end'] - 1.0) <= 0.1, (f_sim, f_can)
+    healthy_sim, healthy_can = np.array(f_sim['k_hat_healthy_end']), \
+        np.array(f_can['k_hat_healthy_end'])
+    assert np.all(np.abs(healthy_can / healthy_sim - 1.0) <= 0.1), (f_sim, f_can)
+    starved = {name: n for name, n in (('sim', _stale_refusals(sim_opts)),
+                                       ('CAN', _stale_refusals(can_opts))) if n}
+    if starved:
+        pytest.skip(f'detection and diagnosis within 10 % (sim {f_sim}, CAN {f_can}); tracking '
+                    f'not compared: the controller refused samples older than its state '
+                    f'timeout ({starved}: a vehicle process stalled; the machine, not the '
+                    'bridge, is measured)')
     for key in ('lateral_error_max_m', 'vx_rms_error_mps', 'yaw_rate_rms_error_radps'):
         a, b = f_sim[key], f_can[key]
         assert abs(b - a) <= 0.1 * abs(a) + 0.01, (key, a, b)
+
+
+def _stale_refusals(opts) -> int:
+    """Samples the controller refused as older than its state timeout in a run (its log)."""
+    text = ''.join(p.read_text(errors='replace') for p in Path(opts.log_dir).glob('*.err'))
+    counts = [int(n) for n in re.findall(r"'stale_state': (\d+)", text)]
+    return max(counts) if counts else int('refused input (stale_state)' in text)
 
 
 def _wait(probe, graph, cond, timeout_s, what, alive=True):
