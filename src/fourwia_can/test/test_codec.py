@@ -340,23 +340,28 @@ def test_sample_clock_advances_one_period_per_cycle_within_the_receive_time():
     assert clock.stamp(later, cycles=3) == stamps[-1] + 3 * period
 
 
+def _start_and_wait_up(link: BusLink) -> None:
+    link.start()
+    deadline = time.monotonic() + 5
+    while not link.up and time.monotonic() < deadline:
+        time.sleep(0.01)
+
+
 def test_bus_link_over_the_virtual_bus_filters_own_frames():
     got = []
     channel = f'fourwia-test-{time.monotonic_ns()}'
     a = BusLink(lambda: can.Bus(interface='virtual', channel=channel),
                 lambda fid, data, t, stamp: got.append(('a', fid, data)), own_ids=[0x100])
     b = can.Bus(interface='virtual', channel=channel)
-    a.start()
+    _start_and_wait_up(a)
     try:
-        deadline = time.monotonic() + 5
-        while not a.up and time.monotonic() < deadline:
-            time.sleep(0.01)
         payload = CODEC.encode('IMU', random_values('IMU'), 0)
         b.send(can.Message(arbitration_id=0x130, data=payload, is_extended_id=False))
         b.send(can.Message(arbitration_id=0x100, data=b'\0' * 4, is_extended_id=False))
         assert a.send(0x101, b'\1\2\3\4')
         rx = b.recv(timeout=2.0)
         assert rx is not None and rx.arbitration_id == 0x101
+        deadline = time.monotonic() + 5
         while len(got) < 1 and time.monotonic() < deadline:
             time.sleep(0.01)
         time.sleep(0.1)
@@ -499,11 +504,8 @@ def test_bus_link_thread_calls_on_idle_only_when_no_frame_came_for_idle_s():
                    lambda fid, data, t, stamp: events.append('frame'),
                    on_idle=lambda: events.append('idle'), idle_s=0.2)
     b = can.Bus(interface='virtual', channel=channel)
-    link.start()
+    _start_and_wait_up(link)
     try:
-        deadline = time.monotonic() + 5
-        while not link.up and time.monotonic() < deadline:
-            time.sleep(0.01)
         time.sleep(0.3)
         events.clear()
         for _ in range(10):                   # a frame every 10 ms: never idle for 0.2 s
