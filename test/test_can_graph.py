@@ -140,10 +140,10 @@ def test_j_turn_through_can_within_10_percent_of_the_sim_plant(tmp_path):
     physics' periods in both. What still differs: the DBC's quantisation, one more hop each
     way, two more processes. Realtime needs a machine that keeps 200 Hz: when the sim plant's
     own run is off the in-process run (detection more than 50 % later, or the stiffness
-    factor more than 10 % off), or when either run's controller refused samples older than
-    its state timeout (a vehicle process stalled: its safe command then shapes the tracking),
-    the machine, not the bridge, would be measured, and the test skips that part saying
-    so."""
+    factor more than 10 % off), or when either run's controller refused more than 1 % of the
+    samples as older than its state timeout (a vehicle process stalled: seen with one more
+    busy process on the 2 cores, load 3.2), the machine, not the bridge, would be measured,
+    and the test skips saying so."""
     common = ['--scenario', 'j-turn', '--fault', 'rr:0.3@2.3', '--clock', 'realtime']
     sim_opts = _opts(tmp_path, *common, '--controller-param', 'path.feedback:=false',
                      '--plant-param', 'catch_up:=true')
@@ -167,6 +167,13 @@ def test_j_turn_through_can_within_10_percent_of_the_sim_plant(tmp_path):
     can = bringup.run(can_opts, log_out=can_log)
     f_can = _figures(can, can_log)
     print(f'load {os.getloadavg()[0]:.1f}; CAN {f_can}')
+    starved = {name: n for name, n in (('sim', _stale_refusals(sim_opts)),
+                                       ('CAN', _stale_refusals(can_opts))) if n > 20}
+    if starved:
+        pytest.skip(f'sim {f_sim}, CAN {f_can}: the controller refused more than 1 % of the '
+                    f'samples as older than its state timeout ({starved}: a vehicle process '
+                    'stalled, its inverters then ramp on their own; the machine, not the '
+                    'bridge, is measured)')
     assert f_can['wheels'] == f_sim['wheels'] == ['rr']
     assert can['diagnosis']['false_alarms'] == []
     delay_sim, delay_can = f_sim['detected_s'] - 2.3, f_can['detected_s'] - 2.3
@@ -175,20 +182,13 @@ def test_j_turn_through_can_within_10_percent_of_the_sim_plant(tmp_path):
     healthy_sim, healthy_can = np.array(f_sim['k_hat_healthy_end']), \
         np.array(f_can['k_hat_healthy_end'])
     assert np.all(np.abs(healthy_can / healthy_sim - 1.0) <= 0.1), (f_sim, f_can)
-    starved = {name: n for name, n in (('sim', _stale_refusals(sim_opts)),
-                                       ('CAN', _stale_refusals(can_opts))) if n}
-    if starved:
-        pytest.skip(f'detection and diagnosis within 10 % (sim {f_sim}, CAN {f_can}); tracking '
-                    f'not compared: the controller refused samples older than its state '
-                    f'timeout ({starved}: a vehicle process stalled; the machine, not the '
-                    'bridge, is measured)')
     for key in ('vx_rms_error_mps', 'yaw_rate_rms_error_radps'):
         a, b = f_sim[key], f_can[key]
         assert abs(b - a) <= 0.1 * abs(a) + 0.01, (key, a, b)
     # Not within 10 %, for a reason (README, the CAN section): with the path feedback off the
     # lateral error max is the end-of-run drift of an uncorrected position, integrating every
     # small yaw difference (sim plant 0.046 m, already 3 x the in-process 0.014 m from timing
-    # alone; CAN 0.073-0.083 m at load 1.5-2.8). Held to the issue's tracking bound instead.
+    # alone; CAN 0.073-0.084 m at load 1.5-2.8). Held to the issue's tracking bound instead.
     print(f"lateral error max: CAN {f_can['lateral_error_max_m']:.3f} m, sim plant "
           f"{f_sim['lateral_error_max_m']:.3f} m")
     assert f_can['lateral_error_max_m'] <= 0.2, (f_sim, f_can)
