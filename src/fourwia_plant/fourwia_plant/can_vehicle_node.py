@@ -14,7 +14,8 @@ its own timeout: no good frame for ``command_timeout_s`` (from the interface's r
 the frame) and its torque ramps to zero at ``safe_ramp_nm_per_s`` (reported on /diagnostics,
 like plant_node's realtime safe command). The bus is polled at each step, in the step's own
 thread (fourwia_can.link.BusLink.poll): every command frame received before the step is
-executed by it.
+executed by it. ``catch_up`` is on by default here (an ECU keeps its cycle); at cleanup the
+node logs how many of its ticks stepped 0, 1, 2 and 3+ periods.
 Its status frame names the command it executed over the step just ended
 (``TorqueCmdCounter``, ``TorqueCmdExecuted`` 0 while it runs none: before the first command,
 its own ramp), so the bridge can say what was applied.
