@@ -2,16 +2,20 @@
 
 The plant simulation of plant_node (realtime only), but its sensors leave on CAN frames of
 fourwia_can's DBC and its torque commands come in on CAN: inverter status x4 (wheel speed,
-torque estimate, phase current, temperature, fault bits), steering angle, IMU and vehicle speed
-every control period, driver input every second one (10 ms; sent first in its burst). What the
+torque estimate, phase current, temperature, fault bits), steering angle, IMU, vehicle speed and
+driver input every control period (driver input sent first in its burst). What the
 plant publishes for evaluation stays on ROS as plant_node has it: ``truth/plant``,
 ``plant/done``, ``/diagnostics``, ``~/inject_fault``. Managed as plant_node is (configure opens
 the bus, activate starts the run, deactivate ramps every inverter's torque to zero and then
 sends no frame, cleanup closes the bus).
 
 Each inverter checks its command frames itself (CRC, alive counter: fourwia_can.codec) and has
-its own timeout: no good frame for ``command_timeout_s`` and its torque ramps to zero at
-``safe_ramp_nm_per_s`` (reported on /diagnostics, like plant_node's realtime safe command).
+its own timeout: no good frame for ``command_timeout_s`` (from the interface's receive time of
+the frame) and its torque ramps to zero at ``safe_ramp_nm_per_s`` (reported on /diagnostics,
+like plant_node's realtime safe command). The bus is polled at each step, in the step's own
+thread (fourwia_can.link.BusLink.poll): every command frame received before the step is
+executed by it. ``catch_up`` is on by default here (an ECU keeps its cycle); at cleanup the
+node logs how many of its ticks stepped 0, 1, 2 and 3+ periods.
 Its status frame names the command it executed over the step just ended
 (``TorqueCmdCounter``, ``TorqueCmdExecuted`` 0 while it runs none: before the first command,
 its own ramp), so the bridge can say what was applied.
@@ -77,6 +81,11 @@ class CanVehicleNode(PlantNode):
         super().__init__('can_vehicle')
 
     def configure(self) -> None:
+        # a vehicle ECU keeps its cycle (a hardware timer): after a late step every period due
+        # is stepped and sent (plant_node's catch_up, on by default here)
+        self.param('catch_up', True, 'after a late step, step (and send) every period the '
+                   'wall clock advanced, as an ECU on its hardware timer does; false: one '
+                   'period per step', read_only=True)
         super().configure()
         if self.clock_mode != 'realtime':
             raise ParameterError('can_vehicle runs on the wall clock only: clock_mode must be '
@@ -114,11 +123,15 @@ class CanVehicleNode(PlantNode):
         self.temperature = np.full(4, 25.0)
         self.wheel_safe = [False] * 4
         self.frames: deque = deque()
+        self.steps_per_tick = [0, 0, 0, 0]   # ticks that stepped 0, 1, 2, 3+ periods
         own = [self.codec.frame_id(n) for n in self.codec.by_name if n not in COMMAND_FRAMES]
+        # polled at each step, no receive thread (fourwia_can.link: a thread starved by the
+        # step's own work left command frames received in time untaken at the step, and the
+        # inverters timed out on them)
         self.link = BusLink(bus_factory(interface, channel, bitrate, list(self.cmd_ids), port),
                             self.on_frame, own_ids=own,
                             log=lambda text: self.log_event('bus', text))
-        self.link.start()
+        self.link.poll()
         self.get_logger().info(f'can_vehicle on {interface} {channel}'
                                + (f':{port}' if port else ''))
 
@@ -127,8 +140,8 @@ class CanVehicleNode(PlantNode):
 
     # ------------------------------------------------------------ commands from CAN
     def on_frame(self, frame_id: int, payload: bytes, t_s: float, stamp_ns: int = 0) -> None:
-        # taken at the next step (drain); the inverter's timeout runs from the interface's
-        # receive time (system clock), not from when this thread got to the frame
+        # taken at the step (link.poll, then drain); the inverter's timeout runs from the
+        # interface's receive time (system clock), not from when the step got to the frame
         self.frames.append((frame_id, payload, stamp_ns * 1e-9 if stamp_ns else time.time()))
 
     def drain(self) -> None:
@@ -163,7 +176,10 @@ class CanVehicleNode(PlantNode):
             self.last_good_cmd_wall = t_s
 
     def realtime_tick(self) -> None:
+        if self.link is not None:   # every frame the interface holds now (reopens it if down)
+            self.link.poll()
         if not self.stepping():
+            self.frames.clear()      # not stepping: no command is executed
             return
         self.drain()        # the command frames received since the last step
         now = time.time()   # the clock of the frames' receive times
@@ -194,7 +210,9 @@ class CanVehicleNode(PlantNode):
         self.safe_mode = any(self.wheel_safe)
         if self.safe_mode:
             self.safe_ticks += 1
-        for _ in range(self.periods_due()):
+        due = self.periods_due()
+        self.steps_per_tick[min(due, 3)] += 1
+        for _ in range(due):
             if not self.done:
                 self.advance(u)
 
@@ -217,10 +235,9 @@ class CanVehicleNode(PlantNode):
 
     def publish_sensors(self, t_ns: int, truth: dict) -> None:
         s = self.sample
-        if self.cycle % 2 == 0:
-            v_des, delta = self.sim.driver_reference()
-            self._send('DriverInput', {'DesiredSpeed': v_des, 'RoadWheelAngle': delta,
-                                       'CorrectiveAngle': truth['delta_correction_rad']})
+        v_des, delta = self.sim.driver_reference()
+        self._send('DriverInput', {'DesiredSpeed': v_des, 'RoadWheelAngle': delta,
+                                   'CorrectiveAngle': truth['delta_correction_rad']})
         self.cycle += 1
         torque = np.asarray(truth['state'].torque_nm, dtype=float)
         current = torque / self.kt
@@ -260,6 +277,8 @@ class CanVehicleNode(PlantNode):
     def release(self) -> None:
         link = getattr(self, 'link', None)
         if link is not None:
+            self.get_logger().info(f'can_vehicle: ticks that stepped 0 / 1 / 2 / 3+ periods: '
+                                   f'{self.steps_per_tick}')
             link.stop()
             self.link = None
 
