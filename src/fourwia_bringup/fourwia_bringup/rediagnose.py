@@ -306,6 +306,11 @@ def rediagnose(bag: str, *, opts: argparse.Namespace | None = None,
         params = {**(params or {}), 'applied_source': 'previous_command'}
         say('recorded before wheel_states carried the applied torque: the old pairing '
             '(applied_source previous_command)')
+    # the topics the fresh node subscribes, which the player waits for: the command only
+    # with the old pairing (the node takes u from wheel_states effort otherwise; the commands
+    # are still played, in their causal place, and nobody waits for a reader of them)
+    listened = [t for t in played if t != names.command
+                or (params or {}).get('applied_source') == 'previous_command']
     args = diagnosis_command(opts, params)
     domain = domain_id if domain_id is not None else pick_domain_id()
     logs = Path(log_dir) if log_dir else Path(tempfile.mkdtemp(prefix='fourwia-rediag-'))
@@ -341,6 +346,7 @@ def rediagnose(bag: str, *, opts: argparse.Namespace | None = None,
 
         options = PlayOptions(topics=played, start_offset_s=(first_ns - bag_first_ns) / 1e9,
                               duration_s=duration_s, wait_timeout_s=60.0,
+                              wait_topics=listened,
                               publisher_depth=1000, ack_timeout_s=10.0)
         lockstep = Lockstep(condition=answered, match='any', timeout_s=timeout_s,
                             on_timeout='continue')
