@@ -36,6 +36,7 @@ from fourwia_bringup.ready import (
 )
 from fourwia_plant.scenarios import load_scenario
 from fourwia_ros import messages as m
+from fourwia_ros.cdr import readable
 from fourwia_ros.qos import RECORD_QOS
 
 _BASE = int(os.environ.get('FOURWIA_TEST_DOMAIN_BASE', os.getpid())) + 151
@@ -160,7 +161,7 @@ def test_plant_counts_missed_deadlines_and_late_commands():
     n = PlantNode()
     try:
         sent: list = []
-        n.publish = lambda pub, msg: sent.append((pub.topic_name, msg))
+        n.publish = lambda pub, msg: sent.append((pub.topic_name, readable(pub.msg_type, msg)))
 
         def stamps() -> list[int]:
             return [m.stamp_to_ns(msg.header.stamp) for t, msg in sent if t == '/wheel_states']

@@ -41,6 +41,7 @@ estimator (the next configure starts from the initial estimates).
 from __future__ import annotations
 
 import math
+import time
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from nav_msgs.msg import Odometry
@@ -65,9 +66,11 @@ from fourwia_ros.diagnostics import (
 )
 from fourwia_ros.gate import InvalidInputError, SampleGate
 from fourwia_ros.messages import (
+    WireEncoder,
     decode_command,
     decode_part,
     encode_diagnosis,
+    ns_to_stamp,
     sample_from_parts,
 )
 from fourwia_ros.params import ParameterError
@@ -129,6 +132,7 @@ class DiagnosisNode(FourwiaNode):
         self.add_on_set_parameters_callback(self._check_config)
 
         self.pub = self.create_publisher(FaultDiagnosis, 'fault_diagnosis', DIAGNOSIS_QOS)
+        self.wire = WireEncoder() if self.wire_cdr else None
         self.sync = StampSync(('wheel_states', 'odom', 'imu'))
         self.gate = SampleGate(future_tol)
         self.lockstep = bool(self.get_parameter('use_sim_time').value)
@@ -167,11 +171,10 @@ class DiagnosisNode(FourwiaNode):
             'diagnosis gains are fixed while running (the estimates depend on them): restart '
             'the node with the new value')
 
-    def now_ns(self) -> int:
-        return self.get_clock().now().nanoseconds
-
-    def wall_s(self) -> float:
-        return self.wall.now().nanoseconds * 1e-9
+    @staticmethod
+    def wall_s() -> float:
+        """Steady wall time, s (CLOCK_MONOTONIC, the clock of the node's STEADY_TIME timers)."""
+        return time.monotonic()
 
     # ------------------------------------------------------------ inputs
     def on_part(self, part: str, msg) -> None:
@@ -271,8 +274,10 @@ class DiagnosisNode(FourwiaNode):
         self.input_ok()
         self.samples += 1
         self.last_out = out
-        msg = encode_diagnosis(t_ns, self.k0, out, new=self.new_message)
-        self.publish(self.pub, msg)
+        if self.wire is not None:
+            self.publish(self.pub, self.wire.diagnosis(t_ns, self.k0, out))
+        else:
+            self.publish(self.pub, encode_diagnosis(t_ns, self.k0, out))
         if not self.lockstep:
             age = (self.now_ns() - t_ns) * 1e-9
             self.watch.age(age)
@@ -287,7 +292,7 @@ class DiagnosisNode(FourwiaNode):
             elif not out.faulty[i] and self.announced[i]:
                 self.announced[i] = False
                 self.get_logger().info(f'wheel {w} fault cleared at t = {sample.t_s:.3f} s')
-        self.publish_diagnostics(sample.t_s, out, msg.header.stamp)
+        self.publish_diagnostics(sample.t_s, out, t_ns)
 
     def publish_cannot_tell(self, t_ns: int, reason: str) -> None:
         """A sample the estimator could not use: held estimates, every wheel "cannot tell"."""
@@ -303,10 +308,11 @@ class DiagnosisNode(FourwiaNode):
             msg.isolated_wheel = -1
         self.publish(self.pub, msg)
         if out is not None:
-            self.publish_diagnostics(t_ns * 1e-9, out, msg.header.stamp,
-                                     cannot_tell=f'inputs {reason}')
+            self.publish_diagnostics(t_ns * 1e-9, out, t_ns, cannot_tell=f'inputs {reason}')
 
-    def publish_diagnostics(self, t_s: float, out, stamp, cannot_tell: str = '') -> None:
+    def publish_diagnostics(self, t_s: float, out, stamp_ns: int, cannot_tell: str = '') -> None:
+        """Per-wheel status on /diagnostics (stamped ``stamp_ns``) when a level changed or
+        1 / diagnostics_rate_hz has passed (by ``t_s``)."""
         if cannot_tell:
             levels = tuple(DiagnosticStatus.ERROR if out.faulty[i] else DiagnosticStatus.WARN
                            for i in range(4))
@@ -330,7 +336,8 @@ class DiagnosisNode(FourwiaNode):
                 {'mu_hat': float(out.mu_hat[i]), 'k_hat': float(out.k_hat[i]),
                  'phi_nm': float(out.phi_nm[i]), 'e_k': float(out.e_k[i]),
                  'threshold': float(out.threshold[i]), 'excited': bool(out.excited[i])}))
-        self.publish(self.pub_diag, diagnostic_array(stamp, statuses, self.get_namespace()))
+        self.publish(self.pub_diag, diagnostic_array(ns_to_stamp(stamp_ns), statuses,
+                                                     self.get_namespace()))
 
     # ------------------------------------------------------------ staleness, input status
     def watchdog(self) -> None:
@@ -352,8 +359,7 @@ class DiagnosisNode(FourwiaNode):
             out = self.diagnoser.last_output
             if out is not None:
                 self.last_levels = None
-                self.publish_diagnostics(self.last_diag_pub_s, out,
-                                         self.get_clock().now().to_msg(),
+                self.publish_diagnostics(self.last_diag_pub_s, out, self.now_ns(),
                                          cannot_tell='inputs stale')
         elif not stale and self.stale:
             self.log_event('fresh', 'sensor samples are back', 'info')

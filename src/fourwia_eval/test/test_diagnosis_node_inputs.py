@@ -20,6 +20,7 @@ from fourwia_plant.motors import parse_faults
 from fourwia_plant.scenarios import load_scenario
 from fourwia_plant.sim import PlantSim
 from fourwia_ros import messages as m
+from fourwia_ros.cdr import readable
 
 K0 = 30.0
 
@@ -33,7 +34,7 @@ def _node(*params: str):
     rclpy.init(args=args, domain_id=1 + os.getpid() % 200)
     n = DiagnosisNode()
     n.sent = []
-    n.publish = lambda pub, msg: n.sent.append((pub.topic_name, msg))
+    n.publish = lambda pub, msg: n.sent.append((pub.topic_name, readable(pub.msg_type, msg)))
     try:
         yield n
     finally:

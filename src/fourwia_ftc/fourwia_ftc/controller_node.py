@@ -51,6 +51,8 @@ the core from the measurements.
 from __future__ import annotations
 
 import math
+import time
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from nav_msgs.msg import Odometry
@@ -82,10 +84,12 @@ from fourwia_ros.diagnostics import (
 )
 from fourwia_ros.gate import InvalidInputError, SampleGate
 from fourwia_ros.messages import (
+    WireEncoder,
     decode_diagnosis,
     decode_part,
     decode_reference,
     encode_command,
+    ns_to_stamp,
     sample_from_parts,
 )
 from fourwia_ros.params import ParameterError
@@ -165,6 +169,7 @@ class ControllerNode(FourwiaNode):
 
         self.pub_cmd = self.create_publisher(JointState, 'wheel_torque_cmd', OUTPUT_QOS)
         self.pub_status = self.create_publisher(ControllerStatus, 'controller/status', OUTPUT_QOS)
+        self.wire = WireEncoder() if self.wire_cdr else None
         self.sync = StampSync(('wheel_states', 'odom', 'imu', 'reference'))
         self.gate = SampleGate(future_tol)
         self.create_decoded_subscription(JointState, 'wheel_states',
@@ -185,7 +190,8 @@ class ControllerNode(FourwiaNode):
         self.latest_sub = self.create_subscription(FaultDiagnosis, 'fault_diagnosis',
                                                    self.on_latest_diagnosis, LATCHED_QOS)
         self.latest_done = False
-        self.last_cmd: tuple[int, object] | None = None   # (t_ns, JointState) for resends
+        # (t_ns, the command as published, its torques N m): for resends and the stop ramp
+        self.last_cmd: tuple[int, object, np.ndarray] | None = None
         self.diag_stale_said = False
         self.fallbacks = 0
         self.cycles = 0
@@ -212,8 +218,7 @@ class ControllerNode(FourwiaNode):
         """Stop controlling: ramp the last command to zero on the next samples, then silence."""
         if self.last_cmd is None:
             return
-        t_ns, cmd = self.last_cmd
-        torque = np.asarray(cmd.effort, dtype=float)
+        t_ns, _, torque = self.last_cmd
         if not np.any(torque != 0.0):
             return
         self.stop_ramp = SafeCommand(SafeRamp(self.safe.ramp.rate_nm_per_s, 0.0), self.k0,
@@ -231,13 +236,12 @@ class ControllerNode(FourwiaNode):
             params, self.values, config_from_dict,
             'controller gains are fixed while running: restart the node with the new value')
 
-    def wall_s(self) -> float:
-        return self.wall_clock.now().nanoseconds * 1e-9
+    @staticmethod
+    def wall_s() -> float:
+        """Steady wall time, s (CLOCK_MONOTONIC, the clock of the node's STEADY_TIME timers)."""
+        return time.monotonic()
 
     # ------------------------------------------------------------ inputs
-    def now_ns(self) -> int:
-        return self.get_clock().now().nanoseconds
-
     def on_diagnosis(self, msg: FaultDiagnosis) -> None:
         t_ns = self.input_stamp('fault_diagnosis', msg)
         if t_ns is None:
@@ -350,7 +354,7 @@ class ControllerNode(FourwiaNode):
             diag_age = math.inf if diag is None else max(0.0, t_ns * 1e-9 - diag.t_s)
             self.answer(t_ns, self.safe_command(t_ns * 1e-9, reason), diag_age)
             return
-        now_s = self.get_clock().now().nanoseconds * 1e-9
+        now_s = self.now_ns() * 1e-9
         state_age = max(0.0, now_s - t_ns * 1e-9)
         if not self.lockstep:
             self.watch.age(state_age)
@@ -415,16 +419,17 @@ class ControllerNode(FourwiaNode):
             torque = np.asarray(out.torque_cmd_nm, dtype=float)
         torque = clip_torque(torque, self.k0, self.ctrl.u_min, self.ctrl.u_max)
         self.safe.sent(t_ns * 1e-9, torque, out.safe_mode)
-        cmd = encode_command(torque, t_ns, new=self.new_message)
+        cmd = (self.wire.command(torque, t_ns) if self.wire is not None
+               else encode_command(torque, t_ns))
         self.publish(self.pub_cmd, cmd)
-        self.last_cmd = (t_ns, cmd)
+        self.last_cmd = (t_ns, cmd, torque)
         if not self.lockstep and self.now_ns() - t_ns > self.watch.period_s * 1e9:
             self.watch.missed += 1      # the plant's next sample is out before this answer
         self.cycles += 1
         if out.fallback:
             self.fallbacks += 1
         if out.fallback or out.safe_mode or self.cycles % self.status_every == 0:
-            self.publish(self.pub_status, self.status_msg(cmd.header.stamp, out, diag_age))
+            self.publish(self.pub_status, self.status_msg(t_ns, out, diag_age))
 
     def timing_values(self) -> dict:
         """Deadline figures (fourwia_ros.timing): periods between complete samples, answers
@@ -432,23 +437,24 @@ class ControllerNode(FourwiaNode):
         on arrival (late: answered with the safe command), worst sample age (realtime)."""
         return self.watch.values()
 
-    def status_msg(self, stamp, out, diag_age: float) -> ControllerStatus:
-        msg = self.new_message(ControllerStatus)
-        msg.header.stamp = stamp
+    def status_msg(self, t_ns: int, out, diag_age: float) -> Any:
+        """controller/status of the cycle answering sample t_ns: bytes (``wire`` cdr) or the
+        message."""
+        values = {
+            'reference': [float(v) if math.isfinite(v) else 0.0 for v in out.reference],
+            'sliding_surface': [float(v) if math.isfinite(v) else 0.0
+                                for v in out.sliding_surface],
+            'virtual_control': [float(v) for v in out.v],
+            'achieved': [float(v) for v in out.achieved],
+            'allocation_residual': float(out.residual_weighted),
+            'gains_used': [float(v) for v in out.gains_used],
+            'solver_iterations': int(out.iterations), 'solve_time': float(out.solve_time_s),
+            'safe_mode': bool(out.safe_mode), 'diagnosis_age': float(diag_age)}
+        if self.wire is not None:
+            return self.wire.status(t_ns, out.mode, out.fallback or '', values)
+        msg = ControllerStatus(mode=out.mode, fallback=out.fallback or '', **values)
+        msg.header.stamp = ns_to_stamp(t_ns)
         msg.header.frame_id = 'base_link'
-        msg.mode = out.mode
-        msg.reference = [float(v) if math.isfinite(v) else 0.0 for v in out.reference]
-        msg.sliding_surface = [float(v) if math.isfinite(v) else 0.0
-                               for v in out.sliding_surface]
-        msg.virtual_control = [float(v) for v in out.v]
-        msg.achieved = [float(v) for v in out.achieved]
-        msg.allocation_residual = float(out.residual_weighted)
-        msg.gains_used = [float(v) for v in out.gains_used]
-        msg.solver_iterations = int(out.iterations)
-        msg.solve_time = float(out.solve_time_s)
-        msg.fallback = out.fallback or ''
-        msg.safe_mode = bool(out.safe_mode)
-        msg.diagnosis_age = float(diag_age)
         return msg
 
     # ------------------------------------------------------------ health on /diagnostics

@@ -19,6 +19,7 @@ from fourwia_model.contracts import SensorSample
 from fourwia_model.params import load_vehicle_params
 from fourwia_msgs.msg import DriverReference, FaultDiagnosis
 from fourwia_ros import messages as m
+from fourwia_ros.cdr import readable
 
 DT_NS = 5_000_000
 
@@ -30,7 +31,7 @@ def make_node(sim_time: bool):
                domain_id=1 + (os.getpid() + 7) % 200)
     n = ControllerNode()
     n.sent = []
-    n.publish = lambda pub, msg: n.sent.append((pub.topic_name, msg))
+    n.publish = lambda pub, msg: n.sent.append((pub.topic_name, readable(pub.msg_type, msg)))
     return n
 
 
@@ -165,7 +166,7 @@ def test_command_range_and_refusal_kinds(realtime, samples):
     assert len(commands(n)) == good
     # A sample re-sent with the stamp already answered is answered again, with the same command.
     n.on_part('wheel_states', m.encode_sensors(samples[59], t_last, [0.0] * 4)[0])
-    assert commands(n)[-1] is commands(n)[-2] and n.resends_answered == 1
+    assert commands(n)[-1] == commands(n)[-2] and n.resends_answered == 1
 
 
 def test_stale_state_in_realtime_gets_the_safe_command(realtime, samples):

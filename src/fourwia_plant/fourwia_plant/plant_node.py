@@ -66,7 +66,13 @@ from fourwia_ros.diagnostics import (
 )
 from fourwia_ros.frames import FrameBroadcaster
 from fourwia_ros.gate import InvalidInputError
-from fourwia_ros.messages import decode_command, encode_sensors, ns_to_stamp, s_to_ns
+from fourwia_ros.messages import (
+    WireEncoder,
+    decode_command,
+    encode_sensors,
+    ns_to_stamp,
+    s_to_ns,
+)
 from fourwia_ros.params import ParameterError, check_by
 from fourwia_ros.qos import CLOCK_QOS, LATCHED_QOS, OUTPUT_QOS, SENSOR_QOS
 from fourwia_ros.run import run_node
@@ -172,6 +178,9 @@ class PlantNode(FourwiaNode):
             # the odometry source broadcasts odom -> base_link and the wheel frames (REP-105)
             self.frames = FrameBroadcaster(self, self.sim.params)
             self.frames.publish_static()
+        frames = ((self.frames.base_frame, self.frames.odom_frame) if self.SENSORS_ON_ROS
+                  else ())
+        self.wire = WireEncoder(*frames) if self.wire_cdr else None
         self.pub_truth = (self.create_publisher(PlantTruth, 'truth/plant', OUTPUT_QOS)
                           if self.publish_truth else None)
         self.pub_done = self.create_publisher(Bool, 'plant/done', LATCHED_QOS)
@@ -266,7 +275,7 @@ class PlantNode(FourwiaNode):
     def stamp_ns(self) -> int:
         if self.clock_mode == 'lockstep':
             return s_to_ns(self.sim.t_s)
-        now = self.get_clock().now().nanoseconds
+        now = self.now_ns()
         if self.catch_up and self.started:      # its time on the wall schedule
             return min(self.t0_wall_ns + s_to_ns(self.sim.t_s), now)
         return now if self.sample_clock is None else self.sample_clock.stamp(now)
@@ -279,51 +288,52 @@ class PlantNode(FourwiaNode):
                 self.recent_set.discard(self.recent[0])
             self.recent.append(t_ns)
             self.recent_set.add(t_ns)
-        stamp = ns_to_stamp(t_ns)
-        new = self.new_message         # cdr views: cheap to build, published as bytes
         truth = self.sim.truth()
         self.publish_sensors(t_ns, truth)
         self.sent_wall = time.monotonic()
         self.refused_current = False
         if self.pub_truth is None:
             return
-        msg = new(PlantTruth)
-        msg.sim_time = float(truth['t_s'])
-        msg.mu = float(truth['mu'])
-        msg.header.stamp = stamp
-        msg.header.frame_id = 'base_link'
-        msg.k = [float(v) for v in truth['k']]
         state = truth['state']
-        msg.torque = [float(v) for v in state.torque_nm]
-        msg.fx = [float(v) for v in truth['fx_n']]
-        msg.fy = [float(v) for v in truth['fy_n']]
-        msg.fz = [float(v) for v in truth['fz_n']]
-        msg.x, msg.y, msg.yaw = float(state.x_m), float(state.y_m), float(state.psi_rad)
-        msg.vx, msg.vy = float(state.vx_mps), float(state.vy_mps)
-        msg.yaw_rate = float(state.yaw_rate_radps)
-        msg.omega = [float(v) for v in state.omega_radps]
-        msg.road_wheel_angle = float(truth['delta_rad'])
+        values = {
+            'sim_time': float(truth['t_s']), 'mu': float(truth['mu']),
+            'k': [float(v) for v in truth['k']], 'torque': [float(v) for v in state.torque_nm],
+            'fx': [float(v) for v in truth['fx_n']], 'fy': [float(v) for v in truth['fy_n']],
+            'fz': [float(v) for v in truth['fz_n']], 'x': float(state.x_m),
+            'y': float(state.y_m), 'yaw': float(state.psi_rad), 'vx': float(state.vx_mps),
+            'vy': float(state.vy_mps), 'yaw_rate': float(state.yaw_rate_radps),
+            'omega': [float(v) for v in state.omega_radps],
+            'road_wheel_angle': float(truth['delta_rad'])}
+        if self.wire is not None:
+            self.publish(self.pub_truth, self.wire.truth(t_ns, values))
+            return
+        msg = PlantTruth(**values)
+        msg.header.stamp = ns_to_stamp(t_ns)
+        msg.header.frame_id = 'base_link'
         self.publish(self.pub_truth, msg)
 
     def publish_sensors(self, t_ns: int, truth: dict) -> None:
         """Publish /clock (lockstep) and the sensor sample and driver reference of t_ns."""
-        stamp = ns_to_stamp(t_ns)
-        new = self.new_message
         if self.clock_mode == 'lockstep' and (t_ns // self.dt_ns) % self.clock_every == 0:
-            clock = new(ClockMsg)
-            clock.clock = stamp
-            self.publish(self.pub_clock, clock)
+            if self.wire is not None:
+                self.publish(self.pub_clock, self.wire.clock(t_ns))
+            else:
+                clock = ClockMsg()
+                clock.clock = ns_to_stamp(t_ns)
+                self.publish(self.pub_clock, clock)
         frames = self.frames
-        wheels, odom, imu = encode_sensors(self.sample, t_ns, self.wheel_angle, new=new,
-                                           frame_id=frames.base_frame,
-                                           odom_frame=frames.odom_frame)
         v_des, delta = self.sim.driver_reference()
-        ref = new(DriverReference)
-        ref.desired_speed = float(v_des)
-        ref.road_wheel_angle = float(delta)
-        ref.corrective_angle = float(truth['delta_correction_rad'])
-        ref.header.stamp = stamp
-        ref.header.frame_id = frames.base_frame
+        if self.wire is not None:
+            wheels, odom, imu = self.wire.sensors(self.sample, t_ns, self.wheel_angle)
+            ref = self.wire.reference(t_ns, v_des, delta, truth['delta_correction_rad'])
+        else:
+            wheels, odom, imu = encode_sensors(self.sample, t_ns, self.wheel_angle,
+                                               frame_id=frames.base_frame,
+                                               odom_frame=frames.odom_frame)
+            ref = DriverReference(desired_speed=float(v_des), road_wheel_angle=float(delta),
+                                  corrective_angle=float(truth['delta_correction_rad']))
+            ref.header.stamp = ns_to_stamp(t_ns)
+            ref.header.frame_id = frames.base_frame
         self.publish(self.pub_ref, ref)
         self.publish(self.pub_imu, imu)
         self.publish(self.pub_odom, odom)
@@ -402,7 +412,7 @@ class PlantNode(FourwiaNode):
                 self.late_commands += 1     # older than one applied already: out of order
                 return
             self.input_ok()
-            latency = self.get_clock().now().nanoseconds - t_ns
+            latency = self.now_ns() - t_ns
             self.cmd_latency_max_s = max(self.cmd_latency_max_s, latency * 1e-9)
             self.applied_ns = t_ns
             self.commands_applied += 1

@@ -15,6 +15,7 @@ import pytest
 import rclpy
 
 from fourwia_ros import messages as m
+from fourwia_ros.cdr import readable
 
 
 def make_node(*params: str):
@@ -26,7 +27,7 @@ def make_node(*params: str):
     rclpy.init(args=args, domain_id=1 + (os.getpid() + 13) % 200)
     n = PlantNode()
     n.sent = []
-    n.publish = lambda pub, msg: n.sent.append((pub.topic_name, msg))
+    n.publish = lambda pub, msg: n.sent.append((pub.topic_name, readable(pub.msg_type, msg)))
     return n
 
 

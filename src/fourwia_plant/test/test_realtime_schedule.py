@@ -7,13 +7,13 @@ from __future__ import annotations
 
 import os
 import time
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
 import rclpy
 
 from fourwia_ros import messages as m
+from fourwia_ros.cdr import readable
 
 
 @pytest.fixture
@@ -29,7 +29,7 @@ def make():
         rclpy.init(args=args, domain_id=1 + (os.getpid() + 29) % 200)
         n = PlantNode()
         n.sent = []
-        n.publish = lambda pub, msg: n.sent.append((pub.topic_name, msg))
+        n.publish = lambda pub, msg: n.sent.append((pub.topic_name, readable(pub.msg_type, msg)))
         made.append(n)
         return n
     yield build
@@ -78,7 +78,7 @@ def test_stamp_on_cycle_advances_one_period_per_tick(make):
     n = make('clock_mode:=realtime', 'stamp_on_cycle:=true')
     n.start()
     now = [10**18]
-    n.get_clock = lambda: SimpleNamespace(now=lambda: SimpleNamespace(nanoseconds=now[0]))
+    n.now_ns = lambda: now[0]
     ticks = []
     for _ in range(8):
         ticks.append(now[0])

@@ -113,6 +113,8 @@ class FourwiaNode(LifecycleNode):
         self._refused: str | None = None      # reason of the last refused parameter value
         self._last_error_s: dict[str, float] = {}
         self._event_log: dict[str, tuple[float, int]] = {}
+        # the rcl clock behind get_clock() (its ROS-time override follows use_sim_time): now_ns
+        self._clock_handle = self.get_clock().handle
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.param('executor', DEFAULT_EXECUTOR, 'executor the node spins on: single '
                    '(SingleThreadedExecutor) or events (EventsExecutor)', choices=EXECUTORS,
@@ -395,19 +397,37 @@ class FourwiaNode(LifecycleNode):
         (:func:`fourwia_ros.params.refuse_fixed` against ``self.values``, the start values)."""
         return refuse_fixed(params, self.values, keys, validate, why)
 
+    # ------------------------------------------------------------ clock
+    def now_ns(self) -> int:
+        """The node's clock now in integer nanoseconds: ``get_clock().now().nanoseconds`` (the
+        newest /clock with use_sim_time, else the system clock), read from the same rcl clock
+        without building rclpy Time objects (0.5 us a call against 2-4 us here; the nodes read
+        the clock several times per message)."""
+        return self._clock_handle.get_now().nanoseconds
+
+    @property
+    def wire_cdr(self) -> bool:
+        """The ``wire`` parameter is 'cdr': publish bytes (fourwia_ros.messages.WireEncoder)."""
+        return self._wire_cdr
+
     # ------------------------------------------------------------ publishing
     def publish(self, publisher: Any, msg: Any) -> None:
         """Publish and count per topic (the counts are reported at exit).
 
         The message is serialized here with fourwia_ros.cdr and published as bytes (the same
         CDR rclpy would send; it costs less than rclpy's conversion) unless the ``wire``
-        parameter is 'rclpy'.
+        parameter is 'rclpy'. Bytes go straight to rclpy's raw publish (not through
+        ``Publisher.publish``'s type checks: this process has one executor thread, which is
+        the one that would destroy the publisher).
 
         :param msg: the message, a view from :meth:`new_message`, or serialized bytes
         """
         if self._wire_cdr and not isinstance(msg, bytes):
             msg = cdr.try_encode(msg) or msg
-        publisher.publish(msg)
+        if type(msg) is bytes:
+            publisher.handle.publish_raw(msg)
+        else:
+            publisher.publish(msg)
         topic = self._topic_names.get(publisher)
         if topic is None:
             topic = self._topic_names[publisher] = publisher.topic_name

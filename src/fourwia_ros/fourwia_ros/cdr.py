@@ -29,9 +29,9 @@ from __future__ import annotations
 import importlib
 import re
 import struct
-from typing import Any
+from typing import Any, Sequence
 
-__all__ = ['CdrError', 'Codec', 'View', 'codec_for', 'try_encode']
+__all__ = ['CdrError', 'Codec', 'Template', 'View', 'codec_for', 'readable', 'try_encode']
 
 _PRIM = {
     'boolean': '?', 'bool': '?', 'int8': 'b', 'uint8': 'B', 'int16': 'h', 'uint16': 'H',
@@ -352,3 +352,167 @@ def try_encode(msg: Any) -> bytes | None:
             _UNSUPPORTED.add(cls)
             return None
     return codec.encode(msg)
+
+
+# ---------------------------------------------------------------- fixed-layout templates
+
+class Template:
+    """Encoder of one message type whose layout is fixed: every string, and the length of
+    every sequence, is known in advance (a node's frame names, joint names, array sizes), so
+    every field sits at a static offset and the whole message is one ``struct.Struct``.
+
+    The bytes of everything that does not change (the encapsulation header, the strings, the
+    padding, the fields left at a constant) are computed once; :meth:`pack` takes only the
+    changing fields, in the order given, and packs them with the constant runs in one call.
+    The output is the same CDR :class:`Codec` writes for a message with those values (the
+    tests compare with rclpy.serialization).
+
+    :param msg_class: a generated message class, e.g. sensor_msgs.msg.JointState
+    :param fields: dotted paths of the changing fields, in :meth:`pack` order (primitives,
+        fixed arrays and sequences of primitives; a nested message's primitives by their
+        path, e.g. ``'header.stamp.sec'``); an array or sequence is passed as one iterable
+    :param fixed: dotted path -> constant value (strings, sequences, numbers, arrays);
+        every other field keeps the message's default
+    :param lengths: dotted path of a changing sequence -> its fixed length
+    :raises ValueError: a path that names no field, a sequence without a length, a kind of
+        field this module does not encode (see the module doc)
+    """
+
+    def __init__(self, msg_class: type, fields: Sequence[str], fixed: dict | None = None,
+                 lengths: dict | None = None) -> None:
+        self.msg_class = msg_class
+        self.fields = tuple(fields)
+        self._fixed = dict(fixed or {})
+        self._lengths = dict(lengths or {})
+        self._vars = {f: i for i, f in enumerate(self.fields)}
+        if len(self._vars) != len(self.fields):
+            raise ValueError(f'{msg_class.__name__}: a field named twice in {self.fields}')
+        self._seen: set[str] = set()
+        self._fmt = ['<']
+        self._args: list[str] = []
+        self._consts: dict[str, bytes] = {}
+        self._const = bytearray(_HEADER_LE)
+        self._off = 0
+        self._walk(msg_class, msg_class(), '')
+        unknown = (set(self._vars) | set(self._fixed) | set(self._lengths)) - self._seen
+        if unknown:
+            raise ValueError(f'{msg_class.__name__}: no field {sorted(unknown)}')
+        self._flush()
+        self.struct = struct.Struct(''.join(self._fmt))
+        names = ', '.join(f'v{i}' for i in range(len(self.fields)))
+        src = (f'def pack({names}):\n'
+               f'    return S.pack({", ".join(self._args)})\n')
+        ns: dict[str, Any] = {'S': self.struct, **self._consts}
+        exec(compile(src, f'<cdr template {msg_class.__name__}>', 'exec'), ns)
+        self._pack = ns['pack']
+        self.source = src
+
+    def pack(self, *values: Any) -> bytes:
+        """The serialized message with ``values`` for :attr:`fields` (in that order).
+
+        :raises CdrError: a wrong number of values, of elements of an array or sequence, or
+            a value the field's type cannot hold
+        """
+        try:
+            return self._pack(*values)
+        except (struct.error, TypeError) as err:
+            raise CdrError(f'{self.msg_class.__name__}: cannot encode: {err}') from None
+
+    # ------------------------------------------------------------ layout
+    def _flush(self) -> None:
+        if self._const:
+            name = f'C{len(self._consts)}'
+            self._consts[name] = bytes(self._const)
+            self._fmt.append(f'{len(self._const)}s')
+            self._args.append(name)
+            self._const = bytearray()
+
+    def _align(self, size: int) -> None:
+        pad = -self._off % size
+        self._const += bytes(pad)
+        self._off += pad
+
+    def _constant(self, fmt: str, *values: Any) -> None:
+        data = struct.pack('<' + fmt, *values)
+        self._const += data
+        self._off += len(data)
+
+    def _variable(self, path: str, fmt: str, size: int, splat: bool) -> None:
+        self._flush()
+        self._fmt.append(fmt)
+        self._args.append(('*' if splat else '') + f'v{self._vars[path]}')
+        self._off += size
+
+    def _walk(self, cls: type, default: Any, prefix: str) -> None:
+        for fname, ftype in cls.get_fields_and_field_types().items():
+            path = prefix + fname
+            value = getattr(default, fname)
+            if '/' in ftype and '<' not in ftype and '[' not in ftype:
+                self._seen.add(path)
+                self._walk(_message_class(ftype), self._fixed.get(path, value), path + '.')
+                continue
+            self._field(path, ftype, self._fixed.get(path, value))
+
+    def _field(self, path: str, ftype: str, value: Any) -> None:
+        self._seen.add(path)
+        variable = path in self._vars
+        if ftype in _PRIM:
+            ch = _PRIM[ftype]
+            size = struct.calcsize(ch)
+            self._align(size)
+            if variable:
+                self._variable(path, ch, size, False)
+            else:
+                self._constant(ch, value)
+            return
+        if ftype == 'string' or ftype.startswith('string<'):
+            if variable:
+                raise ValueError(f'{path}: a string must be fixed in a Template')
+            raw = str(value).encode('utf-8') + b'\x00'
+            self._align(4)
+            self._constant('I', len(raw))
+            self._const += raw
+            self._off += len(raw)
+            return
+        m = _ARRAY.match(ftype)
+        seq = _SEQ.match(ftype)
+        if m and m.group(1) in _PRIM:
+            elem, n = m.group(1), int(m.group(2))
+        elif seq and seq.group(1) in _PRIM:
+            elem = seq.group(1)
+            if variable:
+                if path not in self._lengths:
+                    raise ValueError(f'{path}: a changing sequence needs its length')
+                n = int(self._lengths[path])
+            else:
+                n = len(value)
+            self._align(4)
+            self._constant('I', n)
+        elif seq and seq.group(1) == 'string' and not variable:
+            self._align(4)
+            self._constant('I', len(value))
+            for item in value:
+                self._field(path, 'string', item)
+            return
+        else:
+            raise ValueError(f'{path}: field type {ftype!r} is not supported in a Template')
+        ch = _PRIM[elem]
+        size = struct.calcsize(ch)
+        if n:
+            self._align(size)
+        if variable:
+            self._variable(path, f'{n}{ch}', n * size, True)
+        else:
+            self._constant(f'{n}{ch}', *value)
+
+
+def readable(msg_class: type, msg: Any) -> Any:
+    """A message as a node published it -> something with the message's fields: a view of
+    serialized bytes (:class:`Codec`), anything else unchanged (also bytes of a type this
+    module does not decode). For tests and tools that look at what a node sent."""
+    if not isinstance(msg, bytes):
+        return msg
+    try:
+        return codec_for(msg_class).decode(msg)
+    except NotImplementedError:
+        return msg

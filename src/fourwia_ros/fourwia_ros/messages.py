@@ -17,6 +17,10 @@ Topics and types (wheel order fl, fr, rl, rr; ISO 8855; SI):
 * ``driver/reference`` (fourwia_msgs/DriverReference): desired speed (m/s), road-wheel angle (rad).
 * ``fault_diagnosis`` (fourwia_msgs/FaultDiagnosis) -> the core's DiagnosisOutput.
 
+The hot path publishes bytes: :class:`WireEncoder` packs each message a node sends every period
+with a fixed-layout template (fourwia_ros.cdr.Template: the frame and joint names fixed once, one
+struct pack per message), the same bytes the message objects of ``encode_*`` serialize to.
+
 Decoders read each value once and apply the content rules of :mod:`fourwia_ros.gate` to it
 as they go (finite, lengths, joint names, plausibility); a message that fails one raises
 :class:`fourwia_ros.gate.InvalidInputError`. Stamps are not checked here: the node base checks
@@ -34,11 +38,13 @@ from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Quaternion
 from nav_msgs.msg import Odometry
 import numpy as np
+from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu, JointState
 
 from fourwia_model import WHEELS
 from fourwia_model.contracts import DiagnosisOutput, SensorSample
-from fourwia_msgs.msg import DriverReference, FaultDiagnosis
+from fourwia_msgs.msg import ControllerStatus, DriverReference, FaultDiagnosis, PlantTruth
+from fourwia_ros.cdr import Template
 from fourwia_ros.gate import LIMITS, InvalidInputError, check_stamp, finite, joint_index, within
 
 _NO_ORIENTATION = (-1.0,) + (0.0,) * 8    # Imu.orientation_covariance[0] = -1: not provided
@@ -351,23 +357,157 @@ def encode_diagnosis(t_ns: int, k0: float, out: DiagnosisOutput | None,
                    else [False] * 4)
     if out is None:
         return msg
-    msg.mu_hat = [float(v) for v in out.mu_hat]
-    msg.mu_bar = float(out.mu_bar) if math.isfinite(out.mu_bar) else 0.0
-    msg.k_hat = [float(v) for v in out.k_hat]
-    msg.phi = [float(v) for v in out.phi_nm]
-    msg.e_k = [float(v) for v in out.e_k]
-    msg.threshold = [float(v) for v in out.threshold]
-    msg.detectable = [2.0 * float(v) for v in out.threshold]   # eq. 39 = 2 x eq. 36
-    msg.omega_hat = [float(v) for v in out.omega_hat_radps]
-    msg.faulty = [bool(v) for v in out.faulty]
-    if out.mu_observable is not None:
-        msg.mu_observable = [bool(v) for v in out.mu_observable]
-    msg.stiffness_factor = float(out.stiffness_factor)
-    if out.sensor_fault is not None:
-        msg.sensor_fault = [bool(v) for v in out.sensor_fault]
-        msg.sensor_fault_kind = [SENSOR_KINDS.index(v) if v in SENSOR_KINDS else 0
-                                 for v in (out.sensor_fault_kind or [''] * 4)]
-    msg.isolated_wheel = int(out.isolated_wheel)
-    msg.detection_time = (float(out.detection_time_s)
-                          if math.isfinite(out.detection_time_s) else 0.0)
+    for name, value in diagnosis_fields(out).items():
+        setattr(msg, name, value)
     return msg
+
+
+# ---------------------------------------------------------------- the hot path: bytes
+
+_STAMP = ('header.stamp.sec', 'header.stamp.nanosec')
+
+
+def split_ns(t_ns: int) -> tuple[int, int]:
+    """Integer nanoseconds -> (sec, nanosec) of a builtin_interfaces/Time."""
+    return divmod(int(t_ns), 1_000_000_000)
+
+
+def diagnosis_fields(out: DiagnosisOutput) -> dict[str, Any]:
+    """The FaultDiagnosis fields of a diagnosis (besides header, k_nominal, inputs_valid and
+    excited), as :func:`encode_diagnosis` sets them and :class:`WireEncoder` packs them."""
+    threshold = [float(v) for v in out.threshold]
+    fields = {
+        'mu_hat': [float(v) for v in out.mu_hat],
+        'mu_bar': float(out.mu_bar) if math.isfinite(out.mu_bar) else 0.0,
+        'k_hat': [float(v) for v in out.k_hat], 'phi': [float(v) for v in out.phi_nm],
+        'e_k': [float(v) for v in out.e_k], 'threshold': threshold,
+        'detectable': [2.0 * v for v in threshold],        # eq. 39 = 2 x eq. 36
+        'omega_hat': [float(v) for v in out.omega_hat_radps],
+        'faulty': [bool(v) for v in out.faulty],
+        'mu_observable': ([bool(v) for v in out.mu_observable]
+                          if out.mu_observable is not None else [False] * 4),
+        'stiffness_factor': float(out.stiffness_factor),
+        'sensor_fault': [False] * 4, 'sensor_fault_kind': [0] * 4,
+        'isolated_wheel': int(out.isolated_wheel),
+        'detection_time': (float(out.detection_time_s)
+                           if math.isfinite(out.detection_time_s) else 0.0)}
+    if out.sensor_fault is not None:
+        fields['sensor_fault'] = [bool(v) for v in out.sensor_fault]
+        fields['sensor_fault_kind'] = [SENSOR_KINDS.index(v) if v in SENSOR_KINDS else 0
+                                       for v in (out.sensor_fault_kind or [''] * 4)]
+    return fields
+
+
+_DIAG_FIELDS = ('mu_hat', 'mu_bar', 'k_hat', 'phi', 'e_k', 'threshold', 'detectable',
+                'omega_hat', 'faulty', 'mu_observable', 'stiffness_factor', 'sensor_fault',
+                'sensor_fault_kind', 'isolated_wheel', 'detection_time')
+_STATUS_FIELDS = ('reference', 'sliding_surface', 'virtual_control', 'achieved',
+                  'allocation_residual', 'gains_used', 'solver_iterations', 'solve_time',
+                  'safe_mode', 'diagnosis_age')
+_TRUTH_FIELDS = ('sim_time', 'k', 'mu', 'torque', 'fx', 'fy', 'fz', 'x', 'y', 'yaw', 'vx', 'vy',
+                 'yaw_rate', 'omega', 'road_wheel_angle')
+
+
+class WireEncoder:
+    """The messages a node sends every control period, serialized straight to bytes (one
+    fixed-layout template per message, built once): what ``encode_sensors``,
+    ``encode_command`` and ``encode_diagnosis`` build, as the bytes those messages serialize
+    to, without building message objects. Frame names are fixed per encoder.
+
+    :param frame_id: the body frame of the sensor messages and the driver reference
+        (header.frame_id; odom's child frame); the command, diagnosis, status and truth say
+        'base_link', as their ``encode_*`` functions do
+    :param odom_frame: the frame odom's pose is in
+    """
+
+    STATUS_LAYOUTS = 64
+    """ControllerStatus carries two strings (mode, fallback): one template per pair, at most
+    this many kept (a further pair is packed with a template made for it and not kept)."""
+
+    def __init__(self, frame_id: str = 'base_link', odom_frame: str = 'odom') -> None:
+        base = {'header.frame_id': frame_id}
+        names = {**base, 'name': list(SENSOR_JOINTS)}
+        five = {'position': 5, 'velocity': 5, 'effort': 5}
+        self._wheels = Template(JointState, _STAMP + ('position', 'velocity', 'effort'),
+                                names, five)
+        self._wheels_no_effort = Template(JointState, _STAMP + ('position', 'velocity'),
+                                          {**names, 'effort': []}, five)
+        self._odom = Template(Odometry, _STAMP + (
+            'pose.pose.position.x', 'pose.pose.position.y', 'pose.pose.orientation.z',
+            'pose.pose.orientation.w', 'twist.twist.linear.x', 'twist.twist.linear.y',
+            'twist.twist.angular.z'), {'header.frame_id': odom_frame, 'child_frame_id': frame_id})
+        self._imu = Template(Imu, _STAMP + ('angular_velocity.z', 'linear_acceleration.x',
+                                            'linear_acceleration.y'),
+                             {**base, 'orientation_covariance': _NO_ORIENTATION})
+        body = {'header.frame_id': 'base_link'}
+        self._command = Template(JointState, _STAMP + ('effort',),
+                                 {**body, 'name': list(WHEEL_JOINTS)}, {'effort': 4})
+        self._reference = Template(DriverReference, _STAMP + (
+            'desired_speed', 'road_wheel_angle', 'corrective_angle'), base)
+        self._diagnosis = Template(FaultDiagnosis, _STAMP + (
+            'k_nominal', 'inputs_valid', 'excited') + _DIAG_FIELDS, body)
+        self._truth = Template(PlantTruth, _STAMP + _TRUTH_FIELDS, body)
+        self._clock = Template(ClockMsg, ('clock.sec', 'clock.nanosec'))
+        self._body = body
+        self._status: dict[tuple[str, str], Template] = {}
+
+    def sensors(self, sample: SensorSample, t_ns: int,
+                wheel_angle_rad: Sequence[float]) -> tuple[bytes, bytes, bytes]:
+        """The bytes of :func:`encode_sensors`' (wheel_states, odom, imu) of one sample."""
+        sec, nsec = split_ns(t_ns)
+        position = [float(a) for a in wheel_angle_rad] + [float(sample.delta_rad)]
+        velocity = [float(w) for w in sample.omega_radps] + [0.0]
+        applied = sample.applied_torque_nm
+        if applied is None:
+            js = self._wheels_no_effort.pack(sec, nsec, position, velocity)
+        else:
+            js = self._wheels.pack(sec, nsec, position, velocity,
+                                   [float(v) for v in applied] + [math.nan])
+        half = 0.5 * float(sample.psi_rad)
+        odom = self._odom.pack(sec, nsec, float(sample.x_m), float(sample.y_m), math.sin(half),
+                               math.cos(half), float(sample.vx_mps), float(sample.vy_mps),
+                               float(sample.yaw_rate_radps))
+        imu = self._imu.pack(sec, nsec, float(sample.yaw_rate_radps), float(sample.ax_mps2),
+                             float(sample.ay_mps2))
+        return js, odom, imu
+
+    def clock(self, t_ns: int) -> bytes:
+        """A rosgraph_msgs/Clock of ``t_ns``."""
+        return self._clock.pack(*split_ns(t_ns))
+
+    def command(self, torque_nm: Sequence[float], t_ns: int) -> bytes:
+        """The bytes of :func:`encode_command`."""
+        sec, nsec = split_ns(t_ns)
+        return self._command.pack(sec, nsec, [float(v) for v in torque_nm])
+
+    def reference(self, t_ns: int, desired_speed: float, road_wheel_angle: float,
+                  corrective_angle: float) -> bytes:
+        """A DriverReference stamped ``t_ns``."""
+        sec, nsec = split_ns(t_ns)
+        return self._reference.pack(sec, nsec, float(desired_speed), float(road_wheel_angle),
+                                    float(corrective_angle))
+
+    def diagnosis(self, t_ns: int, k0: float, out: DiagnosisOutput) -> bytes:
+        """The bytes of :func:`encode_diagnosis` of a diagnosis with valid inputs."""
+        sec, nsec = split_ns(t_ns)
+        f = diagnosis_fields(out)
+        return self._diagnosis.pack(sec, nsec, [float(k0)] * 4, True,
+                                    [bool(v) for v in out.excited],
+                                    *(f[k] for k in _DIAG_FIELDS))
+
+    def truth(self, t_ns: int, values: dict[str, Any]) -> bytes:
+        """A PlantTruth stamped ``t_ns`` from its field values (``_TRUTH_FIELDS`` keys)."""
+        sec, nsec = split_ns(t_ns)
+        return self._truth.pack(sec, nsec, *(values[k] for k in _TRUTH_FIELDS))
+
+    def status(self, t_ns: int, mode: str, fallback: str, values: dict[str, Any]) -> bytes:
+        """A ControllerStatus stamped ``t_ns`` (the other fields from ``values``)."""
+        key = (mode, fallback)
+        template = self._status.get(key)
+        if template is None:
+            template = Template(ControllerStatus, _STAMP + _STATUS_FIELDS,
+                                {**self._body, 'mode': mode, 'fallback': fallback})
+            if len(self._status) < self.STATUS_LAYOUTS:
+                self._status[key] = template
+        sec, nsec = split_ns(t_ns)
+        return template.pack(sec, nsec, *(values[k] for k in _STATUS_FIELDS))
