@@ -123,17 +123,18 @@ class TfEncoder:
         :raises ValueError: a non-finite value (nothing is published for it).
         """
         sec, nsec = _split_ns(t_ns)
+        if len(poses) != len(self._blocks):
+            raise ValueError(f'{len(poses)} poses for {len(self._blocks)} transforms')
         values: list = [_HEADER_LE, len(self._blocks)]
-        for block, pose in zip(self._blocks, poses, strict=True):
-            if not all(math.isfinite(v) for v in pose):
+        for block, pose in zip(self._blocks, poses):
+            # a sum is finite only if every term is (a nan or an inf stays in it)
+            if not math.isfinite(sum(pose)) and not all(math.isfinite(v) for v in pose):
                 raise ValueError(f'non-finite transform {tuple(pose)}')
             values += (sec, nsec, block, *pose)
-        return self._struct.pack(*values)
-
-
-def _about(axis: str, angle: float) -> tuple[float, float, float, float]:
-    s, c = math.sin(0.5 * angle), math.cos(0.5 * angle)
-    return (0.0, s, 0.0, c) if axis == 'y' else (0.0, 0.0, s, c)
+        try:
+            return self._struct.pack(*values)
+        except struct.error as err:       # a pose of the wrong length
+            raise ValueError(f'cannot encode the transforms: {err}') from None
 
 
 def wheel_transforms(p: VehicleParams, base_frame: str, prefix: str = '',
@@ -190,6 +191,7 @@ class FrameBroadcaster:
         self.pub_description = node.create_publisher(String, 'robot_description', LATCHED_QOS)
         pairs = [(self.odom_frame, self.base_frame)]
         self._joints = moving_joints()
+        self._axes = tuple(axis for *_, axis in self._joints)
         if self.joints:
             pairs += [(self.prefix + parent, self.prefix + child)
                       for _, parent, child, _ in self._joints]
@@ -225,11 +227,14 @@ class FrameBroadcaster:
         poses = [(x_m, y_m, 0.0, 0.0, 0.0, math.sin(half), math.cos(half))]
         encoder = self._tf_odom
         if self.joints:
-            angles = [float(delta_rad), float(delta_rad), *(float(a) for a in wheel_angle_rad)]
-            if all(math.isfinite(a) for a in angles):
+            steer = float(delta_rad)
+            angles = [steer, steer, *(float(a) for a in wheel_angle_rad)]
+            if math.isfinite(sum(angles)) or all(math.isfinite(a) for a in angles):
                 encoder = self._tf
-                poses += [(0.0, 0.0, 0.0, *_about(axis, a))
-                          for (_, _, _, axis), a in zip(self._joints, angles, strict=True)]
+                for axis, a in zip(self._axes, angles):
+                    s, c = math.sin(0.5 * a), math.cos(0.5 * a)
+                    poses.append((0.0, 0.0, 0.0, 0.0, s, 0.0, c) if axis == 'y'
+                                 else (0.0, 0.0, 0.0, 0.0, 0.0, s, c))
             else:
                 self.joints_refused += 1     # stale steering or wheel reading: pose only
         try:
