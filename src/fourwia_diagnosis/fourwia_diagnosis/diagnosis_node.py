@@ -40,6 +40,7 @@ estimator (the next configure starts from the initial estimates).
 
 from __future__ import annotations
 
+from functools import partial
 import math
 import time
 
@@ -66,6 +67,8 @@ from fourwia_ros.diagnostics import (
 )
 from fourwia_ros.gate import InvalidInputError, SampleGate
 from fourwia_ros.messages import (
+    Decoded,
+    FastReader,
     WireEncoder,
     decode_command,
     decode_part,
@@ -136,11 +139,11 @@ class DiagnosisNode(FourwiaNode):
         self.sync = StampSync(('wheel_states', 'odom', 'imu'))
         self.gate = SampleGate(future_tol)
         self.lockstep = bool(self.get_parameter('use_sim_time').value)
-        self.create_decoded_subscription(JointState, 'wheel_states',
-                                         lambda m: self.on_part('wheel_states', m), SENSOR_QOS)
-        self.create_decoded_subscription(Odometry, 'odom', lambda m: self.on_part('odom', m),
-                                         SENSOR_QOS)
-        self.create_decoded_subscription(Imu, 'imu', lambda m: self.on_part('imu', m), SENSOR_QOS)
+        # the fast path of each input (fourwia_ros.messages.FastReader: same rules, one unpack)
+        self.readers = {part: FastReader(part) for part in self.sync.parts}
+        for msg_type, part in ((JointState, 'wheel_states'), (Odometry, 'odom'), (Imu, 'imu')):
+            self.create_decoded_subscription(msg_type, part, partial(self.on_part, part),
+                                             SENSOR_QOS, self.readers[part])
         self.legacy = self.applied_source == 'previous_command'
         if self.legacy:
             # Transient local (the controller publishes OUTPUT_QOS): a command published
@@ -178,9 +181,11 @@ class DiagnosisNode(FourwiaNode):
 
     # ------------------------------------------------------------ inputs
     def on_part(self, part: str, msg) -> None:
+        """One part of a sample: a message view, or (fast path) its checked Decoded value."""
         if not self.lifecycle_active:
             return
-        t_ns = self.input_stamp(part, msg)
+        fast = type(msg) is Decoded
+        t_ns = msg.t_ns if fast else self.input_stamp(part, msg)
         if t_ns is None:
             return
         try:
@@ -189,7 +194,7 @@ class DiagnosisNode(FourwiaNode):
             self.input_error(err.kind, f'{part}: {err.detail}')
             return
         try:
-            value, valid = decode_part(part, msg), True
+            value, valid = (msg.value if fast else decode_part(part, msg)), True
         except InvalidInputError as err:
             self.input_error(err.kind, f'{part} at {t_ns * 1e-9:.3f} s: {err.detail}')
             if not (self.lockstep and t_ns == self.now_ns()):

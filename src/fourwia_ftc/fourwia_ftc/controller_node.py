@@ -50,6 +50,7 @@ the core from the measurements.
 
 from __future__ import annotations
 
+from functools import partial
 import math
 import time
 from typing import Any
@@ -84,6 +85,8 @@ from fourwia_ros.diagnostics import (
 )
 from fourwia_ros.gate import InvalidInputError, SampleGate
 from fourwia_ros.messages import (
+    Decoded,
+    FastReader,
     WireEncoder,
     decode_diagnosis,
     decode_part,
@@ -172,13 +175,13 @@ class ControllerNode(FourwiaNode):
         self.wire = WireEncoder() if self.wire_cdr else None
         self.sync = StampSync(('wheel_states', 'odom', 'imu', 'reference'))
         self.gate = SampleGate(future_tol)
-        self.create_decoded_subscription(JointState, 'wheel_states',
-                                         lambda m: self.on_part('wheel_states', m), SENSOR_QOS)
-        self.create_decoded_subscription(Odometry, 'odom', lambda m: self.on_part('odom', m),
-                                         SENSOR_QOS)
-        self.create_decoded_subscription(Imu, 'imu', lambda m: self.on_part('imu', m), SENSOR_QOS)
-        self.create_decoded_subscription(DriverReference, 'driver/reference',
-                                         lambda m: self.on_part('reference', m), SENSOR_QOS)
+        # the fast path of each input (fourwia_ros.messages.FastReader: same rules, one unpack)
+        self.readers = {part: FastReader(part) for part in self.sync.parts}
+        for msg_type, topic, part in ((JointState, 'wheel_states', 'wheel_states'),
+                                      (Odometry, 'odom', 'odom'), (Imu, 'imu', 'imu'),
+                                      (DriverReference, 'driver/reference', 'reference')):
+            self.create_decoded_subscription(msg_type, topic, partial(self.on_part, part),
+                                             SENSOR_QOS, self.readers[part])
         # Lockstep takes the diagnosis history too (nothing published before this reader matched
         # is lost: the runs are repeatable); realtime only live ones (a late joiner would get the
         # history oldest first and control on a second-old diagnosis): the newest comes from
@@ -259,9 +262,11 @@ class ControllerNode(FourwiaNode):
             self.run_waiting(self.pairing.pop())
 
     def on_part(self, part: str, msg) -> None:
+        """One part of a sample: a message view, or (fast path) its checked Decoded value."""
         if not self.commanding:
             return                          # inactive: no sample is answered
-        t_ns = self.input_stamp(part, msg)
+        fast = type(msg) is Decoded
+        t_ns = msg.t_ns if fast else self.input_stamp(part, msg)
         if t_ns is None:
             return
         if self.last_cmd is not None and t_ns == self.last_cmd[0]:
@@ -269,7 +274,8 @@ class ControllerNode(FourwiaNode):
                 # The plant published this sample again (it did not get our answer): answer
                 # again. The other parts of a re-sent sample are ignored, and so is a bad copy.
                 try:
-                    decode_part(part, msg)
+                    if not fast:
+                        decode_part(part, msg)
                 except InvalidInputError as err:
                     self.input_error(err.kind, f'{part} at {t_ns * 1e-9:.3f} s: {err.detail}')
                     return
@@ -278,7 +284,8 @@ class ControllerNode(FourwiaNode):
             return
         try:
             self.gate.check_stamp(t_ns, self.now_ns())
-            value = decode_reference(msg) if part == 'reference' else decode_part(part, msg)
+            value = (msg.value if fast else decode_reference(msg) if part == 'reference'
+                     else decode_part(part, msg))
             valid = True
         except InvalidInputError as err:
             self.input_error(err.kind, f'{part} at {t_ns * 1e-9:.3f} s: {err.detail}')

@@ -67,6 +67,8 @@ from fourwia_ros.diagnostics import (
 from fourwia_ros.frames import FrameBroadcaster
 from fourwia_ros.gate import InvalidInputError
 from fourwia_ros.messages import (
+    Decoded,
+    FastReader,
     WireEncoder,
     decode_command,
     encode_sensors,
@@ -186,7 +188,7 @@ class PlantNode(FourwiaNode):
         self.pub_done = self.create_publisher(Bool, 'plant/done', LATCHED_QOS)
         if self.SENSORS_ON_ROS:
             self.create_decoded_subscription(JointState, 'wheel_torque_cmd', self.on_command,
-                                             SENSOR_QOS)
+                                             SENSOR_QOS, FastReader('command'))
         self.create_service(InjectFault, '~/inject_fault', self.on_inject_fault)
 
         self.wall = Clock(clock_type=ClockType.STEADY_TIME)
@@ -378,12 +380,13 @@ class PlantNode(FourwiaNode):
     def on_command(self, msg: JointState) -> None:
         if not self.lifecycle_active:
             return                          # inactive: commands are not applied
-        t_ns = self.input_stamp('wheel_torque_cmd', msg)
+        fast = type(msg) is Decoded      # the fast path: stamp and torques already checked
+        t_ns = msg.t_ns if fast else self.input_stamp('wheel_torque_cmd', msg)
         if t_ns is None:
             self.commands_refused += 1
             return
         try:
-            torque = decode_command(msg)
+            torque = msg.value if fast else decode_command(msg)
         except InvalidInputError as err:
             self.commands_refused += 1
             self.input_error(err.kind, f'wheel_torque_cmd: {err.detail}')

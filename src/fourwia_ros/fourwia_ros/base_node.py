@@ -449,7 +449,8 @@ class FourwiaNode(LifecycleNode):
 
     # ------------------------------------------------------------ inputs
     def create_decoded_subscription(self, msg_type: Any, topic: str,
-                                    callback: Callable[[Any], None], qos: Any) -> Any:
+                                    callback: Callable[[Any], None], qos: Any,
+                                    reader: Any = None) -> Any:
         """Subscribe to `topic` and hand `callback` each message as a fourwia_ros.cdr view.
 
         The view has the message's attribute names (``msg.header.stamp``, ``msg.velocity``), so
@@ -458,17 +459,30 @@ class FourwiaNode(LifecycleNode):
         Bytes that do not decode are refused input of kind 'malformed' (counted, logged once
         per episode); the callback is not called. With ``wire`` 'rclpy' the subscription is
         typed instead (same callback), for comparison.
+
+        :param reader: a fourwia_ros.messages.FastReader: a message it reads and checks
+            reaches `callback` as its ``Decoded`` (stamp and value, already checked); every
+            other message as the view, which the reader then learns the layout of
         """
         if not self._wire_cdr:
             return self.create_subscription(msg_type, topic, callback, qos)
         decode = cdr.codec_for(msg_type).decode
+        fast = reader.read if reader is not None else None
+        learn = reader.learn if reader is not None else None
 
         def on_bytes(data: bytes) -> None:
+            if fast is not None:
+                done = fast(data)
+                if done is not None:
+                    callback(done)
+                    return
             try:
                 msg = decode(data)
             except cdr.CdrError as err:
                 self.input_error('malformed', f'{topic}: {err}')
                 return
+            if learn is not None:
+                learn(msg)
             callback(msg)
         return self.create_subscription(msg_type, topic, on_bytes, qos, raw=True)
 

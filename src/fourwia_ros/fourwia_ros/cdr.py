@@ -390,6 +390,7 @@ class Template:
         self._seen: set[str] = set()
         self._fmt = ['<']
         self._args: list[str] = []
+        self._slots: list[tuple[str, int]] = []    # ('C<k>' or 'v<i>', items in unpack)
         self._consts: dict[str, bytes] = {}
         self._const = bytearray(_HEADER_LE)
         self._off = 0
@@ -406,6 +407,33 @@ class Template:
         exec(compile(src, f'<cdr template {msg_class.__name__}>', 'exec'), ns)
         self._pack = ns['pack']
         self.source = src
+        # the reader: one unpack, the constant runs compared, the changing fields picked out
+        checks, picks, at = [], {}, 0
+        for name, count in self._slots:
+            if name.startswith('C'):
+                checks.append(f't[{at}] != {name}')
+                at += 1
+            elif count:
+                picks[name] = f't[{at}:{at + count}]'
+                at += count
+            else:
+                picks[name] = f't[{at}]'
+                at += 1
+        out = ', '.join(picks[f'v{i}'] for i in range(len(self.fields)))
+        src = (f'def unpack(b):\n'
+               f'    if len(b) != {self.struct.size}:\n'
+               f'        return None\n'
+               f'    t = S.unpack(b)\n'
+               f'    if {" or ".join(checks) or "False"}:\n'
+               f'        return None\n'
+               f'    return ({out}{"," if len(self.fields) == 1 else ""})\n')
+        exec(compile(src, f'<cdr template reader {msg_class.__name__}>', 'exec'), ns)
+        self.unpack = ns['unpack']
+        self.unpack.__doc__ = (
+            'Serialized bytes -> the values of :attr:`fields` (arrays and sequences as '
+            'tuples), or None when the bytes do not have this layout and these constants '
+            '(another length, other strings or constant fields, big-endian): decode those '
+            'with :class:`Codec`.')
 
     def pack(self, *values: Any) -> bytes:
         """The serialized message with ``values`` for :attr:`fields` (in that order).
@@ -425,6 +453,7 @@ class Template:
             self._consts[name] = bytes(self._const)
             self._fmt.append(f'{len(self._const)}s')
             self._args.append(name)
+            self._slots.append((name, 1))
             self._const = bytearray()
 
     def _align(self, size: int) -> None:
@@ -441,6 +470,7 @@ class Template:
         self._flush()
         self._fmt.append(fmt)
         self._args.append(('*' if splat else '') + f'v{self._vars[path]}')
+        self._slots.append((f'v{self._vars[path]}', int(fmt[:-1]) if splat else 0))
         self._off += size
 
     def _walk(self, cls: type, default: Any, prefix: str) -> None:

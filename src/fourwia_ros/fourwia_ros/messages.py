@@ -17,9 +17,14 @@ Topics and types (wheel order fl, fr, rl, rr; ISO 8855; SI):
 * ``driver/reference`` (fourwia_msgs/DriverReference): desired speed (m/s), road-wheel angle (rad).
 * ``fault_diagnosis`` (fourwia_msgs/FaultDiagnosis) -> the core's DiagnosisOutput.
 
-The hot path publishes bytes: :class:`WireEncoder` packs each message a node sends every period
-with a fixed-layout template (fourwia_ros.cdr.Template: the frame and joint names fixed once, one
-struct pack per message), the same bytes the message objects of ``encode_*`` serialize to.
+The hot path reads bytes too: a :class:`FastReader` per input topic unpacks a message of a
+layout it has seen (the sender's frame and joint names; learnt from the first messages decoded
+the general way) with one struct unpack and applies the same rules; a message it cannot take
+whole (another layout, a value failing a rule) goes the general way, which gives the verdict
+and the log line. It publishes bytes: :class:`WireEncoder` packs each message a node sends
+every period with a fixed-layout template (fourwia_ros.cdr.Template: the frame and joint names
+fixed once, one struct pack per message), the same bytes the message objects of ``encode_*``
+serialize to.
 
 Decoders read each value once and apply the content rules of :mod:`fourwia_ros.gate` to it
 as they go (finite, lengths, joint names, plausibility); a message that fails one raises
@@ -32,7 +37,7 @@ This module imports message types but not rclpy.
 from __future__ import annotations
 
 import math
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, NamedTuple, Sequence
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Quaternion
@@ -79,7 +84,11 @@ def yaw_to_quaternion(yaw_rad: float) -> Quaternion:
 
 
 def quaternion_to_yaw(q: Quaternion) -> float:
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+    return _yaw(q.x, q.y, q.z, q.w)
+
+
+def _yaw(x: float, y: float, z: float, w: float) -> float:
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 # ---------------------------------------------------------------- sensor sample <-> messages
@@ -511,3 +520,171 @@ class WireEncoder:
                 self._status[key] = template
         sec, nsec = split_ns(t_ns)
         return template.pack(sec, nsec, *(values[k] for k in _STATUS_FIELDS))
+
+
+# ---------------------------------------------------------------- the hot path: reading bytes
+
+class Decoded(NamedTuple):
+    """A message read and checked by a :class:`FastReader`: its stamp (integer ns, a valid
+    stamp) and the value ``decode_part`` (or ``decode_reference`` / ``decode_command``) gives
+    for it."""
+
+    t_ns: int
+    value: Any
+
+
+_COV = ('covariance',)
+
+
+def _stamp_ok(sec: int, nsec: int) -> bool:
+    return sec >= 0 and nsec < 1_000_000_000
+
+
+def _check_wheels(v: tuple) -> tuple | None:
+    sec, nsec, position, velocity, *effort = v
+    omega, delta = velocity[:4], position[4]
+    limit = LIMITS['omega_radps']
+    if not (_stamp_ok(sec, nsec) and math.isfinite(sum(omega) + delta)
+            and max(map(abs, omega)) <= limit and abs(delta) <= LIMITS['delta_rad']):
+        return None
+    applied = None
+    if effort:
+        torque_limit = LIMITS['torque_nm']
+        applied = np.array([e if abs(e) <= torque_limit else math.nan for e in effort[0][:4]])
+    return Decoded(sec * 1_000_000_000 + nsec, (np.array(omega), delta, applied))
+
+
+def _check_odom(v: tuple) -> tuple | None:
+    sec, nsec, px, py, qx, qy, qz, qw, vx, vy, r = v[:11]
+    speed, norm_sq = LIMITS['speed_mps'], qx * qx + qy * qy + qz * qz + qw * qw
+    if not (_stamp_ok(sec, nsec) and math.isfinite(px + py + qx + qy + qz + qw + vx + vy + r)
+            and abs(norm_sq - 1.0) <= 0.02 and abs(vx) <= speed and abs(vy) <= speed
+            and abs(r) <= LIMITS['yaw_rate_radps']):
+        return None
+    return Decoded(sec * 1_000_000_000 + nsec, (px, py, _yaw(qx, qy, qz, qw), vx, vy, r))
+
+
+def _check_imu(v: tuple) -> tuple | None:
+    sec, nsec, ax, ay, wz = v[:5]
+    accel = LIMITS['accel_mps2']
+    if not (_stamp_ok(sec, nsec) and math.isfinite(ax + ay + wz) and abs(ax) <= accel
+            and abs(ay) <= accel and abs(wz) <= LIMITS['yaw_rate_radps']):
+        return None
+    return Decoded(sec * 1_000_000_000 + nsec, (ax, ay))
+
+
+def _check_reference(v: tuple) -> tuple | None:
+    sec, nsec, v_des, delta = v[:4]
+    if not (_stamp_ok(sec, nsec) and math.isfinite(v_des + delta)
+            and abs(v_des) <= LIMITS['speed_mps'] and abs(delta) <= LIMITS['delta_rad']):
+        return None
+    return Decoded(sec * 1_000_000_000 + nsec, (v_des, delta))
+
+
+def _check_command(v: tuple) -> tuple | None:
+    sec, nsec, effort = v
+    if not (_stamp_ok(sec, nsec) and math.isfinite(sum(effort))
+            and max(map(abs, effort)) <= LIMITS['torque_nm']):
+        return None
+    return Decoded(sec * 1_000_000_000 + nsec, np.array(effort))
+
+
+def _wheel_layouts(view: Any) -> list[Template]:
+    if list(view.name) != list(SENSOR_JOINTS) or len(view.position) != 5 or \
+            len(view.velocity) != 5 or len(view.effort) not in (0, 5):
+        return []
+    fixed = {'header.frame_id': view.header.frame_id, 'name': list(SENSOR_JOINTS)}
+    if view.effort:
+        return [Template(JointState, _STAMP + ('position', 'velocity', 'effort'), fixed,
+                         {'position': 5, 'velocity': 5, 'effort': 5})]
+    return [Template(JointState, _STAMP + ('position', 'velocity'), {**fixed, 'effort': []},
+                     {'position': 5, 'velocity': 5})]
+
+
+def _odom_layouts(view: Any) -> list[Template]:
+    pose, twist = 'pose.pose.', 'twist.twist.'
+    return [Template(Odometry, _STAMP + tuple(pose + f for f in (
+        'position.x', 'position.y', 'orientation.x', 'orientation.y', 'orientation.z',
+        'orientation.w')) + tuple(twist + f for f in ('linear.x', 'linear.y', 'angular.z')) + (
+        pose + 'position.z', twist + 'linear.z', twist + 'angular.x', twist + 'angular.y',
+        'pose.covariance', 'twist.covariance'),
+        {'header.frame_id': view.header.frame_id, 'child_frame_id': view.child_frame_id})]
+
+
+def _imu_layouts(view: Any) -> list[Template]:
+    return [Template(Imu, _STAMP + (
+        'linear_acceleration.x', 'linear_acceleration.y', 'angular_velocity.z',
+        'linear_acceleration.z', 'angular_velocity.x', 'angular_velocity.y', 'orientation.x',
+        'orientation.y', 'orientation.z', 'orientation.w', 'orientation_covariance',
+        'angular_velocity_covariance', 'linear_acceleration_covariance'),
+        {'header.frame_id': view.header.frame_id})]
+
+
+def _reference_layouts(view: Any) -> list[Template]:
+    return [Template(DriverReference, _STAMP + (
+        'desired_speed', 'road_wheel_angle', 'corrective_angle'),
+        {'header.frame_id': view.header.frame_id})]
+
+
+def _command_layouts(view: Any) -> list[Template]:
+    if list(view.name) != list(WHEEL_JOINTS) or len(view.effort) != 4 or view.position or \
+            view.velocity:
+        return []
+    return [Template(JointState, _STAMP + ('effort',), {
+        'header.frame_id': view.header.frame_id, 'name': list(WHEEL_JOINTS), 'position': [],
+        'velocity': []}, {'effort': 4})]
+
+
+_READERS = {'wheel_states': (_wheel_layouts, _check_wheels),
+            'odom': (_odom_layouts, _check_odom), 'imu': (_imu_layouts, _check_imu),
+            'reference': (_reference_layouts, _check_reference),
+            'command': (_command_layouts, _check_command)}
+
+
+class FastReader:
+    """The fast path of one input: serialized bytes of a known layout -> :class:`Decoded`,
+    with the rules of the general decoder (stamp valid, finite, lengths and joint names by
+    the layout, plausibility limits), or None: decode that message the general way
+    (:class:`fourwia_ros.cdr.Codec` + ``decode_part``), which refuses it with the reason or
+    takes it.
+
+    Layouts are learnt: :meth:`learn` is given each message decoded the general way and
+    keeps the layout of a well-formed one (its frame and joint names, its lengths); at most
+    :attr:`MAX_LAYOUTS`.
+
+    :param part: 'wheel_states', 'odom', 'imu' (``decode_part``'s value), 'reference'
+        (``decode_reference``'s) or 'command' (``decode_command``'s)
+    :raises KeyError: another part name
+    """
+
+    MAX_LAYOUTS = 4
+
+    def __init__(self, part: str) -> None:
+        self.part = part
+        self._layouts_of, self._check = _READERS[part]
+        self._layouts: list[Template] = []
+        self._seen: set = set()
+        self.fast = 0          # messages taken by the fast path
+
+    def read(self, data: bytes) -> Decoded | None:
+        """The message, read and checked, or None (see the class doc)."""
+        for layout in self._layouts:
+            values = layout.unpack(data)
+            if values is not None:
+                out = self._check(values)
+                if out is not None:
+                    self.fast += 1
+                return out
+        return None
+
+    def learn(self, view: Any) -> None:
+        """Keep the layout of a message decoded the general way (see the class doc)."""
+        if len(self._layouts) >= self.MAX_LAYOUTS:
+            return
+        key = (getattr(view.header, 'frame_id', None), getattr(view, 'child_frame_id', None),
+               tuple(getattr(view, 'name', ())), len(getattr(view, 'effort', ())),
+               len(getattr(view, 'position', ())), len(getattr(view, 'velocity', ())))
+        if key in self._seen or len(self._seen) >= 16 * self.MAX_LAYOUTS:
+            return
+        self._seen.add(key)
+        self._layouts += self._layouts_of(view)

@@ -201,3 +201,117 @@ def test_status_layouts_are_bounded():
         data = enc.status(10, 'ftc', f'reason {i}', values)
         assert codec_for(ControllerStatus).decode(data).fallback == f'reason {i}'
     assert len(enc._status) == enc.STATUS_LAYOUTS
+
+
+# ---------------------------------------------------------------- the fast readers
+
+def _slow(part: str, data: bytes, cls):
+    """The general way: view, stamp check, decode_* (None when refused)."""
+    from fourwia_ros import gate as g
+
+    view = codec_for(cls).decode(data)
+    try:
+        t_ns = g.check_stamp(view.header.stamp)
+        if part == 'reference':
+            return t_ns, m.decode_reference(view)
+        if part == 'command':
+            return t_ns, m.decode_command(view)
+        return t_ns, m.decode_part(part, view)
+    except g.InvalidInputError:
+        return None
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, (tuple, list)) or isinstance(b, (tuple, list)):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return np.array_equal(a, b, equal_nan=True) and np.asarray(a).dtype == np.asarray(b).dtype
+    return a is b or a == b or (a != a and b != b)
+
+
+def _messages(rng: random.Random, frames):
+    """(part, msg type, bytes) of sensor samples and commands: mostly good, some with a bad
+    value, another layout, other names, a bad stamp."""
+    enc = m.WireEncoder(*frames)
+    for k in range(400):
+        bad = rng.random() < 0.4
+        omega = np.array([rng.uniform(-50, 50) for _ in range(4)])
+        s = SensorSample(t_s=k * 0.005, omega_radps=omega, vx_mps=rng.uniform(-30, 30),
+                         vy_mps=rng.uniform(-2, 2), yaw_rate_radps=rng.uniform(-1, 1),
+                         ax_mps2=rng.uniform(-9, 9), ay_mps2=rng.uniform(-9, 9),
+                         delta_rad=rng.uniform(-0.5, 0.5), x_m=rng.uniform(-1e3, 1e3),
+                         y_m=rng.uniform(-1e3, 1e3), psi_rad=rng.uniform(-7, 7),
+                         applied_torque_nm=(None if rng.random() < 0.3 else
+                                            np.array([rng.uniform(-400, 400) for _ in range(4)])))
+        if bad:
+            field = rng.choice(['omega', 'vx', 'yaw', 'ax', 'delta', 'applied'])
+            value = rng.choice([math.nan, math.inf, 1e4, -1e300, 501.0])
+            if field == 'omega':
+                s.omega_radps[rng.randrange(4)] = value
+            elif field == 'applied' and s.applied_torque_nm is not None:
+                s.applied_torque_nm[rng.randrange(4)] = rng.choice([math.nan, 1e6, -math.inf])
+            elif field != 'applied':
+                setattr(s, {'vx': 'vx_mps', 'yaw': 'yaw_rate_radps', 'ax': 'ax_mps2',
+                            'delta': 'delta_rad'}[field], value)
+        t_ns = int(1e9) * rng.randrange(3) + k * 5_000_000
+        js, odom, imu = enc.sensors(s, t_ns, [rng.uniform(0, 6) for _ in range(4)])
+        yield 'wheel_states', JointState, js
+        yield 'odom', Odometry, odom
+        yield 'imu', Imu, imu
+        torque = [rng.uniform(-300, 300) for _ in range(4)]
+        if bad:
+            torque[rng.randrange(4)] = rng.choice([math.nan, 6000.0, -math.inf])
+        yield 'command', JointState, enc.command(torque, t_ns)
+        from fourwia_msgs.msg import DriverReference
+
+        yield 'reference', DriverReference, enc.reference(
+            t_ns, rng.choice([12.0, 150.0, math.nan]) if bad else 12.0, rng.uniform(-0.8, 0.8),
+            0.0)
+        if rng.random() < 0.05:      # another layout: other joint names, a negative stamp
+            view = codec_for(JointState).decode(js)
+            view.name = list(reversed(view.name))
+            yield 'wheel_states', JointState, codec_for(JointState).encode(view)
+            view.name = list(reversed(view.name))
+            view.header.stamp.sec = -1
+            yield 'wheel_states', JointState, codec_for(JointState).encode(view)
+
+
+@pytest.mark.parametrize('frames', [('base_link', 'odom'), ('car2/base_link', 'car2/odom')])
+def test_fast_readers_agree_with_the_general_way(frames):
+    """Every message the fast path takes gives exactly the general way's stamp and value
+    (a refused one is never taken); a good message of a layout it has learnt is never left
+    to the general way."""
+    rng = random.Random(11)
+    readers = {p: m.FastReader(p) for p in ('wheel_states', 'odom', 'imu', 'reference',
+                                             'command')}
+    good_left = taken = 0
+    for part, cls, data in _messages(rng, frames):
+        reader = readers[part]
+        slow = _slow(part, data, cls)
+        fast = reader.read(data)
+        if fast is not None:
+            taken += 1
+            assert slow is not None, (part, fast)
+            assert fast.t_ns == slow[0] and _same(fast.value, slow[1]), (part, fast, slow)
+        else:
+            if slow is not None and reader._layouts:
+                view = codec_for(cls).decode(data)
+                names = list(getattr(view, 'name', []))
+                good_left += names in ([], list(m.SENSOR_JOINTS), list(m.WHEEL_JOINTS)) and \
+                    any(layout.unpack(data) is not None for layout in reader._layouts)
+            reader.learn(codec_for(cls).decode(data))
+    assert good_left == 0            # a good message of a learnt layout never goes slow
+    assert taken > 1000 and all(r.fast for r in readers.values())
+    # reversed joint names or a big-endian copy: never the fast path
+    assert len(readers['wheel_states']._layouts) <= 2
+
+
+def test_fast_reader_layouts_are_bounded():
+    reader = m.FastReader('imu')
+    for k in range(40):
+        msg = Imu()
+        msg.header.frame_id = f'frame{k}'
+        reader.learn(codec_for(Imu).decode(codec_for(Imu).encode(msg)))
+    assert len(reader._layouts) == reader.MAX_LAYOUTS
+    with pytest.raises(KeyError):
+        m.FastReader('unknown')
