@@ -67,6 +67,27 @@ def test_joint_order_is_by_name_not_position():
     assert delta == 0.05
 
 
+def test_wire_encoder_diagnosis_is_encode_diagnosis():
+    """The hot path's bytes (WireEncoder) = encode_diagnosis' message, serialized."""
+    from rclpy.serialization import deserialize_message
+
+    from fourwia_msgs.msg import FaultDiagnosis
+    from fourwia_ros.cdr import codec_for
+
+    enc = m.WireEncoder()
+    new = lambda cls: codec_for(cls).new()     # noqa: E731
+    for out in (diagnosis_output(), diagnosis_output(2.0)):
+        out.mu_bar = math.nan if out.t_s == 2.0 else out.mu_bar
+        out.sensor_fault = np.array([False, True, False, False])
+        out.sensor_fault_kind = ['', 'frozen', '', 'bogus']
+        out.mu_observable = np.array([True, False, True, True])
+        assert enc.diagnosis(7, 30.0, out) == codec_for(FaultDiagnosis).encode(
+            m.encode_diagnosis(7, 30.0, out, new=new))
+        back = deserialize_message(enc.diagnosis(7, 30.0, out), FaultDiagnosis)
+        rclpy_msg = m.encode_diagnosis(7, 30.0, out)
+        assert back == rclpy_msg
+
+
 @pytest.mark.parametrize('mutate,kind', [
     (lambda js: setattr(js, 'velocity', list(js.velocity)[:3]), 'bad_length'),
     (lambda js: setattr(js, 'name', ['wheel_fl', 'wheel_fr', 'wheel_rl', 'wheel_xx',

@@ -118,18 +118,6 @@ def test_bad_templates_and_values_are_refused():
         t.pack()
 
 
-def diagnosis_output(t_s: float = 1.5):
-    from fourwia_model.contracts import DiagnosisOutput
-
-    return DiagnosisOutput(
-        t_s=t_s, mu_hat=np.array([0.8, 0.8, 0.79, 0.81]), k_hat=np.array([30.0, 29.5, 30.0, 9.0]),
-        phi_nm=np.array([1.0, -2.0, 0.5, 3.0]), e_k=np.array([0.0, -0.02, 0.0, -0.7]),
-        threshold=np.array([0.1, 0.1, 0.12, 0.1]), faulty=np.array([False, False, False, True]),
-        excited=np.array([True, True, False, True]),
-        omega_hat_radps=np.array([33.0, 33.1, 33.2, 33.3]), isolated_wheel=3,
-        detection_time_s=1.25, mu_bar=0.8)
-
-
 def sample(applied=None) -> SensorSample:
     return SensorSample(t_s=1.235, omega_radps=np.array([33.0, 33.1, 33.2, 33.3]),
                         vx_mps=11.0, vy_mps=-0.1, yaw_rate_radps=0.2, ax_mps2=0.5,
@@ -154,20 +142,6 @@ def test_wire_encoder_is_the_message_objects_bytes(applied, frames):
     assert enc.sensors(s, t_ns, [0.1, 0.2, 0.3, 0.4]) == tuple(encoded(x) for x in old)
     old_cmd = m.encode_command([1.0, -2.0, 3.5, 300.0], t_ns, new=new)    # base_link
     assert enc.command([1.0, -2.0, 3.5, 300.0], t_ns) == encoded(old_cmd)
-
-
-def test_wire_encoder_diagnosis_is_encode_diagnosis():
-    enc = m.WireEncoder()
-    new = lambda cls: codec_for(cls).new()     # noqa: E731
-    for out in (diagnosis_output(), diagnosis_output(2.0)):
-        out.mu_bar = math.nan if out.t_s == 2.0 else out.mu_bar
-        out.sensor_fault = np.array([False, True, False, False])
-        out.sensor_fault_kind = ['', 'frozen', '', 'bogus']
-        out.mu_observable = np.array([True, False, True, True])
-        assert enc.diagnosis(7, 30.0, out) == encoded(m.encode_diagnosis(7, 30.0, out, new=new))
-        back = deserialize_message(enc.diagnosis(7, 30.0, out), FaultDiagnosis)
-        rclpy_msg = m.encode_diagnosis(7, 30.0, out)
-        assert back == rclpy_msg
 
 
 def test_clock_and_reference():
