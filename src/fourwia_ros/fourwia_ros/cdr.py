@@ -20,6 +20,10 @@ in order. Supported field types: bool, int8..int64, uint8..uint64, float32/64, s
 arrays and (bounded or unbounded) sequences of those, nested messages (not inside arrays or
 sequences). Views hold fixed arrays and sequences as tuples/lists.
 
+For the messages a node sends or takes every period, :class:`Template` goes further: with the
+strings and sequence lengths fixed (a node's frame and joint names), every field has a static
+offset, and the message is packed (or read back, constants compared) with one ``struct`` call.
+
 Fields are read from the generated message class (``get_fields_and_field_types``); this module
 imports message packages but not rclpy.
 """
