@@ -140,6 +140,7 @@ class FourwiaNode(LifecycleNode):
     """Why the last transition failed ('' after a successful one); also on /diagnostics."""
     _configuring = False
     _configured = False
+    _may_finalize = False          # a shutdown or error transition has begun (see finalized)
 
     def configure(self) -> None:
         """Hook of the configure transition: declare, read and check parameters, create the
@@ -250,6 +251,7 @@ class FourwiaNode(LifecycleNode):
         return self._run_hook('cleanup', self._release)
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._may_finalize = True
         def shutdown() -> None:
             if self.lifecycle_active:
                 self.lifecycle_active = False
@@ -258,6 +260,7 @@ class FourwiaNode(LifecycleNode):
         return self._run_hook('shutdown', shutdown)
 
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._may_finalize = True
         self.lifecycle_active = False
         try:
             self._release()
@@ -304,8 +307,10 @@ class FourwiaNode(LifecycleNode):
 
     @property
     def finalized(self) -> bool:
-        """The node reached the finalized state (its process should end)."""
-        return self._state_machine.current_state[1] == 'finalized'
+        """The node reached the finalized state (its process should end). The process loop
+        asks after every callback: the state machine is read only once a shutdown or error
+        transition has begun (only those lead there)."""
+        return self._may_finalize and self._state_machine.current_state[1] == 'finalized'
 
     def publish_lifecycle_status(self) -> None:
         """The node's lifecycle status on /diagnostics (every state; see the module doc)."""

@@ -348,8 +348,8 @@ def try_encode(msg: Any) -> bytes | None:
     cls = msg.msg_class if isinstance(msg, View) else type(msg)
     codec = _CODECS.get(cls)
     if codec is None:
-        if cls in _UNSUPPORTED:
-            return None
+        if cls in _UNSUPPORTED or not hasattr(cls, 'get_fields_and_field_types'):
+            return None          # not a message: the publisher refuses it
         try:
             codec = codec_for(cls)
         except NotImplementedError:

@@ -73,3 +73,45 @@ def test_a_stamp_is_checked_once_by_the_node_base(ctx):
     cmd = m.encode_command([1.0, 2.0, 3.0, 4.0], 0)
     cmd.header.stamp.nanosec = 2_000_000_000
     assert list(m.decode_command(cmd)) == [1.0, 2.0, 3.0, 4.0]
+
+
+def test_now_ns_is_the_node_clock_in_both_time_modes(ctx):
+    """now_ns() = get_clock().now().nanoseconds: the system clock without sim time, the newest
+    /clock (here an override, as rclpy's TimeSource sets it) with it, and back."""
+    import time
+
+    from rclpy.time import Time
+
+    node = FourwiaNode('base_clock', context=ctx)
+    try:
+        before = time.time_ns()
+        now = node.now_ns()
+        assert before <= now <= time.time_ns()
+        assert abs(node.get_clock().now().nanoseconds - now) < 50_000_000
+        node.set_parameters([Parameter('use_sim_time', value=True)])
+        node.get_clock().set_ros_time_override(Time(nanoseconds=1_234_567_891))
+        assert node.now_ns() == node.get_clock().now().nanoseconds == 1_234_567_891
+        node.get_clock().set_ros_time_override(Time(nanoseconds=2_000_000_000))
+        assert node.now_ns() == 2_000_000_000
+        node.set_parameters([Parameter('use_sim_time', value=False)])
+        assert abs(node.now_ns() - time.time_ns()) < 50_000_000
+    finally:
+        node.destroy_node()
+
+
+def test_publish_counts_bytes_and_messages(ctx):
+    """Bytes go out raw, a message is encoded (wire cdr), both counted per topic."""
+    from sensor_msgs.msg import JointState
+
+    from fourwia_ros.qos import OUTPUT_QOS
+
+    node = FourwiaNode('base_publish', context=ctx)
+    try:
+        pub = node.create_publisher(JointState, 'base_publish_test', OUTPUT_QOS)
+        node.publish(pub, m.WireEncoder().command([1.0, 2.0, 3.0, 4.0], 5))
+        node.publish(pub, m.encode_command([1.0, 2.0, 3.0, 4.0], 5))
+        assert node.published['/base_publish_test'] == 2
+        with pytest.raises(TypeError):
+            node.publish(pub, 'not a message')
+    finally:
+        node.destroy_node()
