@@ -113,6 +113,8 @@ class FourwiaNode(LifecycleNode):
         self._refused: str | None = None      # reason of the last refused parameter value
         self._last_error_s: dict[str, float] = {}
         self._event_log: dict[str, tuple[float, int]] = {}
+        # the rcl clock behind get_clock() (its ROS-time override follows use_sim_time): now_ns
+        self._clock_handle = self.get_clock().handle
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.param('executor', DEFAULT_EXECUTOR, 'executor the node spins on: single '
                    '(SingleThreadedExecutor) or events (EventsExecutor)', choices=EXECUTORS,
@@ -138,6 +140,7 @@ class FourwiaNode(LifecycleNode):
     """Why the last transition failed ('' after a successful one); also on /diagnostics."""
     _configuring = False
     _configured = False
+    _may_finalize = False          # a shutdown or error transition has begun (see finalized)
 
     def configure(self) -> None:
         """Hook of the configure transition: declare, read and check parameters, create the
@@ -248,6 +251,7 @@ class FourwiaNode(LifecycleNode):
         return self._run_hook('cleanup', self._release)
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._may_finalize = True
         def shutdown() -> None:
             if self.lifecycle_active:
                 self.lifecycle_active = False
@@ -256,6 +260,7 @@ class FourwiaNode(LifecycleNode):
         return self._run_hook('shutdown', shutdown)
 
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._may_finalize = True
         self.lifecycle_active = False
         try:
             self._release()
@@ -302,8 +307,10 @@ class FourwiaNode(LifecycleNode):
 
     @property
     def finalized(self) -> bool:
-        """The node reached the finalized state (its process should end)."""
-        return self._state_machine.current_state[1] == 'finalized'
+        """The node reached the finalized state (its process should end). The process loop
+        asks after every callback: the state machine is read only once a shutdown or error
+        transition has begun (only those lead there)."""
+        return self._may_finalize and self._state_machine.current_state[1] == 'finalized'
 
     def publish_lifecycle_status(self) -> None:
         """The node's lifecycle status on /diagnostics (every state; see the module doc)."""
@@ -395,19 +402,37 @@ class FourwiaNode(LifecycleNode):
         (:func:`fourwia_ros.params.refuse_fixed` against ``self.values``, the start values)."""
         return refuse_fixed(params, self.values, keys, validate, why)
 
+    # ------------------------------------------------------------ clock
+    def now_ns(self) -> int:
+        """The node's clock now in integer nanoseconds: ``get_clock().now().nanoseconds`` (the
+        newest /clock with use_sim_time, else the system clock), read from the same rcl clock
+        without building rclpy Time objects (0.5 us a call against 2-4 us here; the nodes read
+        the clock several times per message)."""
+        return self._clock_handle.get_now().nanoseconds
+
+    @property
+    def wire_cdr(self) -> bool:
+        """The ``wire`` parameter is 'cdr': publish bytes (fourwia_ros.messages.WireEncoder)."""
+        return self._wire_cdr
+
     # ------------------------------------------------------------ publishing
     def publish(self, publisher: Any, msg: Any) -> None:
         """Publish and count per topic (the counts are reported at exit).
 
         The message is serialized here with fourwia_ros.cdr and published as bytes (the same
         CDR rclpy would send; it costs less than rclpy's conversion) unless the ``wire``
-        parameter is 'rclpy'.
+        parameter is 'rclpy'. Bytes go straight to rclpy's raw publish (not through
+        ``Publisher.publish``'s type checks: this process has one executor thread, which is
+        the one that would destroy the publisher).
 
         :param msg: the message, a view from :meth:`new_message`, or serialized bytes
         """
         if self._wire_cdr and not isinstance(msg, bytes):
             msg = cdr.try_encode(msg) or msg
-        publisher.publish(msg)
+        if type(msg) is bytes:
+            publisher.handle.publish_raw(msg)
+        else:
+            publisher.publish(msg)
         topic = self._topic_names.get(publisher)
         if topic is None:
             topic = self._topic_names[publisher] = publisher.topic_name
@@ -429,7 +454,8 @@ class FourwiaNode(LifecycleNode):
 
     # ------------------------------------------------------------ inputs
     def create_decoded_subscription(self, msg_type: Any, topic: str,
-                                    callback: Callable[[Any], None], qos: Any) -> Any:
+                                    callback: Callable[[Any], None], qos: Any,
+                                    reader: Any = None) -> Any:
         """Subscribe to `topic` and hand `callback` each message as a fourwia_ros.cdr view.
 
         The view has the message's attribute names (``msg.header.stamp``, ``msg.velocity``), so
@@ -438,17 +464,30 @@ class FourwiaNode(LifecycleNode):
         Bytes that do not decode are refused input of kind 'malformed' (counted, logged once
         per episode); the callback is not called. With ``wire`` 'rclpy' the subscription is
         typed instead (same callback), for comparison.
+
+        :param reader: a fourwia_ros.messages.FastReader: a message it reads and checks
+            reaches `callback` as its ``Decoded`` (stamp and value, already checked); every
+            other message as the view, which the reader then learns the layout of
         """
         if not self._wire_cdr:
             return self.create_subscription(msg_type, topic, callback, qos)
         decode = cdr.codec_for(msg_type).decode
+        fast = reader.read if reader is not None else None
+        learn = reader.learn if reader is not None else None
 
         def on_bytes(data: bytes) -> None:
+            if fast is not None:
+                done = fast(data)
+                if done is not None:
+                    callback(done)
+                    return
             try:
                 msg = decode(data)
             except cdr.CdrError as err:
                 self.input_error('malformed', f'{topic}: {err}')
                 return
+            if learn is not None:
+                learn(msg)
             callback(msg)
         return self.create_subscription(msg_type, topic, on_bytes, qos, raw=True)
 
