@@ -7,9 +7,11 @@ package_name = 'fourwia_ros'
 
 
 def config_files():
-    """Install config/** under share/<pkg>/config, keeping sub-folders."""
+    """Install config/** (parameter files, the Fast DDS profiles) under share/<pkg>/config,
+    keeping sub-folders."""
     out = []
-    for path in sorted(glob('config/**/*.yaml', recursive=True)):
+    for path in sorted(glob('config/**/*.yaml', recursive=True)
+                       + glob('config/**/*.xml', recursive=True)):
         out.append((os.path.join('share', package_name, os.path.dirname(path)), [path]))
     return out
 

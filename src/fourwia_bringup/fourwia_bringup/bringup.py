@@ -65,6 +65,7 @@ from fourwia_msgs.msg import ControllerStatus, DriverReference, FaultDiagnosis, 
 from fourwia_plant.scenarios import load_scenario
 from fourwia_ros import cdr
 from fourwia_ros.base_node import COUNTS_MARKER
+from fourwia_ros.dds import use_fourwia_profiles
 from fourwia_ros.qos import DIAGNOSIS_QOS, LATCHED_QOS, RECORD_QOS
 from fourwia_ros.run import make_executor
 
@@ -333,6 +334,7 @@ def run(opts: argparse.Namespace, progress: Any = None,
     say = progress or (lambda text: None)
 
     ns = getattr(opts, 'namespace', None) or '/'
+    use_fourwia_profiles()
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain)
     node = Node('bringup_monitor', namespace=ns, context=ctx)

@@ -20,6 +20,8 @@ from typing import Iterable, Mapping, Sequence
 
 from ament_index_python.packages import PackageNotFoundError, get_package_prefix
 
+from fourwia_ros.dds import dds_environment
+
 _domain_counter = itertools.count()
 
 
@@ -59,7 +61,8 @@ def pick_domain_id(base: int | None = None) -> int:
 
 
 def ros_environment(domain_id: int, extra: Mapping[str, str] | None = None) -> dict[str, str]:
-    """Environment for a node process: this one's, plus domain id, loopback, unbuffered."""
+    """Environment for a node process: this one's, plus domain id, loopback, unbuffered, and
+    the graph's Fast DDS profiles (:func:`fourwia_ros.dds.dds_environment`)."""
     env = dict(os.environ)
     env['ROS_DOMAIN_ID'] = str(domain_id)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -68,6 +71,7 @@ def ros_environment(domain_id: int, extra: Mapping[str, str] | None = None) -> d
     env['RCUTILS_COLORIZED_OUTPUT'] = '0'
     if extra:
         env.update(extra)
+    env.update(dds_environment(env))       # the Fast DDS profiles (fourwia_ros.dds)
     return env
 
 

@@ -49,6 +49,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from fourwia_bringup.graph import GraphError
+from fourwia_ros.dds import use_fourwia_profiles
 from fourwia_ros.qos import DIAGNOSTICS_QOS
 
 GET_STATE_RESEND_S = 1.5
@@ -335,6 +336,7 @@ class LifecycleManager:
 
 def main(args: Sequence[str] | None = None) -> int:
     """``ros2 run fourwia_bringup lifecycle_manager --ros-args -p node_names:=[...]``."""
+    use_fourwia_profiles()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):

@@ -36,6 +36,7 @@ from rclpy.utilities import remove_ros_args
 
 from fourwia_bringup.bag import MessageDefinitionCache, full_type_name
 from fourwia_bringup.rosutil import adapt_request_to_offers, is_hidden_topic, message_class
+from fourwia_ros.dds import use_fourwia_profiles
 
 DEFAULT_PORT = 8765
 DEFAULT_HOST = '127.0.0.1'
@@ -216,6 +217,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not 0 <= opts.port <= 65535:
         print(f'liveview: error: --port {opts.port} outside [0, 65535]', file=sys.stderr)
         return 2
+    use_fourwia_profiles()
     rclpy.init(args=args_in)
     try:
         view = LiveView(opts.host, opts.port, opts.topics, opts.exclude)

@@ -36,6 +36,7 @@ from fourwia_bringup.rosutil import (
     qos_to_dict,
 )
 from fourwia_ros.base_node import DEFAULT_EXECUTOR, EXECUTORS
+from fourwia_ros.dds import use_fourwia_profiles
 from fourwia_ros.run import make_executor
 
 DEFAULT_QOS_DEPTH = 1000
@@ -305,6 +306,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     :return: exit code.
     """
     args_in = list(sys.argv if argv is None else ['recorder', *argv])
+    use_fourwia_profiles()
     rclpy.init(args=args_in, signal_handler_options=SignalHandlerOptions.NO)
     cli = remove_ros_args(args_in)[1:]
     args = build_arg_parser().parse_args(cli)

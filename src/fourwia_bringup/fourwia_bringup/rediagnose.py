@@ -50,6 +50,7 @@ from fourwia_bringup.replay import Player
 from fourwia_bringup.runlog import stamp_ns
 from fourwia_msgs.msg import FaultDiagnosis
 from fourwia_plant.scenarios import load_scenario
+from fourwia_ros.dds import use_fourwia_profiles
 
 SENSOR_TOPICS = ('/wheel_states', '/odom', '/imu')
 COMMAND_TOPIC = '/wheel_torque_cmd'
@@ -316,6 +317,7 @@ def rediagnose(bag: str, *, opts: argparse.Namespace | None = None,
     logs = Path(log_dir) if log_dir else Path(tempfile.mkdtemp(prefix='fourwia-rediag-'))
     graph = ProcessGraph(logs, domain_id=domain)
     ctx = Context()
+    use_fourwia_profiles()
     rclpy.init(context=ctx, domain_id=domain)
     answers: dict[int, Any] = {}
     answers_raw: dict[int, bytes] = {}

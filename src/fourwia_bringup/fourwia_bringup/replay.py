@@ -40,6 +40,7 @@ from fourwia_bringup.bag import (
 )
 from fourwia_bringup.playback import Lockstep, LockstepTimeoutError, PlayOptions, PlayResult
 from fourwia_bringup.rosutil import message_class, qos_from_dict
+from fourwia_ros.dds import use_fourwia_profiles
 
 CLOCK_TOPIC = '/clock'
 
@@ -376,6 +377,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     :return: exit code (0 ok, 2 bad arguments, 3 lockstep timeout).
     """
     args_in = list(sys.argv if argv is None else ['replay', *argv])
+    use_fourwia_profiles()
     rclpy.init(args=args_in)
     args = build_arg_parser().parse_args(remove_ros_args(args_in)[1:])
     player = None

@@ -23,6 +23,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
 from fourwia_ros.base_node import EXECUTORS, FourwiaNode
+from fourwia_ros.dds import use_fourwia_profiles
 from fourwia_ros.params import ParameterError
 from fourwia_ros.timing import TIMING_MARKER, gc_watch, nan_to_none, settle_gc
 
@@ -134,6 +135,7 @@ def run_nodes(factories: Sequence[Callable[[], Any]], args: Sequence[str] | None
     """
     # SIGINT/SIGTERM only set a flag, checked between callbacks: a signal never lands in the
     # middle of a callback (a command published but not counted, a half-updated estimator).
+    use_fourwia_profiles()       # before the first participant: fourwia_ros.dds
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as err:  # noqa: BLE001  (rcl's RCLError: unreadable params file, bad -p)
