@@ -52,11 +52,6 @@ def two_cars(tmp_path_factory) -> tuple[Path, set[str], set[str]]:
         cmd = [sys.executable, str(ROOT / 'scripts' / 'bringup.py'), '--scenario',
                'straight-line', '--duration', '3', '--fault', f'{wheel}:0@2', '--namespace',
                car, '--domain-id', str(domain), '--summary', str(tmp_path / f'{car}.json'),
-               # the single-threaded executor: in a clean-clone CI run (two graphs, recorder
-               # and monitors at once on 2 cores) the events executor's monitor and recorder
-               # of car1 both got only 120 of 601 messages (issue 15, open); this test is about
-               # the namespaces
-               '--executor', 'single',
                '--log-dir', str(tmp_path / f'logs-{car}'), '--quiet']
         if car == 'car1':   # recorded: only its own topics, and the report reads them
             cmd += ['--record', str(tmp_path / 'bag1')]

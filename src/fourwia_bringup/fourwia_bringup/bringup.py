@@ -274,14 +274,15 @@ def stop_graph(graph: ProcessGraph, last: Sequence[str] = ('recorder',),
     return graph.stop()
 
 
-def recorder_counts(graph: ProcessGraph) -> dict[str, int]:
-    """Per-topic counts the recorder printed at exit (its last JSON line); {} if none."""
+def recorder_report(graph: ProcessGraph) -> dict[str, Any]:
+    """What the recorder printed at exit (its last JSON line: bag, per-topic ``counts``,
+    ``taken_by_final_drain``); {} if none."""
     proc = graph.processes.get('recorder')
     if proc is None:
         return {}
     for line in reversed(proc.stdout_text().splitlines()):
         if line.startswith('{'):
-            return dict(sorted(json.loads(line).get('counts', {}).items()))
+            return json.loads(line)
     return {}
 
 
@@ -454,11 +455,15 @@ def run(opts: argparse.Namespace, progress: Any = None,
                             'rate_hz': opts.rate,
                             'ready_s': t_ready, 'wall_time_s': wall_run,
                             'received_by_monitor': dict(sorted(monitor.received.items())),
+                            'taken_by_final_drain': late,
                             'log_dir': str(log_dir)}
         if opts.record:
             summary['graph']['bag'] = str(opts.record)
-            recorded = recorder_counts(graph)
+            report = recorder_report(graph)
+            recorded = dict(sorted(report.get('counts', {}).items()))
             summary['graph']['recorded'] = recorded
+            summary['graph']['recorder_taken_by_final_drain'] = report.get(
+                'taken_by_final_drain', 0)
             lost = {t: (n, recorded.get(t, 0)) for t, n in summary['messages'].items()
                     if recorded.get(t, 0) != n}
             if lost:

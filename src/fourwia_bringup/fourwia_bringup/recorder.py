@@ -347,16 +347,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     executor = make_executor(args.executor)
     executor.add_node(recorder)
     code = 0
+    drained = 0
     try:
         while stop['signal'] is None and rclpy.ok():
             executor.spin_once(timeout_sec=0.05)
         recorder.drain(executor)
         if args.executor != 'single':
-            # a wait set sees every reader still holding data, whatever events were signalled
+            # a wait set sees every reader still holding data, whatever events were signalled;
+            # what it takes is reported (none expected: the events executor takes it all)
             executor.remove_node(recorder)
             single = SingleThreadedExecutor()
             single.add_node(recorder)
+            before = recorder.received_count
             recorder.drain(single)
+            drained = recorder.received_count - before
             single.remove_node(recorder)
             single.shutdown()
             executor.add_node(recorder)
@@ -369,7 +373,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         info = recorder.close()
         counts = recorder.message_counts
         summary = {'bag': recorder.bag_path, 'message_count': info['message_count'],
-                   'counts': counts}
+                   'counts': counts, 'taken_by_final_drain': drained}
         if args.summary_json:
             with open(args.summary_json, 'w', encoding='utf-8') as f:
                 json.dump(summary, f, indent=2)
