@@ -25,7 +25,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from fourwia_bringup.graph import pick_domain_id
-from fourwia_ros.qos import DIAGNOSTICS_QOS
+from fourwia_ros.qos import DIAGNOSTICS_QOS, TF_QOS
 
 pytestmark = pytest.mark.graph
 
@@ -41,12 +41,41 @@ events."""
 
 
 @pytest.fixture(scope='module')
-def two_cars(tmp_path_factory) -> tuple[Path, set[str], set[str]]:
-    """Run both graphs at once; (their folder, topics seen, /diagnostics status names)."""
+def two_cars(tmp_path_factory) -> tuple[Path, set[str], set[str], set[str]]:
+    """Run both graphs at once; (their folder, topics seen, /diagnostics status names, frames
+    seen on /tf)."""
     from diagnostic_msgs.msg import DiagnosticArray
+    from tf2_msgs.msg import TFMessage
 
     tmp_path = tmp_path_factory.mktemp('two-cars')
     domain = pick_domain_id(_BASE)
+    # The probe first, on the graphs' discovery range (bringup starts them with LOCALHOST),
+    # so that both graphs match its subscriptions while starting up: a probe made after the
+    # launch, on the default SUBNET range, was seen matching a graph 10 s late, after that
+    # graph had run its 1 s, and saw none of its volatile /tf.
+    saved_range = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    ctx = Context()
+    try:
+        rclpy.init(context=ctx, domain_id=domain)
+    finally:
+        if saved_range is None:
+            os.environ.pop('ROS_AUTOMATIC_DISCOVERY_RANGE')
+        else:
+            os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = saved_range
+    node = Node('namespace_probe', context=ctx)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    statuses: set[str] = set()
+    node.create_subscription(DiagnosticArray, '/diagnostics',
+                             lambda m: statuses.update(s.name for s in m.status),
+                             DIAGNOSTICS_QOS)
+    # /tf as a listener sees it all along (car1's bag has car2's frames only for as long as
+    # the two runs overlap, which on a loaded machine can be not at all)
+    frames: set[str] = set()
+    node.create_subscription(
+        TFMessage, '/tf', lambda m: frames.update(
+            f for t in m.transforms for f in (t.header.frame_id, t.child_frame_id)), TF_QOS)
     procs = {}
     for car, wheel in CARS.items():
         cmd = [sys.executable, str(ROOT / 'scripts' / 'bringup.py'), '--scenario',
@@ -57,15 +86,6 @@ def two_cars(tmp_path_factory) -> tuple[Path, set[str], set[str]]:
             cmd += ['--record', str(tmp_path / 'bag1')]
         procs[car] = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                       text=True, env={**os.environ, 'PYTHONUNBUFFERED': '1'})
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=domain)
-    node = Node('namespace_probe', context=ctx)
-    executor = SingleThreadedExecutor(context=ctx)
-    executor.add_node(node)
-    statuses: set[str] = set()
-    node.create_subscription(DiagnosticArray, '/diagnostics',
-                             lambda m: statuses.update(s.name for s in m.status),
-                             DIAGNOSTICS_QOS)
     topics: set[str] = set()
     try:
         deadline = time.monotonic() + 240.0
@@ -84,14 +104,20 @@ def two_cars(tmp_path_factory) -> tuple[Path, set[str], set[str]]:
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
-    return tmp_path, topics, statuses
+    return tmp_path, topics, statuses, frames
 
 
 def test_two_vehicles_in_one_domain_never_see_each_other(two_cars):
-    tmp_path, topics, statuses = two_cars
+    tmp_path, seen, statuses, tf_seen = two_cars
     # Topics: each graph's under its namespace, the same names, nothing left at the root but
     # /diagnostics, /tf, /tf_static (global as ROS defines them; the frames carry the
-    # namespace, checked below) and the standard ones (and no shared /clock).
+    # namespace, checked below) and the standard ones (and no shared /clock). The topics are
+    # those the probe's graph view showed while the graphs ran and those every node counted
+    # its messages on: a graph done in 1 s can be over before a probe has discovered all of
+    # its processes on a loaded machine (seen), while the nodes' own counts are exact.
+    topics = set(seen)
+    for car in CARS:
+        topics |= set(json.loads((tmp_path / f'{car}.json').read_text())['messages'])
     per_car = {car: {t[len(car) + 2:] for t in topics if t.startswith(f'/{car}/')}
                for car in CARS}
     for car in CARS:
@@ -141,8 +167,9 @@ def test_two_vehicles_in_one_domain_never_see_each_other(two_cars):
     assert recorded and all(t.startswith('/car1/') or t in ('/diagnostics', '/tf', '/tf_static')
                             for t in recorded)
     assert {'/car1/truth/plant', '/car1/clock', '/car1/wheel_states'} <= set(recorded)
-    # /tf is shared (car1's bag has both cars' frames), and the frames carry the namespace:
-    # car1/odom -> car1/base_link beside car2/odom -> car2/base_link, nothing unprefixed
+    # /tf is shared (a listener sees both cars' frames; car1's bag has its own, and the other
+    # car's while both ran), and the frames carry the namespace: car1/odom -> car1/base_link
+    # beside car2/odom -> car2/base_link, nothing unprefixed
     from rclpy.serialization import deserialize_message
     from tf2_msgs.msg import TFMessage
 
@@ -152,8 +179,10 @@ def test_two_vehicles_in_one_domain_never_see_each_other(two_cars):
         for t in deserialize_message(m.data, TFMessage).transforms:
             frames |= {t.header.frame_id, t.child_frame_id}
     assert {'car1/odom', 'car1/base_link', 'car1/wheel_rr_hub'} <= frames, sorted(frames)
-    assert {'car2/odom', 'car2/base_link'} <= frames, sorted(frames)
-    assert all(f.startswith(('car1/', 'car2/')) for f in frames), sorted(frames)
+    assert {'car1/odom', 'car1/base_link', 'car2/odom', 'car2/base_link'} <= tf_seen | frames, \
+        sorted(tf_seen | frames)
+    assert all(f.startswith(('car1/', 'car2/')) for f in frames | tf_seen), \
+        sorted(frames | tf_seen)
     from fourwia_bringup.report import report
     from_bag = report(str(tmp_path / 'bag1'), str(tmp_path / 'report1'), plots=False)
     assert [d['wheel'] for d in from_bag['diagnosis']['detected']] == ['rr']

@@ -18,19 +18,21 @@ from fourwia_ros.dds import (
 NS = {'p': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
 
 
-def heartbeat_period_s(path: str) -> float:
+def default_profile_duration_s(path: str, kind: str, element: str) -> float:
+    """A duration of the one default profile of ``kind`` (data_writer, participant)."""
     root = ET.parse(path).getroot()
-    writers = [w for w in root.findall('p:data_writer', NS)
-               if w.get('is_default_profile') == 'true']
-    assert len(writers) == 1, 'one default data_writer profile'
-    period = writers[0].find('p:times/p:heartbeatPeriod', NS)
+    profiles = [w for w in root.findall(f'p:{kind}', NS) if w.get('is_default_profile') == 'true']
+    assert len(profiles) == 1, f'one default {kind} profile'
+    period = profiles[0].find(element, NS)
     return int(period.find('p:sec', NS).text) + int(period.find('p:nanosec', NS).text) * 1e-9
 
 
 def test_the_profiles_file_makes_reliable_writers_repair_within_a_tenth_of_a_second():
     path = profiles_path()
     assert os.path.isabs(path) and os.path.isfile(path)
-    assert 0.0 < heartbeat_period_s(path) <= 0.1     # Fast DDS default: 3 s
+    # Fast DDS's default: 3 s
+    assert 0.0 < default_profile_duration_s(path, 'data_writer',
+                                            'p:times/p:heartbeatPeriod') <= 0.1
 
 
 def test_environment_names_the_file_for_fast_dds_only_and_keeps_a_users_own():
@@ -61,9 +63,10 @@ def test_fast_dds_loads_the_file_without_an_error(tmp_path):
         assert out.returncode == 0 and 'created' in out.stdout, out.stdout + out.stderr
         return out.stdout + out.stderr
 
-    text = run(profiles_path())
-    assert 'XMLPARSER' not in text and 'Error' not in text, text
+    said = run(profiles_path())
+    assert 'XMLPARSER' not in said and 'Error' not in said, said
     # the check can fail: the same file with a misspelt element is reported
     broken = tmp_path / 'broken.xml'
-    broken.write_text(open(profiles_path()).read().replace('heartbeatPeriod', 'heartbeatPeriodX'))
+    text = open(profiles_path(), encoding='utf-8').read()
+    broken.write_text(text.replace('heartbeatPeriod>', 'heartbeatPeriodX>'))
     assert 'XMLPARSER' in run(str(broken))
