@@ -51,6 +51,7 @@ from rclpy.signals import SignalHandlerOptions
 from fourwia_bringup.graph import GraphError
 from fourwia_ros.dds import use_fourwia_profiles
 from fourwia_ros.qos import DIAGNOSTICS_QOS
+from fourwia_ros.run import subscribe_take_all
 
 GET_STATE_RESEND_S = 1.5
 """A get_state without an answer for this long is asked again (until answer_timeout_s)."""
@@ -134,8 +135,9 @@ class LifecycleManager:
                            self.nodes]
         self.next_check = 0.0
         self._by_status = {LIFECYCLE_STATUS_PREFIX + n: n for n in names}
-        self.sub = node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
-                                            DIAGNOSTICS_QOS)
+        # many writers share /diagnostics: take all per event (fourwia_ros.run.subscribe_take_all)
+        self.sub = subscribe_take_all(node, DiagnosticArray, '/diagnostics',
+                                      self._on_diagnostics, DIAGNOSTICS_QOS)
 
     # ------------------------------------------------------------ inputs
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:

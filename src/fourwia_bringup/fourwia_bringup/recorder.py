@@ -37,7 +37,7 @@ from fourwia_bringup.rosutil import (
 )
 from fourwia_ros.base_node import DEFAULT_EXECUTOR, EXECUTORS
 from fourwia_ros.dds import use_fourwia_profiles
-from fourwia_ros.run import make_executor
+from fourwia_ros.run import make_executor, subscribe_take_all
 
 DEFAULT_QOS_DEPTH = 1000
 
@@ -188,8 +188,9 @@ class Recorder(Node):
         else:
             def callback(data, t=topic):
                 self._on_message(t, data, None)
-        self._topic_subs[topic] = self.create_subscription(msg_type, topic, callback, qos,
-                                                           raw=True)
+        # every event takes all the reader holds (fourwia_ros.run.subscribe_take_all)
+        self._topic_subs[topic] = subscribe_take_all(self, msg_type, topic, callback, qos,
+                                                     raw=True, with_info=self._message_info)
         self.get_logger().info(
             f'Subscribed to {topic} [{type_name}] reliability={qos.reliability.name} '
             f'durability={qos.durability.name} depth={qos.depth}')
