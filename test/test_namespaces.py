@@ -23,6 +23,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
 
 from fourwia_bringup.graph import pick_domain_id
 from fourwia_ros.qos import DIAGNOSTICS_QOS, TF_QOS
@@ -67,15 +68,18 @@ def two_cars(tmp_path_factory) -> tuple[Path, set[str], set[str], set[str]]:
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
     statuses: set[str] = set()
+    # (deeper than the writers' 10: about a dozen of them share the topic)
     node.create_subscription(DiagnosticArray, '/diagnostics',
                              lambda m: statuses.update(s.name for s in m.status),
-                             DIAGNOSTICS_QOS)
+                             QoSProfile(history=DIAGNOSTICS_QOS.history, depth=1000,
+                                        reliability=DIAGNOSTICS_QOS.reliability,
+                                        durability=DIAGNOSTICS_QOS.durability))
     # /tf as a listener sees it all along (car1's bag has car2's frames only for as long as
-    # the two runs overlap, which on a loaded machine can be not at all)
-    frames: set[str] = set()
-    node.create_subscription(
-        TFMessage, '/tf', lambda m: frames.update(
-            f for t in m.transforms for f in (t.header.frame_id, t.child_frame_id)), TF_QOS)
+    # the two runs overlap, which on a loaded machine can be not at all); kept raw and decoded
+    # after the run (two cars send ~2000 a second: a probe decoding them as they come fell
+    # behind on /diagnostics)
+    tf_raw: list[bytes] = []
+    node.create_subscription(TFMessage, '/tf', tf_raw.append, TF_QOS, raw=True)
     procs = {}
     for car, wheel in CARS.items():
         cmd = [sys.executable, str(ROOT / 'scripts' / 'bringup.py'), '--scenario',
@@ -104,6 +108,9 @@ def two_cars(tmp_path_factory) -> tuple[Path, set[str], set[str], set[str]]:
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
+    from rclpy.serialization import deserialize_message
+    frames = {f for data in tf_raw for t in deserialize_message(data, TFMessage).transforms
+              for f in (t.header.frame_id, t.child_frame_id)}
     return tmp_path, topics, statuses, frames
 
 
@@ -131,7 +138,15 @@ def test_two_vehicles_in_one_domain_never_see_each_other(two_cars):
     root = {t for t in topics if not t.startswith(('/car1/', '/car2/'))}
     assert root <= {'/diagnostics', '/tf', '/tf_static', '/rosout', '/parameter_events'}, root
     assert '/clock' not in topics
-    # /diagnostics: one topic, both vehicles, apart by name.
+    # /diagnostics: one topic, both vehicles, apart by name (as the probe and car1's recorder
+    # got it: either can have discovered a 1 s graph too late on a loaded machine)
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.serialization import deserialize_message
+
+    from fourwia_bringup.bag.reader import BagReader
+    statuses = set(statuses) | {
+        st.name for m in BagReader(str(tmp_path / 'bag1')).messages(['/diagnostics'])
+        for st in deserialize_message(m.data, DiagnosticArray).status}
     for car in CARS:
         for name in ('fourwia/plant', 'fourwia/controller', 'fourwia/diagnosis/inputs'):
             assert f'{car}/{name}' in statuses, (car, name, sorted(statuses))
@@ -170,10 +185,8 @@ def test_two_vehicles_in_one_domain_never_see_each_other(two_cars):
     # /tf is shared (a listener sees both cars' frames; car1's bag has its own, and the other
     # car's while both ran), and the frames carry the namespace: car1/odom -> car1/base_link
     # beside car2/odom -> car2/base_link, nothing unprefixed
-    from rclpy.serialization import deserialize_message
     from tf2_msgs.msg import TFMessage
 
-    from fourwia_bringup.bag.reader import BagReader
     frames = set()
     for m in BagReader(str(tmp_path / 'bag1')).messages(['/tf', '/tf_static']):
         for t in deserialize_message(m.data, TFMessage).transforms:

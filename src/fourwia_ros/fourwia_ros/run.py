@@ -37,11 +37,12 @@ def make_executor(kind: str, context: Any = None) -> Any:
     timers from a C++ timer thread (spin_once serves it as it serves 'single'). Measured side
     by side by scripts/bench.py (lockstep 200 Hz, same run): 'events' costs ~40 % less CPU per
     step over the three nodes and the graph runs correspondingly faster, with identical results
-    (the nodes pair by stamp, never by arrival order). It used to lose messages in the graph's
-    consumers (the bringup monitor and the recorder kept SingleThreadedExecutor and rclpy's
-    message conversion and fell more than their depth behind); they now spin on the same
-    executor with raw subscriptions (the monitor decodes with fourwia_ros.cdr) and deep
-    reliable queues, and the record/replay tests count every message on either executor.
+    (the nodes pair by stamp, never by arrival order). The graph's consumers (bringup's monitor,
+    the recorder) spin on it too, with raw subscriptions and deep reliable queues. Under load
+    they had lost the tail of streams on either executor: a sample lost in transport held back
+    every newer one until Fast DDS's 3 s repair (fixed by :mod:`fourwia_ros.dds`), and on
+    multi-writer topics this executor was told of fewer messages than arrived (fixed by
+    :func:`subscribe_take_all`); ``test/test_delivery.py`` counts every message under load.
 
     Callback groups: each node keeps rclpy's default (one mutually exclusive group) and a
     single thread. Every callback touches the node's state (the stamp pairing, the estimator,
