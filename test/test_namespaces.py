@@ -23,9 +23,10 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
 
 from fourwia_bringup.graph import pick_domain_id
-from fourwia_ros.qos import DIAGNOSTICS_QOS
+from fourwia_ros.qos import DIAGNOSTICS_QOS, TF_QOS
 
 pytestmark = pytest.mark.graph
 
@@ -41,36 +42,54 @@ events."""
 
 
 @pytest.fixture(scope='module')
-def two_cars(tmp_path_factory) -> tuple[Path, set[str], set[str]]:
-    """Run both graphs at once; (their folder, topics seen, /diagnostics status names)."""
+def two_cars(tmp_path_factory) -> tuple[Path, set[str], set[str], set[str]]:
+    """Run both graphs at once; (their folder, topics seen, /diagnostics status names, frames
+    seen on /tf)."""
     from diagnostic_msgs.msg import DiagnosticArray
+    from tf2_msgs.msg import TFMessage
 
     tmp_path = tmp_path_factory.mktemp('two-cars')
     domain = pick_domain_id(_BASE)
+    # The probe first, on the graphs' discovery range (bringup starts them with LOCALHOST),
+    # so that both graphs match its subscriptions while starting up: a probe made after the
+    # launch, on the default SUBNET range, was seen matching a graph 10 s late, after that
+    # graph had run its 1 s, and saw none of its volatile /tf.
+    saved_range = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    ctx = Context()
+    try:
+        rclpy.init(context=ctx, domain_id=domain)
+    finally:
+        if saved_range is None:
+            os.environ.pop('ROS_AUTOMATIC_DISCOVERY_RANGE')
+        else:
+            os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = saved_range
+    node = Node('namespace_probe', context=ctx)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    statuses: set[str] = set()
+    # (deeper than the writers' 10: about a dozen of them share the topic)
+    node.create_subscription(DiagnosticArray, '/diagnostics',
+                             lambda m: statuses.update(s.name for s in m.status),
+                             QoSProfile(history=DIAGNOSTICS_QOS.history, depth=1000,
+                                        reliability=DIAGNOSTICS_QOS.reliability,
+                                        durability=DIAGNOSTICS_QOS.durability))
+    # /tf as a listener sees it all along (car1's bag has car2's frames only for as long as
+    # the two runs overlap, which on a loaded machine can be not at all); kept raw and decoded
+    # after the run (two cars send ~2000 a second: a probe decoding them as they come fell
+    # behind on /diagnostics)
+    tf_raw: list[bytes] = []
+    node.create_subscription(TFMessage, '/tf', tf_raw.append, TF_QOS, raw=True)
     procs = {}
     for car, wheel in CARS.items():
         cmd = [sys.executable, str(ROOT / 'scripts' / 'bringup.py'), '--scenario',
                'straight-line', '--duration', '3', '--fault', f'{wheel}:0@2', '--namespace',
                car, '--domain-id', str(domain), '--summary', str(tmp_path / f'{car}.json'),
-               # the single-threaded executor: in a clean-clone CI run (two graphs, recorder
-               # and monitors at once on 2 cores) the events executor's monitor and recorder
-               # of car1 both got only 120 of 601 messages (issue 15, open); this test is about
-               # the namespaces
-               '--executor', 'single',
                '--log-dir', str(tmp_path / f'logs-{car}'), '--quiet']
         if car == 'car1':   # recorded: only its own topics, and the report reads them
             cmd += ['--record', str(tmp_path / 'bag1')]
         procs[car] = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                       text=True, env={**os.environ, 'PYTHONUNBUFFERED': '1'})
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=domain)
-    node = Node('namespace_probe', context=ctx)
-    executor = SingleThreadedExecutor(context=ctx)
-    executor.add_node(node)
-    statuses: set[str] = set()
-    node.create_subscription(DiagnosticArray, '/diagnostics',
-                             lambda m: statuses.update(s.name for s in m.status),
-                             DIAGNOSTICS_QOS)
     topics: set[str] = set()
     try:
         deadline = time.monotonic() + 240.0
@@ -89,14 +108,23 @@ def two_cars(tmp_path_factory) -> tuple[Path, set[str], set[str]]:
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
-    return tmp_path, topics, statuses
+    from rclpy.serialization import deserialize_message
+    frames = {f for data in tf_raw for t in deserialize_message(data, TFMessage).transforms
+              for f in (t.header.frame_id, t.child_frame_id)}
+    return tmp_path, topics, statuses, frames
 
 
 def test_two_vehicles_in_one_domain_never_see_each_other(two_cars):
-    tmp_path, topics, statuses = two_cars
+    tmp_path, seen, statuses, tf_seen = two_cars
     # Topics: each graph's under its namespace, the same names, nothing left at the root but
     # /diagnostics, /tf, /tf_static (global as ROS defines them; the frames carry the
-    # namespace, checked below) and the standard ones (and no shared /clock).
+    # namespace, checked below) and the standard ones (and no shared /clock). The topics are
+    # those the probe's graph view showed while the graphs ran and those every node counted
+    # its messages on: a graph done in 1 s can be over before a probe has discovered all of
+    # its processes on a loaded machine (seen), while the nodes' own counts are exact.
+    topics = set(seen)
+    for car in CARS:
+        topics |= set(json.loads((tmp_path / f'{car}.json').read_text())['messages'])
     per_car = {car: {t[len(car) + 2:] for t in topics if t.startswith(f'/{car}/')}
                for car in CARS}
     for car in CARS:
@@ -110,7 +138,15 @@ def test_two_vehicles_in_one_domain_never_see_each_other(two_cars):
     root = {t for t in topics if not t.startswith(('/car1/', '/car2/'))}
     assert root <= {'/diagnostics', '/tf', '/tf_static', '/rosout', '/parameter_events'}, root
     assert '/clock' not in topics
-    # /diagnostics: one topic, both vehicles, apart by name.
+    # /diagnostics: one topic, both vehicles, apart by name (as the probe and car1's recorder
+    # got it: either can have discovered a 1 s graph too late on a loaded machine)
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.serialization import deserialize_message
+
+    from fourwia_bringup.bag.reader import BagReader
+    statuses = set(statuses) | {
+        st.name for m in BagReader(str(tmp_path / 'bag1')).messages(['/diagnostics'])
+        for st in deserialize_message(m.data, DiagnosticArray).status}
     for car in CARS:
         for name in ('fourwia/plant', 'fourwia/controller', 'fourwia/diagnosis/inputs'):
             assert f'{car}/{name}' in statuses, (car, name, sorted(statuses))
@@ -146,19 +182,20 @@ def test_two_vehicles_in_one_domain_never_see_each_other(two_cars):
     assert recorded and all(t.startswith('/car1/') or t in ('/diagnostics', '/tf', '/tf_static')
                             for t in recorded)
     assert {'/car1/truth/plant', '/car1/clock', '/car1/wheel_states'} <= set(recorded)
-    # /tf is shared (car1's bag has both cars' frames), and the frames carry the namespace:
-    # car1/odom -> car1/base_link beside car2/odom -> car2/base_link, nothing unprefixed
-    from rclpy.serialization import deserialize_message
+    # /tf is shared (a listener sees both cars' frames; car1's bag has its own, and the other
+    # car's while both ran), and the frames carry the namespace: car1/odom -> car1/base_link
+    # beside car2/odom -> car2/base_link, nothing unprefixed
     from tf2_msgs.msg import TFMessage
 
-    from fourwia_bringup.bag.reader import BagReader
     frames = set()
     for m in BagReader(str(tmp_path / 'bag1')).messages(['/tf', '/tf_static']):
         for t in deserialize_message(m.data, TFMessage).transforms:
             frames |= {t.header.frame_id, t.child_frame_id}
     assert {'car1/odom', 'car1/base_link', 'car1/wheel_rr_hub'} <= frames, sorted(frames)
-    assert {'car2/odom', 'car2/base_link'} <= frames, sorted(frames)
-    assert all(f.startswith(('car1/', 'car2/')) for f in frames), sorted(frames)
+    assert {'car1/odom', 'car1/base_link', 'car2/odom', 'car2/base_link'} <= tf_seen | frames, \
+        sorted(tf_seen | frames)
+    assert all(f.startswith(('car1/', 'car2/')) for f in frames | tf_seen), \
+        sorted(frames | tf_seen)
     from fourwia_bringup.report import report
     from_bag = report(str(tmp_path / 'bag1'), str(tmp_path / 'report1'), plots=False)
     assert [d['wheel'] for d in from_bag['diagnosis']['detected']] == ['rr']

@@ -65,8 +65,9 @@ from fourwia_msgs.msg import ControllerStatus, DriverReference, FaultDiagnosis, 
 from fourwia_plant.scenarios import load_scenario
 from fourwia_ros import cdr
 from fourwia_ros.base_node import COUNTS_MARKER
+from fourwia_ros.dds import use_fourwia_profiles
 from fourwia_ros.qos import DIAGNOSIS_QOS, LATCHED_QOS, RECORD_QOS
-from fourwia_ros.run import make_executor
+from fourwia_ros.run import make_executor, subscribe_take_all
 
 # topic -> (publishers, subscribers) of the three nodes; the monitor (and recorder) add one
 # subscriber to the topics they listen to. wheel_torque_cmd: the plant (or the CAN bridge) only;
@@ -119,7 +120,7 @@ class Monitor:
                     self.lost += 1
                     return
                 callback(msg)
-            return node.create_subscription(msg_type, topic, on_bytes, qos, raw=True)
+            return subscribe_take_all(node, msg_type, topic, on_bytes, qos, raw=True)
 
         def full(topic: str) -> str:
             return qualify(topic.lstrip('/'), ns)
@@ -273,14 +274,15 @@ def stop_graph(graph: ProcessGraph, last: Sequence[str] = ('recorder',),
     return graph.stop()
 
 
-def recorder_counts(graph: ProcessGraph) -> dict[str, int]:
-    """Per-topic counts the recorder printed at exit (its last JSON line); {} if none."""
+def recorder_report(graph: ProcessGraph) -> dict[str, Any]:
+    """What the recorder printed at exit (its last JSON line: bag, per-topic ``counts``,
+    ``taken_by_final_drain``); {} if none."""
     proc = graph.processes.get('recorder')
     if proc is None:
         return {}
     for line in reversed(proc.stdout_text().splitlines()):
         if line.startswith('{'):
-            return dict(sorted(json.loads(line).get('counts', {}).items()))
+            return json.loads(line)
     return {}
 
 
@@ -333,6 +335,7 @@ def run(opts: argparse.Namespace, progress: Any = None,
     say = progress or (lambda text: None)
 
     ns = getattr(opts, 'namespace', None) or '/'
+    use_fourwia_profiles()
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain)
     node = Node('bringup_monitor', namespace=ns, context=ctx)
@@ -452,11 +455,15 @@ def run(opts: argparse.Namespace, progress: Any = None,
                             'rate_hz': opts.rate,
                             'ready_s': t_ready, 'wall_time_s': wall_run,
                             'received_by_monitor': dict(sorted(monitor.received.items())),
+                            'taken_by_final_drain': late,
                             'log_dir': str(log_dir)}
         if opts.record:
             summary['graph']['bag'] = str(opts.record)
-            recorded = recorder_counts(graph)
+            report = recorder_report(graph)
+            recorded = dict(sorted(report.get('counts', {}).items()))
             summary['graph']['recorded'] = recorded
+            summary['graph']['recorder_taken_by_final_drain'] = report.get(
+                'taken_by_final_drain', 0)
             lost = {t: (n, recorded.get(t, 0)) for t, n in summary['messages'].items()
                     if recorded.get(t, 0) != n}
             if lost:

@@ -36,7 +36,8 @@ from fourwia_bringup.rosutil import (
     qos_to_dict,
 )
 from fourwia_ros.base_node import DEFAULT_EXECUTOR, EXECUTORS
-from fourwia_ros.run import make_executor
+from fourwia_ros.dds import use_fourwia_profiles
+from fourwia_ros.run import make_executor, subscribe_take_all
 
 DEFAULT_QOS_DEPTH = 1000
 
@@ -187,8 +188,9 @@ class Recorder(Node):
         else:
             def callback(data, t=topic):
                 self._on_message(t, data, None)
-        self._topic_subs[topic] = self.create_subscription(msg_type, topic, callback, qos,
-                                                           raw=True)
+        # every event takes all the reader holds (fourwia_ros.run.subscribe_take_all)
+        self._topic_subs[topic] = subscribe_take_all(self, msg_type, topic, callback, qos,
+                                                     raw=True, with_info=self._message_info)
         self.get_logger().info(
             f'Subscribed to {topic} [{type_name}] reliability={qos.reliability.name} '
             f'durability={qos.durability.name} depth={qos.depth}')
@@ -305,6 +307,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     :return: exit code.
     """
     args_in = list(sys.argv if argv is None else ['recorder', *argv])
+    use_fourwia_profiles()
     rclpy.init(args=args_in, signal_handler_options=SignalHandlerOptions.NO)
     cli = remove_ros_args(args_in)[1:]
     args = build_arg_parser().parse_args(cli)
@@ -345,16 +348,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     executor = make_executor(args.executor)
     executor.add_node(recorder)
     code = 0
+    drained = 0
     try:
         while stop['signal'] is None and rclpy.ok():
             executor.spin_once(timeout_sec=0.05)
         recorder.drain(executor)
         if args.executor != 'single':
-            # a wait set sees every reader still holding data, whatever events were signalled
+            # a wait set sees every reader still holding data, whatever events were signalled;
+            # what it takes is reported (none expected: the events executor takes it all)
             executor.remove_node(recorder)
             single = SingleThreadedExecutor()
             single.add_node(recorder)
+            before = recorder.received_count
             recorder.drain(single)
+            drained = recorder.received_count - before
             single.remove_node(recorder)
             single.shutdown()
             executor.add_node(recorder)
@@ -367,7 +374,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         info = recorder.close()
         counts = recorder.message_counts
         summary = {'bag': recorder.bag_path, 'message_count': info['message_count'],
-                   'counts': counts}
+                   'counts': counts, 'taken_by_final_drain': drained}
         if args.summary_json:
             with open(args.summary_json, 'w', encoding='utf-8') as f:
                 json.dump(summary, f, indent=2)

@@ -23,6 +23,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
 from fourwia_ros.base_node import EXECUTORS, FourwiaNode
+from fourwia_ros.dds import use_fourwia_profiles
 from fourwia_ros.params import ParameterError
 from fourwia_ros.timing import TIMING_MARKER, gc_watch, nan_to_none, settle_gc
 
@@ -36,11 +37,12 @@ def make_executor(kind: str, context: Any = None) -> Any:
     timers from a C++ timer thread (spin_once serves it as it serves 'single'). Measured side
     by side by scripts/bench.py (lockstep 200 Hz, same run): 'events' costs ~40 % less CPU per
     step over the three nodes and the graph runs correspondingly faster, with identical results
-    (the nodes pair by stamp, never by arrival order). It used to lose messages in the graph's
-    consumers (the bringup monitor and the recorder kept SingleThreadedExecutor and rclpy's
-    message conversion and fell more than their depth behind); they now spin on the same
-    executor with raw subscriptions (the monitor decodes with fourwia_ros.cdr) and deep
-    reliable queues, and the record/replay tests count every message on either executor.
+    (the nodes pair by stamp, never by arrival order). The graph's consumers (bringup's monitor,
+    the recorder) spin on it too, with raw subscriptions and deep reliable queues. Under load
+    they had lost the tail of streams on either executor: a sample lost in transport held back
+    every newer one until Fast DDS's 3 s repair (fixed by :mod:`fourwia_ros.dds`), and on
+    multi-writer topics this executor was told of fewer messages than arrived (fixed by
+    :func:`subscribe_take_all`); ``test/test_delivery.py`` counts every message under load.
 
     Callback groups: each node keeps rclpy's default (one mutually exclusive group) and a
     single thread. Every callback touches the node's state (the stamp pairing, the estimator,
@@ -55,6 +57,54 @@ def make_executor(kind: str, context: Any = None) -> Any:
         from rclpy.experimental import EventsExecutor
         return EventsExecutor(context=context)
     return SingleThreadedExecutor(context=context)
+
+
+def subscribe_take_all(node: Any, msg_type: Any, topic: str, callback: Callable[..., None],
+                       qos: Any, raw: bool = False, with_info: bool = False) -> Any:
+    """``node.create_subscription`` whose every callback also takes, and hands to ``callback``
+    one by one, all further messages the subscription holds (until a take returns None).
+
+    Why: rclpy's EventsExecutor takes exactly as many messages per event as the middleware
+    said had arrived, and on a topic with several writers (``/diagnostics``, ``/tf``) Fast DDS
+    was seen to say fewer than it delivered: the rest stayed in the reader, and every later
+    event took the oldest first, so the subscription fell behind for good (at the end of a
+    two-graph run the recorder's final wait-set drain found up to 312 ``/tf`` and 12
+    ``/diagnostics`` messages left, in 3 of 5 rounds). Taking until empty on every event keeps
+    such a subscription current on either executor; a take that finds nothing costs one rcl
+    call. The consumers that must see every message (bringup's monitor and lifecycle watch, the
+    recorder) subscribe this way; the final wait-set drains stay for the last messages.
+
+    :param raw: serialized bytes to ``callback`` (as create_subscription's ``raw``)
+    :param with_info: ``callback(msg, info)`` with the middleware's message info (not on
+        Jazzy's EventsExecutor, which cannot call such a callback), else ``callback(msg)``
+    :return: the rclpy Subscription
+    """
+    holder: list[Any] = []
+
+    def take_rest() -> None:
+        sub = holder[0]
+        while True:
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            if taken is None:
+                return
+            if with_info:
+                callback(taken[0], taken[1])
+            else:
+                callback(taken[0])
+
+    if with_info:
+        def on_message(msg: Any, info: Any) -> None:   # rclpy passes info to two arguments
+            callback(msg, info)
+            take_rest()
+    else:
+        def on_message(msg: Any) -> None:
+            callback(msg)
+            take_rest()
+
+    sub = node.create_subscription(msg_type, topic, on_message, qos, raw=raw)
+    holder.append(sub)
+    return sub
 
 
 def start_profiler(clock: str) -> Any:
@@ -134,6 +184,7 @@ def run_nodes(factories: Sequence[Callable[[], Any]], args: Sequence[str] | None
     """
     # SIGINT/SIGTERM only set a flag, checked between callbacks: a signal never lands in the
     # middle of a callback (a command published but not counted, a half-updated estimator).
+    use_fourwia_profiles()       # before the first participant: fourwia_ros.dds
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as err:  # noqa: BLE001  (rcl's RCLError: unreadable params file, bad -p)
