@@ -67,7 +67,8 @@ from fourwia_ros import cdr
 from fourwia_ros.base_node import COUNTS_MARKER
 from fourwia_ros.dds import use_fourwia_profiles
 from fourwia_ros.qos import DIAGNOSIS_QOS, LATCHED_QOS, RECORD_QOS
-from fourwia_ros.run import make_executor, subscribe_take_all
+from fourwia_ros.run import make_executor
+from fourwia_ros.take import subscribe_take_all
 
 # topic -> (publishers, subscribers) of the three nodes; the monitor (and recorder) add one
 # subscriber to the topics they listen to. wheel_torque_cmd: the plant (or the CAN bridge) only;

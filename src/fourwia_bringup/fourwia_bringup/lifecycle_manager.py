@@ -51,7 +51,7 @@ from rclpy.signals import SignalHandlerOptions
 from fourwia_bringup.graph import GraphError
 from fourwia_ros.dds import use_fourwia_profiles
 from fourwia_ros.qos import DIAGNOSTICS_QOS
-from fourwia_ros.run import subscribe_take_all
+from fourwia_ros.take import subscribe_take_all
 
 GET_STATE_RESEND_S = 1.5
 """A get_state without an answer for this long is asked again (until answer_timeout_s)."""

@@ -37,7 +37,8 @@ from fourwia_bringup.rosutil import (
 )
 from fourwia_ros.base_node import DEFAULT_EXECUTOR, EXECUTORS
 from fourwia_ros.dds import use_fourwia_profiles
-from fourwia_ros.run import make_executor, subscribe_take_all
+from fourwia_ros.run import make_executor
+from fourwia_ros.take import subscribe_take_all
 
 DEFAULT_QOS_DEPTH = 1000
 

@@ -72,6 +72,7 @@ from fourwia_ros.params import (
     start_value,
 )
 from fourwia_ros.qos import DIAGNOSTICS_QOS
+from fourwia_ros.take import subscribe_take_all
 
 COUNTS_MARKER = 'FOURWIA_PUBLISHED'
 """Prefix of the stdout line in which each node reports its per-topic publish counts at exit."""
@@ -462,7 +463,9 @@ class FourwiaNode(LifecycleNode):
         a callback written for the typed message reads it unchanged; it costs a fraction of
         rclpy's conversion to message objects (see fourwia_ros.cdr, scripts/bench.py).
         Bytes that do not decode are refused input of kind 'malformed' (counted, logged once
-        per episode); the callback is not called. With ``wire`` 'rclpy' the subscription is
+        per episode); the callback is not called. Each callback also takes every further
+        message the reader holds (:mod:`fourwia_ros.take`): a node never falls behind its
+        input when the events executor under-counts. With ``wire`` 'rclpy' the subscription is
         typed instead (same callback), for comparison.
 
         :param reader: a fourwia_ros.messages.FastReader: a message it reads and checks
@@ -470,7 +473,7 @@ class FourwiaNode(LifecycleNode):
             other message as the view, which the reader then learns the layout of
         """
         if not self._wire_cdr:
-            return self.create_subscription(msg_type, topic, callback, qos)
+            return subscribe_take_all(self, msg_type, topic, callback, qos)
         decode = cdr.codec_for(msg_type).decode
         fast = reader.read if reader is not None else None
         learn = reader.learn if reader is not None else None
@@ -489,7 +492,7 @@ class FourwiaNode(LifecycleNode):
             if learn is not None:
                 learn(msg)
             callback(msg)
-        return self.create_subscription(msg_type, topic, on_bytes, qos, raw=True)
+        return subscribe_take_all(self, msg_type, topic, on_bytes, qos, raw=True)
 
     def input_stamp(self, where: str, msg: Any) -> int | None:
         """The header stamp of an arriving message in integer nanoseconds, or None when it is

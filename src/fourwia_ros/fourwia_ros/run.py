@@ -59,54 +59,6 @@ def make_executor(kind: str, context: Any = None) -> Any:
     return SingleThreadedExecutor(context=context)
 
 
-def subscribe_take_all(node: Any, msg_type: Any, topic: str, callback: Callable[..., None],
-                       qos: Any, raw: bool = False, with_info: bool = False) -> Any:
-    """``node.create_subscription`` whose every callback also takes, and hands to ``callback``
-    one by one, all further messages the subscription holds (until a take returns None).
-
-    Why: rclpy's EventsExecutor takes exactly as many messages per event as the middleware
-    said had arrived, and on a topic with several writers (``/diagnostics``, ``/tf``) Fast DDS
-    was seen to say fewer than it delivered: the rest stayed in the reader, and every later
-    event took the oldest first, so the subscription fell behind for good (at the end of a
-    two-graph run the recorder's final wait-set drain found up to 312 ``/tf`` and 12
-    ``/diagnostics`` messages left, in 3 of 5 rounds). Taking until empty on every event keeps
-    such a subscription current on either executor; a take that finds nothing costs one rcl
-    call. The consumers that must see every message (bringup's monitor and lifecycle watch, the
-    recorder) subscribe this way; the final wait-set drains stay for the last messages.
-
-    :param raw: serialized bytes to ``callback`` (as create_subscription's ``raw``)
-    :param with_info: ``callback(msg, info)`` with the middleware's message info (not on
-        Jazzy's EventsExecutor, which cannot call such a callback), else ``callback(msg)``
-    :return: the rclpy Subscription
-    """
-    holder: list[Any] = []
-
-    def take_rest() -> None:
-        sub = holder[0]
-        while True:
-            with sub.handle:
-                taken = sub.handle.take_message(sub.msg_type, sub.raw)
-            if taken is None:
-                return
-            if with_info:
-                callback(taken[0], taken[1])
-            else:
-                callback(taken[0])
-
-    if with_info:
-        def on_message(msg: Any, info: Any) -> None:   # rclpy passes info to two arguments
-            callback(msg, info)
-            take_rest()
-    else:
-        def on_message(msg: Any) -> None:
-            callback(msg)
-            take_rest()
-
-    sub = node.create_subscription(msg_type, topic, on_message, qos, raw=raw)
-    holder.append(sub)
-    return sub
-
-
 def start_profiler(clock: str) -> Any:
     """cProfile of the spinning thread (started after set-up: imports and parameters are not
     profiled). ``clock`` 'cpu' counts the thread's CPU time, 'wall' wall time."""

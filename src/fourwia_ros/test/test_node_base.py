@@ -115,3 +115,36 @@ def test_publish_counts_bytes_and_messages(ctx):
             node.publish(pub, 'not a message')
     finally:
         node.destroy_node()
+
+
+@pytest.mark.parametrize('kind', ['events', 'single'])
+def test_a_decoded_subscription_takes_a_whole_burst_in_order(ctx, kind):
+    """200 commands queued before the first spin all reach the callback, in order, on either
+    executor: each callback also takes what the reader holds (fourwia_ros.take)."""
+    import time
+
+    from sensor_msgs.msg import JointState
+
+    from fourwia_ros.qos import OUTPUT_QOS
+    from fourwia_ros.run import make_executor
+
+    node = FourwiaNode('base_burst', context=ctx)
+    got: list[int] = []
+    try:
+        node.create_decoded_subscription(
+            JointState, 'base_burst_test',
+            lambda msg: got.append(msg.header.stamp.sec), OUTPUT_QOS)
+        pub = node.create_publisher(JointState, 'base_burst_test', OUTPUT_QOS)
+        deadline = time.monotonic() + 10.0
+        while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        for i in range(200):
+            node.publish(pub, m.encode_command([1.0, 2.0, 3.0, 4.0], i * 1_000_000_000))
+        executor = make_executor(kind, ctx)
+        executor.add_node(node)
+        while len(got) < 200 and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        executor.shutdown()
+        assert got == list(range(200))
+    finally:
+        node.destroy_node()

@@ -12,7 +12,8 @@ from rclpy.node import Node
 from std_msgs.msg import Header
 
 from fourwia_ros.qos import RECORD_QOS
-from fourwia_ros.run import make_executor, subscribe_take_all
+from fourwia_ros.run import make_executor
+from fourwia_ros.take import subscribe_take_all
 
 _DOMAIN = (int(os.environ.get('FOURWIA_TEST_DOMAIN_BASE', os.getpid())) + 61) % 100 + 1
 
