@@ -5,9 +5,13 @@ speed, driver input) on a python-can bus and publishes exactly what plant_node p
 realtime, with the same types and QoS: ``wheel_states``, ``odom``, ``imu``,
 ``driver/reference`` (one sample per cycle of frames, stamped on the vehicle's cycle: one
 period per cycle its alive counters count, bounded by the interface's receive time of its last
-frame on the system clock; see fourwia_can.receiver.SampleClock). Odometry's pose is
-dead-reckoned from the measured speeds and yaw rate (a car would take it from its
-localisation). Stale or invalid signals are
+frame on the system clock; see fourwia_can.receiver.SampleClock). Odometry's pose is the
+GNSS/INS pose (``InsPosition``, ``InsHeading``: the epoch of the sample's cycle), dead-reckoned
+from the sample's speeds and yaw rate over a cycle without one (fourwia_can.receiver); a pose
+stale for more than 2.5 INS cycles stays dead-reckoned and is marked: the odometry pose
+covariance's x, y and yaw variances are -1 ("not measured", the sensor_msgs/Imu convention for
+a field not provided), counted ``stale_InsPose`` on /diagnostics (WARN). ``pose_source``
+'dead_reckoning' ignores the INS (every pose marked so). Stale or invalid signals are
 published as NaN, which every input gate refuses: the estimators answer "cannot tell".
 ``wheel_states`` effort is what each inverter executed over the cycle: the torque of the
 command frame whose counter its status frame names (fourwia_can.command.CommandEncoder
@@ -41,7 +45,7 @@ import numpy as np
 from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import Imu, JointState
 
-from fourwia_can.codec import COMMAND_FRAMES, INPUT_FRAMES, WHEEL_CODES, CanCodec
+from fourwia_can.codec import COMMAND_FRAMES, INPUT_FRAMES, INS_FRAMES, WHEEL_CODES, CanCodec
 from fourwia_can.command import Authority, CommandEncoder, CommandPath
 from fourwia_can.link import BusLink, bus_factory
 from fourwia_can.receiver import CanSample, InputSupervisor
@@ -59,6 +63,7 @@ from fourwia_ros.qos import OUTPUT_QOS, SENSOR_QOS
 from fourwia_ros.run import run_node
 
 DEFAULT_CHANNEL = '239.74.163.2'
+POSE_VARIANCES = (0, 7, 35)     # x, y, yaw in nav_msgs/Odometry's 6 x 6 pose covariance
 
 
 class CanBridgeNode(FourwiaNode):
@@ -103,6 +108,10 @@ class CanBridgeNode(FourwiaNode):
                     'most this long before their receive time (the late cycles a vehicle '
                     'sends in a burst after a stall keep their periods within it), s; < 0: '
                     'the receive time itself', lo=-1.0, hi=1.0, read_only=True)
+        pose_source = p('pose_source', 'ins', "odometry pose: 'ins' (the GNSS/INS frames, "
+                        "dead-reckoned between them) or 'dead_reckoning' (from the speeds "
+                        'and yaw rate only, marked not measured)',
+                        choices=('ins', 'dead_reckoning'), read_only=True)
         telemetry = p('telemetry_rate_hz', 50.0, 'motor/states rate, Hz', lo=0.1, hi=2000.0,
                       read_only=True)
         vehicle = self.vehicle_params()
@@ -113,7 +122,11 @@ class CanBridgeNode(FourwiaNode):
         self.period_s = 1.0 / rate
         self.sup = InputSupervisor(self.codec, self.period_s, max_delta=max_delta,
                                    close_after_s=2.0 * self.period_s,
-                                   stamp_max_lag_s=None if max_lag < 0 else max_lag)
+                                   stamp_max_lag_s=None if max_lag < 0 else max_lag,
+                                   pose_from_ins=pose_source == 'ins')
+        # without the INS the bridge starts on every other input frame
+        self.start_frames = INPUT_FRAMES if pose_source == 'ins' else tuple(
+            n for n in INPUT_FRAMES if n not in INS_FRAMES)
         self.path = CommandPath(vehicle.k0 * vehicle.u_min, vehicle.k0 * vehicle.u_max,
                                 self.command_timeout_s, ramp, hold)
         self.encoder = CommandEncoder(self.codec)
@@ -143,8 +156,8 @@ class CanBridgeNode(FourwiaNode):
         self.recent_set: set[int] = set()
         self.forwarded_ns: int | None = None
         self.wheel_angle = np.zeros(4)
-        self.pose = [0.0, 0.0, 0.0]
         self.last_pose_t: float | None = None
+        self.pose_stale = False
         self.last_telemetry = -math.inf
         self.samples_published = 0
         self.all_seen = False
@@ -199,9 +212,11 @@ class CanBridgeNode(FourwiaNode):
         if not self.lifecycle_active:
             return
         if not self.all_seen:     # start-up: nothing until every input frame has come once
-            self.all_seen = len(self.sup.latest) == len(INPUT_FRAMES)
+            self.all_seen = all(n in self.sup.latest for n in self.start_frames)
             if not self.all_seen:
                 return
+        if s.pose_source == 'none':   # and the INS has sent a complete epoch
+            return
         # Stamped on the vehicle's cycle (fourwia_can.receiver.SampleClock): one period per
         # vehicle cycle, within [receive time - max lag, receive time] of the interface's
         # receive time (never later than now), always after the last sample published.
@@ -215,7 +230,6 @@ class CanBridgeNode(FourwiaNode):
         self.recent_set.add(t_ns)
         if not s.complete:
             self.samples_incomplete += 1
-        self._dead_reckon(s, t_ns * 1e-9)
         if np.all(np.isfinite(s.omega_radps)):
             dt = 0.0 if self.last_pose_t is None else t_ns * 1e-9 - self.last_pose_t
             self.wheel_angle = np.mod(self.wheel_angle + s.omega_radps * dt, 2.0 * math.pi)
@@ -223,13 +237,26 @@ class CanBridgeNode(FourwiaNode):
         sample = SensorSample(t_s=t_ns * 1e-9, omega_radps=s.omega_radps, vx_mps=s.vx_mps,
                               vy_mps=s.vy_mps, yaw_rate_radps=s.yaw_rate_radps,
                               ax_mps2=s.ax_mps2, ay_mps2=s.ay_mps2, delta_rad=s.delta_rad,
-                              x_m=self.pose[0], y_m=self.pose[1], psi_rad=self.pose[2],
+                              x_m=s.x_m, y_m=s.y_m, psi_rad=s.psi_rad,
                               applied_torque_nm=self._applied(s))
         new = self.new_message
         frames = self.frames
         wheels, odom, imu = encode_sensors(sample, t_ns, self.wheel_angle, new=new,
                                            frame_id=frames.base_frame,
                                            odom_frame=frames.odom_frame)
+        if not s.pose_valid:      # dead-reckoned past the INS's staleness: not measured
+            cov = list(odom.pose.covariance)
+            for k in POSE_VARIANCES:
+                cov[k] = -1.0
+            odom.pose.covariance = cov
+        if s.pose_valid == self.pose_stale:
+            self.pose_stale = not s.pose_valid
+            if self.pose_stale and self.sup.pose_from_ins:
+                self.log_event('pose_stale', 'no GNSS/INS pose for more than '
+                               f'{self.sup.ins_stale_cycles:g} cycles: odometry pose '
+                               'dead-reckoned, covariance -1 (not measured)')
+            elif not self.pose_stale:
+                self.log_event('pose_back', 'GNSS/INS pose back', 'info')
         ref = new(DriverReference)
         ref.header.stamp = ns_to_stamp(t_ns)
         ref.header.frame_id = frames.base_frame
@@ -239,8 +266,7 @@ class CanBridgeNode(FourwiaNode):
         self.publish(self.pub_ref, ref)
         self.publish(self.pub_imu, imu)
         self.publish(self.pub_odom, odom)
-        frames.publish_odom(t_ns, self.pose[0], self.pose[1], self.pose[2], self.wheel_angle,
-                            s.delta_rad)
+        frames.publish_odom(t_ns, s.x_m, s.y_m, s.psi_rad, self.wheel_angle, s.delta_rad)
         self.publish(self.pub_wheels, wheels)
         self.samples_published += 1
         if s.t_s - self.last_telemetry >= self.telemetry_dt - 1e-4:
@@ -279,18 +305,6 @@ class CanBridgeNode(FourwiaNode):
             if not math.isfinite(out[i]):
                 self.applied_counts['applied_unknown'] += 1
         return out
-
-    def _dead_reckon(self, s: CanSample, t_s: float) -> None:
-        if self.last_pose_t is None:
-            return
-        dt = t_s - self.last_pose_t
-        if not all(math.isfinite(v) for v in (s.vx_mps, s.vy_mps, s.yaw_rate_radps)):
-            return
-        x, y, psi = self.pose
-        psi += s.yaw_rate_radps * dt
-        c, sn = math.cos(psi), math.sin(psi)
-        self.pose = [x + (s.vx_mps * c - s.vy_mps * sn) * dt,
-                     y + (s.vx_mps * sn + s.vy_mps * c) * dt, psi]
 
     # ------------------------------------------------------------ commands out
     def on_command(self, data: bytes) -> None:
@@ -407,9 +421,10 @@ class CanBridgeNode(FourwiaNode):
         if a.alarm or not link.up:
             level = DiagnosticStatus.ERROR
             message = 'command authority alarm' if a.alarm else 'CAN bus down'
-        elif path.safe or self.sup.counts or self.input_errors:
+        elif path.safe or self.sup.counts or self.input_errors or self.pose_stale:
             level = DiagnosticStatus.WARN
-            message = 'safe command sent' if path.safe else 'bus faults counted'
+            message = 'safe command sent' if path.safe else (
+                'pose dead-reckoned (no GNSS/INS)' if self.pose_stale else 'bus faults counted')
         else:
             level, message = DiagnosticStatus.OK, 'ok'
         values = {'bus_up': link.up, 'reconnects': link.reconnects,
@@ -424,6 +439,8 @@ class CanBridgeNode(FourwiaNode):
                   'gap_last_s': self.sup.last_gap_s, 'gap_max_s': self.sup.max_gap_s,
                   'stamp_lag_max_s': self.sup.stamp_lag_max_s,
                   'stamp_lag_mean_s': self.sup.stamp_lag_sum_s / max(1, self.sup.samples),
+                  'pose_stale': self.pose_stale, 'samples_pose_ins': self.sup.samples_ins,
+                  'samples_pose_dead_reckoned': self.sup.samples_dead_reckoned,
                   **self.applied_counts}
         values.update({f'frames_{k}': v for k, v in sorted(self.sup.counts.items())})
         values.update({f'bus_{k}': v for k, v in sorted(link.counts.items())})
@@ -465,7 +482,8 @@ class CanBridgeNode(FourwiaNode):
             f'({self.samples_incomplete} incomplete), {self.commands_forwarded} commands '
             f'forwarded, frames: {self.sup.counts}, bus: {link.counts}, refused: '
             f'{self.input_errors}, gap max {self.sup.max_gap_s:.3f} s, applied: '
-            f'{self.applied_counts}, stamp lag mean '
+            f'{self.applied_counts}, pose: {self.sup.samples_ins} from the INS, '
+            f'{self.sup.samples_dead_reckoned} dead-reckoned, stamp lag mean '
             f'{self.sup.stamp_lag_sum_s / max(1, self.sup.samples) * 1e3:.2f} ms, max '
             f'{self.sup.stamp_lag_max_s * 1e3:.2f} ms')
         link.stop()

@@ -26,7 +26,9 @@ COMMAND_FRAMES = tuple(f'MotorTorqueCmd_{w}' for w in WHEEL_CODES)
 STATUS_FRAMES = tuple(f'MotorStatus_{w}' for w in WHEEL_CODES)
 SAMPLE_FRAMES = STATUS_FRAMES + ('SteeringAngle', 'IMU', 'VehicleSpeed')
 """The frames of one sensor sample (every control period): a sample is complete with all."""
-INPUT_FRAMES = SAMPLE_FRAMES + ('DriverInput',)
+INS_FRAMES = ('InsPosition', 'InsHeading')
+"""The GNSS/INS pose of one epoch: both frames with the same alive counter."""
+INPUT_FRAMES = SAMPLE_FRAMES + ('DriverInput',) + INS_FRAMES
 """What the bridge receives (the vehicle ECU sends these, the bridge sends COMMAND_FRAMES)."""
 FAULT_BITS = ('FaultOverCurrent', 'FaultOverTemp', 'FaultDcLink')
 E2E_SIGNALS = ('CRC', 'Counter')

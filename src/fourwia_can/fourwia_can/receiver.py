@@ -40,6 +40,21 @@ stamps of such a burst to the frames' spacing (0.3 ms for 5 ms of physics, the w
 accelerations the estimators saw 16 times too large). The lag (receive time - stamp) is
 counted (``stamp_lag_max_s``, mean): it is what the samples' age grows by against
 receive-time stamps.
+
+**Pose.** The GNSS/INS sends its pose of one epoch in two frames (:data:`INS_FRAMES`:
+``InsPosition`` x, y, ``InsHeading`` yaw) with the same alive counter, before the sample frames
+of its cycle (as the driver input). An epoch is complete when its second frame arrives; one
+with ``PoseValid`` 0 (no INS solution) or a signal outside the DBC range is not used (counted
+``ins_invalid``). A sample whose cycle brought a complete, valid epoch carries that pose
+(:attr:`CanSample.pose_source` 'ins'); any other sample carries the previous sample's pose
+dead-reckoned over its vehicle cycles with its own vx, vy and yaw rate ('dead_reckoned': an
+INS slower than the control period, a lost INS frame; held when those are not finite). The
+pose is stale (:attr:`CanSample.pose_valid` False, counted ``stale_InsPose`` per sample) after
+``stale_factor`` INS cycles without an epoch, counted in vehicle cycles: still dead-reckoned
+(finite, so no input gate refuses the sample's odometry: the estimators never use the pose),
+and marked (the bridge's odometry pose covariance). Before the first epoch there is no pose
+(NaN, 'none'). ``pose_from_ins`` False: the INS frames are not used, the pose is dead-reckoned
+from the origin and never valid (a car without an INS).
 """
 
 from __future__ import annotations
@@ -53,11 +68,13 @@ from fourwia_can.codec import (
     COUNTER_MODULO,
     FAULT_BITS,
     INPUT_FRAMES,
+    INS_FRAMES,
     SAMPLE_FRAMES,
     STATUS_FRAMES,
     WHEEL_CODES,
     CanCodec,
     CounterCheck,
+    Decoded,
     FrameError,
 )
 from fourwia_model.sample_clock import SampleClock
@@ -105,6 +122,11 @@ class CanSample:
     invalid: tuple = ()         # 'Frame.Signal' outside the DBC range in this sample
     stamp_ns: int | None = None  # its stamp (ns, system clock): on the vehicle cycle
     receive_ns: int | None = None  # newest interface receive time of its frames
+    x_m: float = math.nan       # pose in the INS's local frame (see the module doc)
+    y_m: float = math.nan
+    psi_rad: float = math.nan
+    pose_source: str = 'none'   # 'ins' (this cycle's epoch), 'dead_reckoned' or 'none'
+    pose_valid: bool = False    # an INS epoch within stale_factor of its cycles
 
     @property
     def complete(self) -> bool:
@@ -123,6 +145,7 @@ class InputSupervisor:
     :param gap_factor: more periods than this between two samples is a gap (measured on
         the stamps when the frames have receive times: vehicle cycles, not receive jitter).
     :param stamp_max_lag_s: SampleClock's bound, s; None: stamps are the receive times.
+    :param pose_from_ins: the pose from the INS frames (else dead-reckoned, never valid).
     """
 
     codec: CanCodec
@@ -132,6 +155,7 @@ class InputSupervisor:
     close_after_s: float | None = None
     gap_factor: float = 3.0
     stamp_max_lag_s: float | None = 0.1
+    pose_from_ins: bool = True
     counts: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -162,6 +186,14 @@ class InputSupervisor:
         self.stamp_lag_sum_s = 0.0
         self.open_counters: dict[str, int] = {}
         self.last_counters: dict[str, int] = {}
+        self.ins_parts: dict[str, tuple[int, float, Decoded]] = {}
+        self.ins_epoch: tuple[float, float, float] | None = None   # arrived, not yet used
+        self.pose: list[float] | None = None
+        self.cycles_since_ins = math.inf
+        self.ins_stale_cycles = self.stale_factor * (
+            self.codec.cycle_s(INS_FRAMES[0]) / self.period_s)
+        self.samples_ins = 0
+        self.samples_dead_reckoned = 0
 
     def count(self, kind: str, n: int = 1) -> None:
         self.counts[kind] = self.counts.get(kind, 0) + n
@@ -194,6 +226,8 @@ class InputSupervisor:
             self.cycles_since_driver = 0
         if name in STATUS_FRAMES:
             self._motor(STATUS_FRAMES.index(name), dec.values, t_s)
+        if name in INS_FRAMES and self.pose_from_ins:
+            self._ins(name, dec, t_s)
         out: list[CanSample] = []
         if name in SAMPLE_FRAMES:
             if name in self.open:          # (b) the next cycle began
@@ -214,6 +248,51 @@ class InputSupervisor:
         if self.open and t_s - self.open_since > self.close_after_s:
             return [self._close(t_s)]
         return []
+
+    def _ins(self, name: str, dec: Decoded, t_s: float) -> None:
+        """An INS frame: the epoch is complete with the other frame of the same counter,
+        received within one INS cycle."""
+        self.ins_parts[name] = (dec.counter, t_s, dec)
+        other = self.ins_parts.get(INS_FRAMES[1 - INS_FRAMES.index(name)])
+        if other is None or other[0] != dec.counter or \
+                t_s - other[1] > self.codec.cycle_s(name):
+            return
+        pos = self.ins_parts['InsPosition'][2]
+        head = self.ins_parts['InsHeading'][2]
+        if pos.values['PoseValid'] < 0.5 or pos.bad or head.bad:
+            self.count('ins_invalid')
+            return
+        self.ins_epoch = (pos.values['PosX'], pos.values['PosY'], head.values['Heading'])
+
+    def _pose(self, sample: CanSample) -> None:
+        """The sample's pose: this cycle's INS epoch, else dead-reckoned (module doc)."""
+        if self.ins_epoch is not None:
+            self.pose = list(self.ins_epoch)
+            self.ins_epoch = None
+            self.cycles_since_ins = 0
+            sample.pose_source = 'ins'
+            self.samples_ins += 1
+        else:
+            self.cycles_since_ins += sample.cycles
+            dt = sample.cycles * self.period_s
+            if self.pose is None:
+                if self.pose_from_ins:
+                    return
+                self.pose, dt = [0.0, 0.0, 0.0], 0.0   # without the INS: the run's origin
+            vx, vy, r = sample.vx_mps, sample.vy_mps, sample.yaw_rate_radps
+            if math.isfinite(vx + vy + r):
+                x, y, psi = self.pose
+                mid = psi + 0.5 * r * dt        # heading at the middle of the interval
+                c, sn = math.cos(mid), math.sin(mid)
+                self.pose = [x + (vx * c - vy * sn) * dt, y + (vx * sn + vy * c) * dt,
+                             psi + r * dt]
+            sample.pose_source = 'dead_reckoned'
+            self.samples_dead_reckoned += 1
+        sample.x_m, sample.y_m, sample.psi_rad = self.pose
+        sample.pose_valid = self.pose_from_ins and \
+            self.cycles_since_ins <= self.ins_stale_cycles
+        if self.pose_from_ins and not sample.pose_valid:
+            self.count('stale_InsPose')
 
     def _motor(self, i: int, v: dict, t_s: float) -> None:
         m = self.motors[i]
@@ -259,6 +338,7 @@ class InputSupervisor:
             cycles=self._cycles(t_s),
             missing=missing, invalid=tuple(self.invalid_open), stamp_ns=self.open_stamp_ns,
             receive_ns=self.open_stamp_ns)
+        self._pose(sample)
         if sample.receive_ns is not None and self.clock is not None:
             sample.stamp_ns = self.clock.stamp(sample.receive_ns, sample.cycles)
             lag = (sample.receive_ns - sample.stamp_ns) * 1e-9

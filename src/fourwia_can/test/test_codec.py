@@ -11,6 +11,7 @@ import can
 from fourwia_can.codec import (
     COMMAND_FRAMES,
     INPUT_FRAMES,
+    INS_FRAMES,
     SAMPLE_FRAMES,
     CanCodec,
     CounterCheck,
@@ -131,12 +132,22 @@ def test_counter_resyncs_after_silence_and_after_two_in_sequence():
     assert c.check(3, 0.11) == (True, 'resync')           # 2, 3: a new sequence
 
 
+def _pose_values(counter):
+    """A valid INS epoch (random_values would make PoseValid 0 half the time)."""
+    return {'InsPosition': {'PosX': 0.5 * counter, 'PosY': -0.25 * counter, 'PoseValid': 1.0},
+            'InsHeading': {'Heading': math.remainder(0.01 * counter, 2.0 * math.pi)}}
+
+
 def _cycle(sup, counter, t, skip=(), values=None):
+    """One vehicle cycle as can_vehicle sends it: driver input and INS pose first."""
     out = []
-    for name in ('DriverInput',) + SAMPLE_FRAMES:
+    for name in ('DriverInput',) + INS_FRAMES + SAMPLE_FRAMES:
         if name in skip:
             continue
-        v = values.get(name) if values and name in values else random_values(name)
+        if values and name in values:
+            v = values[name]
+        else:
+            v = _pose_values(counter)[name] if name in INS_FRAMES else random_values(name)
         out += sup.on_frame(CODEC.frame_id(name), CODEC.encode(name, v, counter), t)
     return out
 
@@ -550,3 +561,128 @@ def test_bus_link_polled_over_udp_multicast_takes_frames_behind_filtered_ones():
     finally:
         link.stop()
         other.shutdown()
+
+
+# ---------------------------------------------------------------- the GNSS/INS pose
+
+def _motion(vx=10.0, vy=0.0, r=0.0):
+    return {'VehicleSpeed': {'Vx': vx, 'Vy': vy}, 'IMU': {'YawRate': r, 'Ax': 0.0, 'Ay': 0.0}}
+
+
+def test_ins_frames_round_trip_at_their_resolution_and_wrap_range():
+    """Position 1 mm over +-8 km, heading 1e-4 rad over +-pi; beyond the range refused to
+    encode (the ECU clips or sends PoseValid 0), a raw value beyond it decoded as NaN."""
+    assert CODEC.cycle_s('InsPosition') == CODEC.cycle_s('InsHeading') == 0.005
+    for x, y, psi in ((7999.9994, -7999.9996, math.pi), (0.0004, -0.0006, -math.pi),
+                      (1234.5678, 0.0, 1e-4)):
+        p = CODEC.decode(CODEC.frame_id('InsPosition'), CODEC.encode(
+            'InsPosition', {'PosX': x, 'PosY': y, 'PoseValid': 1.0}, 5))
+        h = CODEC.decode(CODEC.frame_id('InsHeading'), CODEC.encode(
+            'InsHeading', {'Heading': psi}, 5))
+        assert abs(p.values['PosX'] - x) <= 5e-4 + 1e-9 and abs(p.values['PosY'] - y) <= 5e-4 \
+            + 1e-9 and abs(h.values['Heading'] - psi) <= 5e-5 + 1e-9
+        assert p.values['PoseValid'] == 1.0 and not p.bad and not h.bad
+    with pytest.raises(FrameError) as err:
+        CODEC.encode('InsPosition', {'PosX': 8000.5, 'PosY': 0.0, 'PoseValid': 1.0}, 0)
+    assert err.value.kind == 'out_of_range'
+    msg = CODEC.by_name['InsPosition']
+    raw = bytearray(msg.encode({'CRC': 0, 'Counter': 0, 'PoseValid': 1, 'PosX': 0.0,
+                                'PosY': 0.0}))
+    raw[2:5] = (8_100_000).to_bytes(3, 'little')         # 8100 m: outside [-8000, 8000]
+    from cantools.autosar.end_to_end import apply_profile2_crc
+    raw = bytes(apply_profile2_crc(bytes(raw), data_id(msg.frame_id, 0)))
+    dec = CODEC.decode(msg.frame_id, raw)
+    assert dec.bad == ('PosX',) and math.isnan(dec.values['PosX'])
+
+
+def test_samples_carry_the_ins_pose_of_their_cycle():
+    sup = InputSupervisor(CODEC, 0.005)
+    out = []
+    for k in range(5):
+        out += _cycle(sup, k, 0.005 * k, values=_motion())
+    assert [s.pose_source for s in out] == ['ins'] * 5 and all(s.pose_valid for s in out)
+    assert (out[-1].x_m, out[-1].y_m) == pytest.approx((2.0, -1.0), abs=1e-9)
+    assert out[-1].psi_rad == pytest.approx(0.04, abs=1e-9)
+    assert sup.samples_ins == 5 and 'stale_InsPose' not in sup.counts
+
+
+def test_ins_refuses_corrupted_replayed_and_out_of_order_frames_and_counts_each():
+    """A refused INS frame completes no epoch: the sample is dead-reckoned, not given the
+    replayed (older) pose or a corrupted one."""
+    sup = InputSupervisor(CODEC, 0.005)
+    fid = CODEC.frame_id('InsPosition')
+    for k in range(4):
+        _cycle(sup, k, 0.005 * k, values=_motion())
+    cases = {'bad_crc': None, 'repeated': 3, 'out_of_order': 1}
+    for k, (kind, replay) in enumerate(cases.items(), start=4):
+        if replay is None:
+            bad = bytearray(CODEC.encode('InsPosition', {'PosX': 99.0, 'PosY': 99.0,
+                                                         'PoseValid': 1.0}, k))
+            bad[4] ^= 0x01
+        else:
+            bad = CODEC.encode('InsPosition', _pose_values(replay)['InsPosition'], replay)
+        sup.on_frame(fid, bytes(bad), 0.005 * k - 1e-4)
+        out = _cycle(sup, k, 0.005 * k, skip=('InsPosition',), values=_motion())
+        assert sup.counts[kind] == 1, (kind, sup.counts)
+        s = out[-1]
+        assert s.pose_source == 'dead_reckoned', kind
+        assert s.pose_valid == (k < 6), kind          # stale after 2.5 INS cycles
+        # 10 m/s straight on from the last good epoch (counter 3: x 1.5 m), 5 ms a cycle
+        assert s.x_m == pytest.approx(1.5 + 0.05 * (k - 3), abs=2e-3), kind
+    out = _cycle(sup, 7, 0.035, values=_motion())
+    assert out[-1].pose_source == 'ins' and out[-1].x_m == pytest.approx(3.5)
+
+
+def test_position_and_heading_of_different_epochs_or_an_invalid_solution_make_no_pose():
+    sup = InputSupervisor(CODEC, 0.005)
+    for k in range(3):
+        _cycle(sup, k, 0.005 * k, values=_motion())
+    # heading of epoch 3 lost, position of epoch 3 with heading of epoch 4 never pair up
+    out = _cycle(sup, 3, 0.015, skip=('InsHeading',), values=_motion())
+    assert out[-1].pose_source == 'dead_reckoned'
+    no_fix = {**_motion(), 'InsPosition': {'PosX': 0.0, 'PosY': 0.0, 'PoseValid': 0.0}}
+    out = _cycle(sup, 4, 0.020, values=no_fix)          # the INS says: no solution
+    assert out[-1].pose_source == 'dead_reckoned' and sup.counts['ins_invalid'] == 1
+    assert out[-1].x_m == pytest.approx(1.0 + 0.1, abs=2e-3)   # not the (0, 0) it sent
+    out = _cycle(sup, 5, 0.025, values=_motion())
+    assert out[-1].pose_source == 'ins'
+
+
+def test_a_stale_ins_pose_is_dead_reckoned_then_marked_invalid_and_counted():
+    """No INS frame from cycle 10 on: the pose is dead-reckoned on the samples' speeds and yaw
+    rate (a quarter circle at 10 m/s, 1 rad/s), valid for 2.5 INS cycles, then marked not valid
+    and counted every sample; the first epoch after the outage is the pose again."""
+    sup = InputSupervisor(CODEC, 0.005)
+    out = []
+    for k in range(10):
+        out += _cycle(sup, k, 0.005 * k, values=_motion())
+    x0, y0, psi0 = out[-1].x_m, out[-1].y_m, out[-1].psi_rad
+    turn = _motion(vx=10.0, r=1.0)
+    n = 314                                                  # 1.57 s: a quarter turn
+    dr = []
+    for k in range(10, 10 + n):
+        dr += _cycle(sup, k, 0.005 * k, skip=INS_FRAMES, values=turn)
+    assert len(dr) == n and all(s.pose_source == 'dead_reckoned' for s in dr)
+    assert [s.pose_valid for s in dr[:3]] == [True, True, False]      # 2.5 INS cycles
+    assert sup.counts['stale_InsPose'] == n - 2
+    assert all(np.isfinite([s.x_m, s.y_m, s.psi_rad]).all() for s in dr)
+    # radius 10 m about (x0, y0 + 10) from heading psi0 = 0.09 (YawRate quantised 2e-4)
+    end = dr[-1]
+    assert end.psi_rad == pytest.approx(psi0 + n * 0.005, abs=1e-6)
+    assert end.x_m == pytest.approx(x0 + 10 * (math.sin(psi0 + 1.57) - math.sin(psi0)),
+                                    abs=1e-3)
+    assert end.y_m == pytest.approx(y0 - 10 * (math.cos(psi0 + 1.57) - math.cos(psi0)),
+                                    abs=1e-3)
+    back = _cycle(sup, 10 + n, 0.005 * (10 + n), values=turn)
+    assert back[-1].pose_source == 'ins' and back[-1].pose_valid
+    assert back[-1].x_m == pytest.approx(0.5 * (10 + n), abs=1e-9)
+
+
+def test_without_the_ins_the_pose_is_dead_reckoned_from_the_origin_never_valid():
+    sup = InputSupervisor(CODEC, 0.005, pose_from_ins=False)
+    out = []
+    for k in range(4):
+        out += _cycle(sup, k, 0.005 * k, values=_motion())
+    assert [s.pose_source for s in out] == ['dead_reckoned'] * 4
+    assert not any(s.pose_valid for s in out) and 'stale_InsPose' not in sup.counts
+    assert out[0].x_m == 0.0 and out[-1].x_m == pytest.approx(0.15, abs=1e-3)

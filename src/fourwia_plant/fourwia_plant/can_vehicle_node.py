@@ -2,8 +2,11 @@
 
 The plant simulation of plant_node (realtime only), but its sensors leave on CAN frames of
 fourwia_can's DBC and its torque commands come in on CAN: inverter status x4 (wheel speed,
-torque estimate, phase current, temperature, fault bits), steering angle, IMU, vehicle speed and
-driver input every control period (driver input sent first in its burst). What the
+torque estimate, phase current, temperature, fault bits), steering angle, IMU, vehicle speed,
+driver input and the GNSS/INS pose (``InsPosition``, ``InsHeading``: the plant's odometry pose,
+with the sim plant's sensor noise, in the local frame of the run's start) every control period
+(driver input and pose sent first in the burst, so they reach the bridge before the sample
+frames of their cycle close it). What the
 plant publishes for evaluation stays on ROS as plant_node has it: ``truth/plant``,
 ``plant/done``, ``/diagnostics``, ``~/inject_fault``. Managed as plant_node is (configure opens
 the bus, activate starts the run, deactivate ramps every inverter's torque to zero and then
@@ -22,6 +25,7 @@ its own ramp), so the bridge can say what was applied.
 
 Fault injection on the bus (bench tests): ``drop_fraction`` of the frames sent are dropped at
 random (seed ``drop_seed``); no frame at all is sent for ``gap_s`` from sim time ``gap_at_s``;
+no INS frame for ``ins_gap_s`` from sim time ``ins_gap_at_s`` (a GNSS/INS outage);
 ``inverter_fault`` 'WHEEL:KIND@SECONDS' sets an inverter's own fault bit from that time
 (KIND overcurrent, overtemp, dclink or derating).
 """
@@ -102,6 +106,12 @@ class CanVehicleNode(PlantNode):
         self.gap_at_s = p('gap_at_s', -1.0, 'sim time of a gap without any frame, s; < 0: none',
                           lo=-1.0, hi=3600.0, read_only=True)
         self.gap_s = p('gap_s', 0.1, 'length of that gap, s', lo=0.0, hi=60.0, read_only=True)
+        self.ins_gap_at_s = p('ins_gap_at_s', -1.0, 'sim time of an INS outage (no InsPosition '
+                              'or InsHeading frame), s; < 0: none', lo=-1.0, hi=3600.0,
+                              read_only=True)
+        self.ins_gap_s = p('ins_gap_s', 0.3, 'length of that outage, s', lo=0.0, hi=60.0,
+                           read_only=True)
+        self.ins_gap_frames = 0
         self.kt = p('motor_kt_nm_per_a', 1.6, 'motor torque constant (phase current = torque / '
                     'kt), N m/A', lo=0.01, hi=100.0, read_only=True)
         self.inverter_fault = parse_inverter_fault(
@@ -238,6 +248,7 @@ class CanVehicleNode(PlantNode):
         v_des, delta = self.sim.driver_reference()
         self._send('DriverInput', {'DesiredSpeed': v_des, 'RoadWheelAngle': delta,
                                    'CorrectiveAngle': truth['delta_correction_rad']})
+        self.send_pose(s.x_m, s.y_m, s.psi_rad)
         self.cycle += 1
         torque = np.asarray(truth['state'].torque_nm, dtype=float)
         current = torque / self.kt
@@ -259,6 +270,24 @@ class CanVehicleNode(PlantNode):
         self._send('IMU', {'YawRate': s.yaw_rate_radps, 'Ax': s.ax_mps2, 'Ay': s.ay_mps2})
         self._send('VehicleSpeed', {'Vx': s.vx_mps, 'Vy': s.vy_mps})
 
+    def send_pose(self, x_m: float, y_m: float, psi_rad: float) -> None:
+        """The INS epoch of this cycle: both frames with the same counter (each frame's
+        counter counts every epoch, a frame dropped on the wire too); PoseValid 0 beyond the
+        DBC's position range (the INS's local frame ends there: a clipped position would be a
+        wrong one)."""
+        t = self.sim.t_s
+        if self.ins_gap_at_s >= 0 and self.ins_gap_at_s <= t < self.ins_gap_at_s + \
+                self.ins_gap_s:
+            self.ins_gap_frames += 2
+            return
+        lo, hi = self.codec.signal_range('InsPosition', 'PosX')
+        valid = all(math.isfinite(v) for v in (x_m, y_m, psi_rad)) and lo <= x_m <= hi \
+            and lo <= y_m <= hi
+        if not valid:
+            x_m = y_m = psi_rad = 0.0
+        self._send('InsPosition', {'PosX': x_m, 'PosY': y_m, 'PoseValid': float(valid)})
+        self._send('InsHeading', {'Heading': math.remainder(psi_rad, 2.0 * math.pi)})
+
     # ------------------------------------------------------------ status
     def publish_status(self) -> None:
         super().publish_status()
@@ -267,7 +296,8 @@ class CanVehicleNode(PlantNode):
         status = diagnostic_status(
             'fourwia/can_vehicle', level, 'ok' if link.up else 'CAN bus down', 'can_vehicle',
             {'frames_sent': self.sent, 'frames_dropped': self.dropped,
-             'frames_gap': self.gap_frames, 'reconnects': link.reconnects,
+             'frames_gap': self.gap_frames, 'frames_ins_gap': self.ins_gap_frames,
+             'reconnects': link.reconnects,
              'inverters_safe': ','.join(w for w, s in zip(WHEELS, self.wheel_safe) if s),
              **{f'bus_{k}': v for k, v in sorted(link.counts.items())},
              **{f'temperature_{w}_c': float(t) for w, t in zip(WHEEL_CODES, self.temperature)}})
