@@ -10,7 +10,6 @@ stamped on the vehicle cycle (fourwia_can.receiver), as the sim plant's say what
 from __future__ import annotations
 
 import argparse
-from dataclasses import replace
 import os
 from pathlib import Path
 import re
@@ -130,11 +129,11 @@ def _figures(summary: dict, log: dict) -> dict:
 @pytest.mark.slow   # 2 x 10 s realtime
 def test_j_turn_through_can_within_10_percent_of_the_sim_plant(tmp_path):
     """Detection and tracking of j-turn rr:0.3@2.3 through CAN within 10 % of the same run with
-    the sim plant, both realtime and both with the controller's path feedback off (the CAN
-    carries no position: the bridge's pose is dead-reckoned, so --vehicle can turns it off;
-    the sim run is given the same controller). Compared within 10 %: the detection delay, the
-    stiffness factor and the healthy wheels' k_hat at the end, the vx and yaw-rate RMS errors
-    (the lateral error max is not: see below, held to 0.2 m). Both vehicles
+    the sim plant, both realtime and both with the controller's path feedback on (the default:
+    through CAN its pose is the GNSS/INS pose of the InsPosition / InsHeading frames, the sim
+    plant's odometry pose with the same sensor noise). Compared within 10 %: the detection
+    delay, the stiffness factor and the healthy wheels' k_hat at the end, the vx and yaw-rate
+    RMS errors and the lateral error max. Both vehicles
     keep their physics on the wall schedule after a late tick (``catch_up``, can_vehicle's
     default), and the bridge stamps on the vehicle cycle, so the stamps' steps are the
     physics' periods in both. What still differs: the DBC's quantisation, one more hop each
@@ -145,14 +144,13 @@ def test_j_turn_through_can_within_10_percent_of_the_sim_plant(tmp_path):
     busy process on the 2 cores, load 3.2), the machine, not the bridge, would be measured,
     and the test skips saying so."""
     common = ['--scenario', 'j-turn', '--fault', 'rr:0.3@2.3', '--clock', 'realtime']
-    sim_opts = _opts(tmp_path, *common, '--controller-param', 'path.feedback:=false',
-                     '--plant-param', 'catch_up:=true')
+    sim_opts = _opts(tmp_path, *common, '--plant-param', 'catch_up:=true')
     can_opts = _opts(tmp_path, *common, '--vehicle', 'can', '--can-param', 'catch_up:=true')
     sim_opts.log_dir += '-sim'             # one log folder per run: their logs are read
     can_opts.log_dir += '-can'
     ctrl = load_controller_config()
-    ref_log, ref = run_scenario('j-turn', faults='rr:0.3@2.3', controller_config=replace(
-        ctrl, path_feedback=False))
+    assert ctrl.path_feedback        # the default, in all three runs
+    ref_log, ref = run_scenario('j-turn', faults='rr:0.3@2.3', controller_config=ctrl)
     f_ref = _figures(ref, ref_log)
     sim_log: dict = {}
     sim = bringup.run(sim_opts, log_out=sim_log)
@@ -185,13 +183,13 @@ def test_j_turn_through_can_within_10_percent_of_the_sim_plant(tmp_path):
     for key in ('vx_rms_error_mps', 'yaw_rate_rms_error_radps'):
         a, b = f_sim[key], f_can[key]
         assert abs(b - a) <= 0.1 * abs(a) + 0.01, (key, a, b)
-    # Not within 10 %, for a reason (README, the CAN section): with the path feedback off the
-    # lateral error max is the end-of-run drift of an uncorrected position, integrating every
-    # small yaw difference (sim plant 0.046 m, already 3 x the in-process 0.014 m from timing
-    # alone; CAN 0.073-0.084 m at load 1.5-2.8). Held to the issue's tracking bound instead.
-    print(f"lateral error max: CAN {f_can['lateral_error_max_m']:.3f} m, sim plant "
-          f"{f_sim['lateral_error_max_m']:.3f} m")
-    assert f_can['lateral_error_max_m'] <= 0.2, (f_sim, f_can)
+    # With the path feedback on, the pose corrects the drift: the lateral error max within
+    # 10 % too. The absolute term: the INS position's quantisation (1 mm) is below the pose
+    # noise (20 mm); 2 mm covers it and the noise's run-to-run spread of the filtered pose
+    # (path.pose_filter_tau_s) no more than the tracking terms' 0.01 above do theirs.
+    a, b = f_sim['lateral_error_max_m'], f_can['lateral_error_max_m']
+    print(f'lateral error max: CAN {b:.4f} m, sim plant {a:.4f} m')
+    assert abs(b - a) <= 0.1 * abs(a) + 0.002, (f_sim, f_can)
 
 
 def _stale_refusals(opts) -> int:

@@ -162,8 +162,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help='extra plant_node parameter (e.g. command_delay_periods:=1, a '
                     'controller one period late); repeatable')
     ap.add_argument('--controller-param', action='append', default=None, metavar='NAME:=VALUE',
-                    help='extra controller_node parameter (e.g. path.feedback:=false, as '
-                    '--vehicle can sets it); repeatable')
+                    help='extra controller_node parameter (e.g. path.feedback:=false: no '
+                    'path feedback on the pose); repeatable')
     ap.add_argument('--quiet', action='store_true', help='no progress lines')
     return ap
 
@@ -251,9 +251,9 @@ def launch_arguments(opts: argparse.Namespace, scenario: Scenario) -> dict[str, 
     if scenario.constant_torque_nm is not None:
         args['constant_torque_nm'] = str(float(scenario.constant_torque_nm))
     if can:
-        # no frame of this CAN carries a position: the bridge's pose is dead-reckoned, so the
-        # controller's path feedback (which needs a GPS/INS pose) is off
-        args['path_feedback'] = 'false'
+        # the GNSS/INS pose comes on CAN (InsPosition, InsHeading): the controller's path
+        # feedback stays as the options say (on by default; --controller-param
+        # path.feedback:=false turns it off)
         args.update({'can_interface': opts.can_interface, 'can_channel': opts.can_channel,
                      'can_port': str(int(opts.can_port or 0))})
     return args

@@ -29,7 +29,7 @@ launch:
 - arg: {name: sensor_faults, default: '', description: 'wheel-speed sensor faults WHEEL:KIND:VALUE@SECONDS[,...]'}
 - arg: {name: autostart, default: 'true', description: 'every node configures and activates itself (the plant starts its run once the graph is connected); false: they wait unconfigured for a lifecycle manager (scripts/bringup.py runs one)'}
 - arg: {name: controller, default: ftc, description: 'ftc, no-reconfig or open-loop'}
-- arg: {name: path_feedback, default: 'true', description: "controller path feedback on the pose (false with vehicle:=can: its pose is dead-reckoned)"}
+- arg: {name: path_feedback, default: 'true', description: "controller path feedback on the pose (the sim plant's odometry pose; with vehicle:=can the GNSS/INS pose on CAN): false turns it off"}
 - arg: {name: k0, default: '30.0', description: 'nominal motor gain of the onboard model, N m per unit command (diag-model-error: 60)'}
 - arg: {name: known_mu, default: 'false', description: 'diagnosis with known friction (diag-known-mu)'}
 - arg: {name: mu_known, default: '0.8', description: 'the known friction when known_mu'}
