@@ -288,6 +288,11 @@ def test_default_runs_pass_the_parameter_values_they_always_did():
             old_params, old_files, old_remaps = _split(old[3])
             assert not old_files and not old_remaps
             params, files, remaps = _split(args)
+            if 'can' in case['argv'] and name == 'controller_node':
+                # deliberate since ded5a21: --vehicle can keeps the path feedback on (the
+                # GNSS/INS pose comes on CAN: issue 12)
+                assert old_params.pop('path.feedback') == 'false'
+                assert params.get('path.feedback', 'true') == 'true'
             assert params.items() >= old_params.items(), (case['argv'], name)
             declared = defaults[exe]['params']
             # bringup now manages every node (lifecycle): autostart false for all, not only
