@@ -86,12 +86,14 @@ def test_straight_line_rr_loss_through_can_is_detected_and_isolated(tmp_path):
 
 @pytest.mark.slow   # realtime scoring over CAN: not in CI (see the README, issue 12 open)
 def test_dropped_frames_and_a_gap_give_no_false_motor_fault_and_control_resumes(tmp_path):
-    """5 % of the vehicle's frames dropped at random, no frame for 0.1 s at 2 s, and the fl
-    inverter reporting derating from 1 s (its own flag: no torque change)."""
+    """5 % of the vehicle's frames dropped at random, no frame for 0.1 s at 2 s, the fl
+    inverter reporting derating from 1 s (its own flag: no torque change), and no GNSS/INS
+    frame for 0.3 s from 3 s (the pose dead-reckoned and marked stale, no motor fault)."""
     opts = _opts(tmp_path, '--vehicle', 'can', '--scenario', 'straight-line', '--fault',
                  'none', '--duration', '4', '--can-param', 'drop_fraction:=0.05',
                  '--can-param', 'gap_at_s:=2.0', '--can-param', 'gap_s:=0.1',
-                 '--can-param', 'inverter_fault:=fl:derating@1.0')
+                 '--can-param', 'inverter_fault:=fl:derating@1.0',
+                 '--can-param', 'ins_gap_at_s:=3.0', '--can-param', 'ins_gap_s:=0.3')
     summary = bringup.run(opts)
     _skip_if_starved(opts, injected_gaps=1)
     assert summary['diagnosis']['detected'] == []
@@ -104,6 +106,10 @@ def test_dropped_frames_and_a_gap_give_no_false_motor_fault_and_control_resumes(
     assert 'inverter fl reports: derating' in report     # its own word, beside diagnosis
     stale = sum(int(n) for n in re.findall(r"'stale_MotorStatus_\w+': (\d+)", report))
     assert stale > 20                     # the drops were seen and counted
+    # 60 samples without an INS epoch: stale after the first 2 (2.5 INS cycles), counted per
+    # sample; a 5 % drop makes 3 epochs in a row incomplete about once in 10^3 samples
+    stale_pose = int(re.search(r"'stale_InsPose': (\d+)", report).group(1))
+    assert 50 <= stale_pose <= 70, report[-600:]
     # control resumed after the gap: commands were forwarded to the end and speed tracked
     forwarded = int(re.search(r'(\d+) commands forwarded', report).group(1))
     assert forwarded > 0.5 * 4 * 200      # 0.95**7 = 70 % of the samples are complete
