@@ -190,12 +190,15 @@ def test_j_turn_through_can_within_10_percent_of_the_sim_plant(tmp_path):
         a, b = f_sim[key], f_can[key]
         assert abs(b - a) <= 0.1 * abs(a) + 0.01, (key, a, b)
     # With the path feedback on, the pose corrects the drift: the lateral error max within
-    # 10 % too. The absolute term: the INS position's quantisation (1 mm) is below the pose
-    # noise (20 mm); 2 mm covers it and the noise's run-to-run spread of the filtered pose
-    # (path.pose_filter_tau_s) no more than the tracking terms' 0.01 above do theirs.
+    # 10 % too. The absolute term is the DBC's quantisation of the driver's road-wheel angle
+    # (DriverInput, 1e-5 rad): the controller's reference model integrates it into the
+    # intended path, so a rounding of up to 5e-6 rad is a heading-rate bias the path feedback
+    # does not correct; in-process, +-5e-6 rad on the j-turn's angle moves the lateral error
+    # max from 0.005 m to 0.0065 / 0.0079 m: 3 mm. (The INS pose's 1 mm and 1e-4 rad are far
+    # below its 20 mm, 2 mrad noise.)
     a, b = f_sim['lateral_error_max_m'], f_can['lateral_error_max_m']
     print(f'lateral error max: CAN {b:.4f} m, sim plant {a:.4f} m')
-    assert abs(b - a) <= 0.1 * abs(a) + 0.002, (f_sim, f_can)
+    assert abs(b - a) <= 0.1 * abs(a) + 0.003, (f_sim, f_can)
 
 
 def _stale_refusals(opts) -> int:
