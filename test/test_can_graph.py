@@ -144,8 +144,9 @@ def test_j_turn_through_can_within_10_percent_of_the_sim_plant(tmp_path):
     default), and the bridge stamps on the vehicle cycle, so the stamps' steps are the
     physics' periods in both. What still differs: the DBC's quantisation, one more hop each
     way, two more processes. Realtime needs a machine that keeps 200 Hz: when the sim plant's
-    own run is off the in-process run (detection more than 50 % later, or the stiffness
-    factor more than 10 % off), or when either run's controller refused more than 1 % of the
+    own run is off the in-process run (detection more than 50 % later, the stiffness factor
+    more than 10 % off, or its vx or yaw-rate RMS error more than 50 % above), or when
+    either run's controller refused more than 1 % of the
     samples as older than its state timeout (a vehicle process stalled: seen with one more
     busy process on the 2 cores, load 3.2), the machine, not the bridge, would be measured,
     and the test skips saying so."""
@@ -162,9 +163,14 @@ def test_j_turn_through_can_within_10_percent_of_the_sim_plant(tmp_path):
     sim = bringup.run(sim_opts, log_out=sim_log)
     f_sim = _figures(sim, sim_log)
     print(f'load {os.getloadavg()[0]:.1f}; in-process {f_ref}; sim {f_sim}')
+    # with the path feedback on, a stalled sim run shows in its tracking first (at load 5:
+    # vx and yaw-rate RMS twice the in-process run's, lateral error 0.14 m; undisturbed runs
+    # are within 5 % of it)
     if (f_sim['detected_s'] is None or f_sim['detected_s'] - 2.3 > 1.5 * (
             f_ref['detected_s'] - 2.3)
-            or abs(f_sim['stiffness_end'] / f_ref['stiffness_end'] - 1.0) > 0.1):
+            or abs(f_sim['stiffness_end'] / f_ref['stiffness_end'] - 1.0) > 0.1
+            or any(f_sim[k] > 1.5 * f_ref[k] for k in ('vx_rms_error_mps',
+                                                        'yaw_rate_rms_error_radps'))):
         pytest.skip(f'sim plant realtime {f_sim} against in-process {f_ref}: machine too '
                     'loaded for a realtime comparison')
     can_log: dict = {}
