@@ -119,6 +119,10 @@ class CanBridgeNode(FourwiaNode):
         if unknown:
             raise ParameterError(f'receive_ids {unknown} are not frames the bridge decodes '
                                  f'({default_ids})')
+        ins_ids = [self.codec.frame_id(n) for n in INS_FRAMES]
+        if pose_source == 'ins' and not set(ins_ids) <= set(receive_ids):
+            raise ParameterError(f"pose_source 'ins' needs the INS frames {ins_ids} in "
+                                 "receive_ids (or pose_source 'dead_reckoning')")
         self.period_s = 1.0 / rate
         self.sup = InputSupervisor(self.codec, self.period_s, max_delta=max_delta,
                                    close_after_s=2.0 * self.period_s,
