@@ -196,12 +196,11 @@ def test_j_turn_through_can_within_10_percent_of_the_sim_plant(tmp_path):
         a, b = f_sim[key], f_can[key]
         assert abs(b - a) <= 0.1 * abs(a) + 0.01, (key, a, b)
     # With the path feedback on, the pose corrects the drift: the lateral error max within
-    # 10 % too. The absolute term is the DBC's quantisation of the driver's road-wheel angle
-    # (DriverInput, 1e-5 rad): the controller's reference model integrates it into the
-    # intended path, so a rounding of up to 5e-6 rad is a heading-rate bias the path feedback
-    # does not correct; in-process, +-5e-6 rad on the j-turn's angle moves the lateral error
-    # max from 0.005 m to 0.0065 / 0.0079 m: 3 mm. (The INS pose's 1 mm and 1e-4 rad are far
-    # below its 20 mm, 2 mrad noise.)
+    # 10 % too. The absolute term is what the DBC's quantisation does to it, in-process: every
+    # sensor signal and the driver input rounded as the DBC rounds them take this run's
+    # lateral error max from 0.0050 to 0.0079 m (3 mm; any one group alone, < 0.1 mm). (The
+    # driver's road-wheel angle, 1e-5 rad, is exact here: 0.05236 rad; a rounding of up to
+    # 5e-6 rad would be another 1.5-3 mm, a heading-rate bias the path feedback follows.)
     a, b = f_sim['lateral_error_max_m'], f_can['lateral_error_max_m']
     print(f'lateral error max: CAN {b:.4f} m, sim plant {a:.4f} m')
     assert abs(b - a) <= 0.1 * abs(a) + 0.003, (f_sim, f_can)
