@@ -198,7 +198,7 @@ def test_j_turn_through_can_within_10_percent_of_the_sim_plant(tmp_path):
     # With the path feedback on, the pose corrects the drift: the lateral error max within
     # 10 % too. The absolute term is what the DBC's quantisation does to it, in-process: every
     # sensor signal and the driver input rounded as the DBC rounds them take this run's
-    # lateral error max from 0.0050 to 0.0079 m (3 mm; any one group alone, < 0.1 mm). (The
+    # lateral error max from 0.0050 to 0.0079 m (3 mm; any one group alone, <= 0.1 mm). (The
     # driver's road-wheel angle, 1e-5 rad, is exact here: 0.05236 rad; a rounding of up to
     # 5e-6 rad would be another 1.5-3 mm, a heading-rate bias the path feedback follows.)
     a, b = f_sim['lateral_error_max_m'], f_can['lateral_error_max_m']

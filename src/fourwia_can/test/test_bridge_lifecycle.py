@@ -38,8 +38,12 @@ def test_deactivation_ramps_the_sent_torques_to_zero_then_silence(bridge):
     assert list(start) == [90.0, 60.0, 90.0, 60.0]
     sent = []
     t = t0
+    k = 0
     while n.stop_from is not None:
-        t += 0.005
+        # 1 us past each period: t0 is a large monotonic time, and 9 periods summed on it
+        # came out a few ns short of 0.045 s (a 10th frame of 1e-8 N m)
+        k += 1
+        t = t0 + 0.005 * k + 1e-6
         n.tick(t)
         sent.append((t - t0, n.last_sent.copy()))
         assert len(sent) < 100
