@@ -10,7 +10,6 @@ stamped on the vehicle cycle (fourwia_can.receiver), as the sim plant's say what
 from __future__ import annotations
 
 import argparse
-from dataclasses import replace
 import os
 from pathlib import Path
 import re
@@ -87,12 +86,14 @@ def test_straight_line_rr_loss_through_can_is_detected_and_isolated(tmp_path):
 
 @pytest.mark.slow   # realtime scoring over CAN: not in CI (see the README, issue 12 open)
 def test_dropped_frames_and_a_gap_give_no_false_motor_fault_and_control_resumes(tmp_path):
-    """5 % of the vehicle's frames dropped at random, no frame for 0.1 s at 2 s, and the fl
-    inverter reporting derating from 1 s (its own flag: no torque change)."""
+    """5 % of the vehicle's frames dropped at random, no frame for 0.1 s at 2 s, the fl
+    inverter reporting derating from 1 s (its own flag: no torque change), and no GNSS/INS
+    frame for 0.3 s from 3 s (the pose dead-reckoned and marked stale, no motor fault)."""
     opts = _opts(tmp_path, '--vehicle', 'can', '--scenario', 'straight-line', '--fault',
                  'none', '--duration', '4', '--can-param', 'drop_fraction:=0.05',
                  '--can-param', 'gap_at_s:=2.0', '--can-param', 'gap_s:=0.1',
-                 '--can-param', 'inverter_fault:=fl:derating@1.0')
+                 '--can-param', 'inverter_fault:=fl:derating@1.0',
+                 '--can-param', 'ins_gap_at_s:=3.0', '--can-param', 'ins_gap_s:=0.3')
     summary = bringup.run(opts)
     _skip_if_starved(opts, injected_gaps=1)
     assert summary['diagnosis']['detected'] == []
@@ -105,6 +106,10 @@ def test_dropped_frames_and_a_gap_give_no_false_motor_fault_and_control_resumes(
     assert 'inverter fl reports: derating' in report     # its own word, beside diagnosis
     stale = sum(int(n) for n in re.findall(r"'stale_MotorStatus_\w+': (\d+)", report))
     assert stale > 20                     # the drops were seen and counted
+    # 60 samples without an INS epoch: stale after the first 2 (2.5 INS cycles), counted per
+    # sample; a 5 % drop makes 3 epochs in a row incomplete about once in 10^3 samples
+    stale_pose = int(re.search(r"'stale_InsPose': (\d+)", report).group(1))
+    assert 50 <= stale_pose <= 70, report[-600:]
     # control resumed after the gap: commands were forwarded to the end and speed tracked
     forwarded = int(re.search(r'(\d+) commands forwarded', report).group(1))
     assert forwarded > 0.5 * 4 * 200      # 0.95**7 = 70 % of the samples are complete
@@ -130,37 +135,42 @@ def _figures(summary: dict, log: dict) -> dict:
 @pytest.mark.slow   # 2 x 10 s realtime
 def test_j_turn_through_can_within_10_percent_of_the_sim_plant(tmp_path):
     """Detection and tracking of j-turn rr:0.3@2.3 through CAN within 10 % of the same run with
-    the sim plant, both realtime and both with the controller's path feedback off (the CAN
-    carries no position: the bridge's pose is dead-reckoned, so --vehicle can turns it off;
-    the sim run is given the same controller). Compared within 10 %: the detection delay, the
-    stiffness factor and the healthy wheels' k_hat at the end, the vx and yaw-rate RMS errors
-    (the lateral error max is not: see below, held to 0.2 m). Both vehicles
+    the sim plant, both realtime and both with the controller's path feedback on (the default:
+    through CAN its pose is the GNSS/INS pose of the InsPosition / InsHeading frames, the sim
+    plant's odometry pose with the same sensor noise). Compared within 10 %: the detection
+    delay, the stiffness factor and the healthy wheels' k_hat at the end, the vx and yaw-rate
+    RMS errors and the lateral error max. Both vehicles
     keep their physics on the wall schedule after a late tick (``catch_up``, can_vehicle's
     default), and the bridge stamps on the vehicle cycle, so the stamps' steps are the
     physics' periods in both. What still differs: the DBC's quantisation, one more hop each
     way, two more processes. Realtime needs a machine that keeps 200 Hz: when the sim plant's
-    own run is off the in-process run (detection more than 50 % later, or the stiffness
-    factor more than 10 % off), or when either run's controller refused more than 1 % of the
+    own run is off the in-process run (detection more than 50 % later, the stiffness factor
+    more than 10 % off, or its vx or yaw-rate RMS error more than 50 % above), or when
+    either run's controller refused more than 1 % of the
     samples as older than its state timeout (a vehicle process stalled: seen with one more
     busy process on the 2 cores, load 3.2), the machine, not the bridge, would be measured,
     and the test skips saying so."""
     common = ['--scenario', 'j-turn', '--fault', 'rr:0.3@2.3', '--clock', 'realtime']
-    sim_opts = _opts(tmp_path, *common, '--controller-param', 'path.feedback:=false',
-                     '--plant-param', 'catch_up:=true')
+    sim_opts = _opts(tmp_path, *common, '--plant-param', 'catch_up:=true')
     can_opts = _opts(tmp_path, *common, '--vehicle', 'can', '--can-param', 'catch_up:=true')
     sim_opts.log_dir += '-sim'             # one log folder per run: their logs are read
     can_opts.log_dir += '-can'
     ctrl = load_controller_config()
-    ref_log, ref = run_scenario('j-turn', faults='rr:0.3@2.3', controller_config=replace(
-        ctrl, path_feedback=False))
+    assert ctrl.path_feedback        # the default, in all three runs
+    ref_log, ref = run_scenario('j-turn', faults='rr:0.3@2.3', controller_config=ctrl)
     f_ref = _figures(ref, ref_log)
     sim_log: dict = {}
     sim = bringup.run(sim_opts, log_out=sim_log)
     f_sim = _figures(sim, sim_log)
     print(f'load {os.getloadavg()[0]:.1f}; in-process {f_ref}; sim {f_sim}')
+    # with the path feedback on, a stalled sim run shows in its tracking first (at load 5:
+    # vx and yaw-rate RMS twice the in-process run's, lateral error 0.14 m; undisturbed runs
+    # are within 5 % of it)
     if (f_sim['detected_s'] is None or f_sim['detected_s'] - 2.3 > 1.5 * (
             f_ref['detected_s'] - 2.3)
-            or abs(f_sim['stiffness_end'] / f_ref['stiffness_end'] - 1.0) > 0.1):
+            or abs(f_sim['stiffness_end'] / f_ref['stiffness_end'] - 1.0) > 0.1
+            or any(f_sim[k] > 1.5 * f_ref[k] for k in ('vx_rms_error_mps',
+                                                        'yaw_rate_rms_error_radps'))):
         pytest.skip(f'sim plant realtime {f_sim} against in-process {f_ref}: machine too '
                     'loaded for a realtime comparison')
     can_log: dict = {}
@@ -185,13 +195,15 @@ def test_j_turn_through_can_within_10_percent_of_the_sim_plant(tmp_path):
     for key in ('vx_rms_error_mps', 'yaw_rate_rms_error_radps'):
         a, b = f_sim[key], f_can[key]
         assert abs(b - a) <= 0.1 * abs(a) + 0.01, (key, a, b)
-    # Not within 10 %, for a reason (README, the CAN section): with the path feedback off the
-    # lateral error max is the end-of-run drift of an uncorrected position, integrating every
-    # small yaw difference (sim plant 0.046 m, already 3 x the in-process 0.014 m from timing
-    # alone; CAN 0.073-0.084 m at load 1.5-2.8). Held to the issue's tracking bound instead.
-    print(f"lateral error max: CAN {f_can['lateral_error_max_m']:.3f} m, sim plant "
-          f"{f_sim['lateral_error_max_m']:.3f} m")
-    assert f_can['lateral_error_max_m'] <= 0.2, (f_sim, f_can)
+    # With the path feedback on, the pose corrects the drift: the lateral error max within
+    # 10 % too. The absolute term is what the DBC's quantisation does to it, in-process: every
+    # sensor signal and the driver input rounded as the DBC rounds them take this run's
+    # lateral error max from 0.0050 to 0.0079 m (3 mm; any one group alone, <= 0.1 mm). (The
+    # driver's road-wheel angle, 1e-5 rad, is exact here: 0.05236 rad; a rounding of up to
+    # 5e-6 rad would be another 1.5-3 mm, a heading-rate bias the path feedback follows.)
+    a, b = f_sim['lateral_error_max_m'], f_can['lateral_error_max_m']
+    print(f'lateral error max: CAN {b:.4f} m, sim plant {a:.4f} m')
+    assert abs(b - a) <= 0.1 * abs(a) + 0.003, (f_sim, f_can)
 
 
 def _stale_refusals(opts) -> int:
