@@ -556,8 +556,10 @@ def test_bus_link_polled_over_udp_multicast_takes_frames_behind_filtered_ones():
             other.send(can.Message(arbitration_id=0x130, data=bytes(4), is_extended_id=False))
         time.sleep(0.1)
         before = time.time()
-        assert link.poll() == 30 and len(got) == 30
-        assert all(0 < stamp * 1e-9 <= before for _, stamp in got)   # kernel receive times
+        taken = link.poll()
+        assert taken == 30 and len(got) == 30, (taken, len(got), got[:4], link.counts)
+        late = [(fid, stamp * 1e-9) for fid, stamp in got if not 0 < stamp * 1e-9 <= before]
+        assert not late, (before, late[:4])                  # kernel receive times
     finally:
         link.stop()
         other.shutdown()
