@@ -188,11 +188,8 @@ class DiagnosisNode(FourwiaNode):
         t_ns = msg.t_ns if fast else self.input_stamp(part, msg)
         if t_ns is None:
             return
-        try:
-            self.gate.check_stamp(t_ns, self.now_ns())
-        except InvalidInputError as err:
-            self.input_error(err.kind, f'{part}: {err.detail}')
-            return
+        # What is wrong with the message first, then whether it is in order: a message both
+        # malformed and late is counted once, as malformed, whatever the timing.
         try:
             value, valid = (msg.value if fast else decode_part(part, msg)), True
         except InvalidInputError as err:
@@ -200,6 +197,12 @@ class DiagnosisNode(FourwiaNode):
             if not (self.lockstep and t_ns == self.now_ns()):
                 return
             value, valid = msg, False
+        try:
+            self.gate.check_stamp(t_ns, self.now_ns())
+        except InvalidInputError as err:
+            if valid:
+                self.input_error(err.kind, f'{part}: {err.detail}')
+            return
         done = self.sync.add(part, t_ns, value, valid)
         if done is None:
             return

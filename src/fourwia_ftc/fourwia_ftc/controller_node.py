@@ -282,16 +282,23 @@ class ControllerNode(FourwiaNode):
                 self.resends_answered += 1
                 self.publish(self.pub_cmd, self.last_cmd[1])
             return
+        # What is wrong with the message first, then whether it is in order: a message both
+        # malformed and late is counted once, as malformed, whatever the timing.
         try:
-            self.gate.check_stamp(t_ns, self.now_ns())
             value = (msg.value if fast else decode_reference(msg) if part == 'reference'
                      else decode_part(part, msg))
             valid = True
         except InvalidInputError as err:
             self.input_error(err.kind, f'{part} at {t_ns * 1e-9:.3f} s: {err.detail}')
-            if err.kind.startswith('stamp_') or not (self.lockstep and t_ns == self.now_ns()):
+            if not (self.lockstep and t_ns == self.now_ns()):
                 return
             value, valid = msg, False
+        try:
+            self.gate.check_stamp(t_ns, self.now_ns())
+        except InvalidInputError as err:
+            if valid:
+                self.input_error(err.kind, f'{part} at {t_ns * 1e-9:.3f} s: {err.detail}')
+            return
         done = self.sync.add(part, t_ns, value, valid)
         if done is None:
             return

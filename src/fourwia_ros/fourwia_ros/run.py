@@ -76,24 +76,38 @@ def stop_profiler(profiler: Any, folder: str, name: str) -> None:
     profiler.dump_stats(os.path.join(folder, f'{name}.prof'))
 
 
-def flush_publishers(node: Any, timeout_s: float = 1.0) -> None:
+FLUSH_TIMEOUT_S = 5.0
+"""Longest wait at exit for the readers to acknowledge a node's last messages (all publishers
+together). It ends as soon as everything is acknowledged, so only a stuck or dead reader makes
+a shutdown this much longer."""
+
+
+def flush_publishers(node: Any, timeout_s: float = FLUSH_TIMEOUT_S) -> list[str]:
     """Before a node goes away, let its reliable publishers get their last messages
     acknowledged (bounded by timeout_s in all): a sample still in the writer's queue when the
     process exits is lost to every reader (seen: the last two /clock messages of a run missing
-    from its bag).
+    from its bag; and, under load in CI, a recorder 436 ``imu`` messages behind when a 1 s wait
+    ended: a sample lost on the way is resent after the writer's next heartbeat, and a reader
+    delivers nothing newer from that writer until then). Topics still unacknowledged at the
+    deadline are printed on stderr as one line.
 
     :param node: the node whose publishers to flush
     :param timeout_s: longest total wait, s
+    :return: the topics not acknowledged in time
     """
     deadline = time.monotonic() + timeout_s
+    late: list[str] = []
     for pub in list(node.publishers):
-        left = deadline - time.monotonic()
-        if left <= 0.0:
-            return
+        left = max(deadline - time.monotonic(), 0.0)
         try:
-            pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
+            if not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+                late.append(pub.topic_name)
         except Exception:  # noqa: BLE001  (a best-effort publisher or one already destroyed)
             continue
+    if late:
+        print(f'[flush] {node.get_name()}: not acknowledged within {timeout_s:g} s: '
+              f'{sorted(late)}', file=sys.stderr, flush=True)
+    return late
 
 
 def run_node(make_node: Callable[[], FourwiaNode], args: Sequence[str] | None = None) -> int:
