@@ -86,10 +86,10 @@ def flush_publishers(node: Any, timeout_s: float = FLUSH_TIMEOUT_S) -> list[str]
     """Before a node goes away, let its reliable publishers get their last messages
     acknowledged (bounded by timeout_s in all): a sample still in the writer's queue when the
     process exits is lost to every reader (seen: the last two /clock messages of a run missing
-    from its bag; and, under load in CI, a recorder 436 ``imu`` messages behind when a 1 s wait
-    ended: a sample lost on the way is resent after the writer's next heartbeat, and a reader
-    delivers nothing newer from that writer until then). Topics still unacknowledged at the
-    deadline are printed on stderr as one line.
+    from its bag; and, under load in CI with a 1 s wait, a recorder that ended 436 ``imu``
+    messages short with nothing left in its readers: a sample lost on the way is resent after
+    the writer's next heartbeat, and a reader delivers nothing newer from that writer until
+    then). Topics still unacknowledged at the deadline are printed on stderr as one line.
 
     :param node: the node whose publishers to flush
     :param timeout_s: longest total wait, s
