@@ -141,6 +141,7 @@ class DiagnosisNode(FourwiaNode):
         self.lockstep = bool(self.get_parameter('use_sim_time').value)
         # the fast path of each input (fourwia_ros.messages.FastReader: same rules, one unpack)
         self.readers = {part: FastReader(part) for part in self.sync.parts}
+        self.decoders = {part: partial(decode_part, part) for part in self.sync.parts}
         for msg_type, part in ((JointState, 'wheel_states'), (Odometry, 'odom'), (Imu, 'imu')):
             self.create_decoded_subscription(msg_type, part, partial(self.on_part, part),
                                              SENSOR_QOS, self.readers[part])
@@ -184,26 +185,14 @@ class DiagnosisNode(FourwiaNode):
         """One part of a sample: a message view, or (fast path) its checked Decoded value."""
         if not self.lifecycle_active:
             return
-        fast = type(msg) is Decoded
-        t_ns = msg.t_ns if fast else self.input_stamp(part, msg)
+        t_ns = msg.t_ns if type(msg) is Decoded else self.input_stamp(part, msg)
         if t_ns is None:
             return
-        # What is wrong with the message first, then whether it is in order: a message both
-        # malformed and late is counted once, as malformed, whatever the timing.
-        try:
-            value, valid = (msg.value if fast else decode_part(part, msg)), True
-        except InvalidInputError as err:
-            self.input_error(err.kind, f'{part} at {t_ns * 1e-9:.3f} s: {err.detail}')
-            if not (self.lockstep and t_ns == self.now_ns()):
-                return
-            value, valid = msg, False
-        try:
-            self.gate.check_stamp(t_ns, self.now_ns())
-        except InvalidInputError as err:
-            if valid:
-                self.input_error(err.kind, f'{part}: {err.detail}')
+        admitted = self.admit_part(part, t_ns, msg, self.decoders[part], self.gate,
+                                   self.lockstep)
+        if admitted is None:
             return
-        done = self.sync.add(part, t_ns, value, valid)
+        done = self.sync.add(part, t_ns, *admitted)
         if done is None:
             return
         self.gate.take(t_ns)

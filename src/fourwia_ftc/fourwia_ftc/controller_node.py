@@ -177,6 +177,8 @@ class ControllerNode(FourwiaNode):
         self.gate = SampleGate(future_tol)
         # the fast path of each input (fourwia_ros.messages.FastReader: same rules, one unpack)
         self.readers = {part: FastReader(part) for part in self.sync.parts}
+        self.decoders = {part: decode_reference if part == 'reference' else
+                         partial(decode_part, part) for part in self.sync.parts}
         for msg_type, topic, part in ((JointState, 'wheel_states', 'wheel_states'),
                                       (Odometry, 'odom', 'odom'), (Imu, 'imu', 'imu'),
                                       (DriverReference, 'driver/reference', 'reference')):
@@ -282,24 +284,11 @@ class ControllerNode(FourwiaNode):
                 self.resends_answered += 1
                 self.publish(self.pub_cmd, self.last_cmd[1])
             return
-        # What is wrong with the message first, then whether it is in order: a message both
-        # malformed and late is counted once, as malformed, whatever the timing.
-        try:
-            value = (msg.value if fast else decode_reference(msg) if part == 'reference'
-                     else decode_part(part, msg))
-            valid = True
-        except InvalidInputError as err:
-            self.input_error(err.kind, f'{part} at {t_ns * 1e-9:.3f} s: {err.detail}')
-            if not (self.lockstep and t_ns == self.now_ns()):
-                return
-            value, valid = msg, False
-        try:
-            self.gate.check_stamp(t_ns, self.now_ns())
-        except InvalidInputError as err:
-            if valid:
-                self.input_error(err.kind, f'{part} at {t_ns * 1e-9:.3f} s: {err.detail}')
+        admitted = self.admit_part(part, t_ns, msg, self.decoders[part], self.gate,
+                                   self.lockstep)
+        if admitted is None:
             return
-        done = self.sync.add(part, t_ns, value, valid)
+        done = self.sync.add(part, t_ns, *admitted)
         if done is None:
             return
         self.watch.tick(self.wall_s())

@@ -63,6 +63,7 @@ from fourwia_model.params import load_vehicle_params
 from fourwia_ros import cdr
 from fourwia_ros.diagnostics import diagnostic_array, diagnostic_status
 from fourwia_ros.gate import InvalidInputError, check_stamp
+from fourwia_ros.messages import Decoded
 from fourwia_ros.params import (
     ParameterError,
     Rule,
@@ -493,6 +494,37 @@ class FourwiaNode(LifecycleNode):
                 learn(msg)
             callback(msg)
         return subscribe_take_all(self, msg_type, topic, on_bytes, qos, raw=True)
+
+    def admit_part(self, part: str, t_ns: int, msg: Any, decode: Callable[[Any], Any],
+                   gate: Any, lockstep: bool) -> tuple[Any, bool] | None:
+        """One part of a sample (its stamp already checked, :meth:`input_stamp`) through the
+        rest of the gate in the one verdict order: its content first, then its stamp's order
+        (``gate.check_stamp``), so a message both malformed and late is counted once, as
+        malformed, however the timing falls.
+
+        :param msg: a fast-path :class:`fourwia_ros.messages.Decoded` (content already
+            checked) or a message view
+        :param decode: the view's decoder (raises InvalidInputError)
+        :param gate: the node's fourwia_ros.gate.SampleGate
+        :param lockstep: in lockstep a malformed part at the node's current stamp still
+            completes its sample, as invalid
+        :return: (value, True); (msg, False) for that lockstep case; None when refused
+            (counted and logged per episode, :meth:`input_error`)
+        """
+        try:
+            value, valid = (msg.value if type(msg) is Decoded else decode(msg)), True
+        except InvalidInputError as err:
+            self.input_error(err.kind, f'{part} at {t_ns * 1e-9:.3f} s: {err.detail}')
+            if not (lockstep and t_ns == self.now_ns()):
+                return None
+            value, valid = msg, False
+        try:
+            gate.check_stamp(t_ns, self.now_ns())
+        except InvalidInputError as err:
+            if valid:
+                self.input_error(err.kind, f'{part} at {t_ns * 1e-9:.3f} s: {err.detail}')
+            return None
+        return value, valid
 
     def input_stamp(self, where: str, msg: Any) -> int | None:
         """The header stamp of an arriving message in integer nanoseconds, or None when it is
